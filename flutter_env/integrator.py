@@ -1,0 +1,175 @@
+"""Hamming's fourth-order predictor-corrector with its modifier (Carnahan et al. 1969), and the
+Adams-Bashforth-Moulton starter used for the first three steps.
+
+The formulas are numba functions on arrays so the coupled aeroelastic step can call them
+without Python overhead; :class:`HammingIntegrator` drives them for any right-hand side.
+Histories are stored newest first: ``y_hist[0] = y_n``, ``y_hist[1] = y_{n-1}``, ...
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+__all__ = ["predict", "modify", "correct", "final_value", "HammingIntegrator", "CorrectorDivergence"]
+
+MODIFIER = 112.0 / 121.0
+FINAL = 9.0 / 121.0
+
+
+class CorrectorDivergence(RuntimeError):
+    """The iterated corrector did not converge within the allowed iterations."""
+
+
+@njit(cache=True)
+def predict(step: int, y_hist: np.ndarray, f_hist: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """Predicted value at ``t_{n+1}``; ``step`` is n (steps already taken).
+
+    Steps 0-2 use Adams-Bashforth of orders 1-3 (self-starting); later steps Milne's predictor
+    ``p = y_{n-3} + 4 dt/3 (2 f_n - f_{n-1} + 2 f_{n-2})``.
+    """
+    if step == 0:
+        out[:] = y_hist[0] + dt * f_hist[0]
+    elif step == 1:
+        out[:] = y_hist[0] + dt / 2.0 * (3.0 * f_hist[0] - f_hist[1])
+    elif step == 2:
+        out[:] = y_hist[0] + dt / 12.0 * (23.0 * f_hist[0] - 16.0 * f_hist[1] + 5.0 * f_hist[2])
+    else:
+        out[:] = y_hist[3] + 4.0 * dt / 3.0 * (2.0 * f_hist[0] - f_hist[1] + 2.0 * f_hist[2])
+
+
+@njit(cache=True)
+def modify(step: int, predicted: np.ndarray, pc_prev: np.ndarray, out: np.ndarray) -> None:
+    """Hamming's modifier ``m = p - 112/121 (p_n - c_n)``: the first corrector iterate.
+
+    ``pc_prev`` is the previous step's ``p - c`` (zero before the first Hamming step).
+    """
+    if step < 3:
+        out[:] = predicted
+    else:
+        out[:] = predicted - MODIFIER * pc_prev
+
+
+@njit(cache=True)
+def correct(step: int, y_hist: np.ndarray, f_hist: np.ndarray, f_new: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """Corrected value at ``t_{n+1}`` from ``f_new = f(t_{n+1}, current iterate)``.
+
+    Steps 0-2: Adams-Moulton of orders 2-4 (trapezoid first); later Hamming's corrector
+    ``c = [9 y_n - y_{n-2} + 3 dt (f_{n+1} + 2 f_n - f_{n-1})] / 8``.
+    """
+    if step == 0:
+        out[:] = y_hist[0] + dt / 2.0 * (f_new + f_hist[0])
+    elif step == 1:
+        out[:] = y_hist[0] + dt / 12.0 * (5.0 * f_new + 8.0 * f_hist[0] - f_hist[1])
+    elif step == 2:
+        out[:] = y_hist[0] + dt / 24.0 * (9.0 * f_new + 19.0 * f_hist[0] - 5.0 * f_hist[1] + f_hist[2])
+    else:
+        out[:] = (9.0 * y_hist[0] - y_hist[2] + 3.0 * dt * (f_new + 2.0 * f_hist[0] - f_hist[1])) / 8.0
+
+
+@njit(cache=True)
+def final_value(step: int, predicted: np.ndarray, corrected: np.ndarray, out: np.ndarray) -> None:
+    """Hamming's final value ``y = c + 9/121 (p - c)`` (the starter keeps ``c``)."""
+    if step < 3:
+        out[:] = corrected
+    else:
+        out[:] = corrected + FINAL * (predicted - corrected)
+
+
+@njit(cache=True)
+def push(hist: np.ndarray, value: np.ndarray) -> None:
+    """Shift a newest-first history by one and store ``value`` as the newest."""
+    for i in range(hist.shape[0] - 1, 0, -1):
+        hist[i] = hist[i - 1]
+    hist[0] = value
+
+
+@njit(cache=True)
+def converged(a: np.ndarray, b: np.ndarray, scale: np.ndarray, tolerance: float) -> bool:
+    """Whether ``|a - b| <= tolerance * (|b| + scale)`` in every component."""
+    for i in range(a.shape[0]):
+        if not abs(a[i] - b[i]) <= tolerance * (abs(b[i]) + scale[i]):  # False for NaN
+            return False
+    return True
+
+
+class HammingIntegrator:
+    """Iterated Hamming predictor-corrector for ``y' = rhs(t, y)`` with a fixed step.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, y) -> ndarray``.
+    y0 : array_like
+        Initial state.
+    dt : float
+        Time step.
+    tolerance : float
+        Relative convergence tolerance of the corrector iteration.
+    scale : array_like, optional
+        Absolute scale of each component in the convergence test (default 1).
+    max_iterations : int
+        Corrector iterations per step before :class:`CorrectorDivergence` is raised.
+    start : array_like, optional
+        Known values at ``dt, 2 dt, 3 dt`` (shape ``(3, n)``), used instead of the starter.
+    """
+
+    def __init__(
+        self,
+        rhs: Callable[[float, np.ndarray], np.ndarray],
+        y0: np.ndarray,
+        dt: float,
+        tolerance: float = 1e-12,
+        scale: np.ndarray | None = None,
+        max_iterations: int = 50,
+        start: np.ndarray | None = None,
+    ) -> None:
+        self.rhs = rhs
+        self.dt = float(dt)
+        self.t = 0.0
+        self.step_count = 0
+        self.tolerance = tolerance
+        self.max_iterations = max_iterations
+        y0 = np.asarray(y0, dtype=float)
+        self.scale = np.ones_like(y0) if scale is None else np.asarray(scale, dtype=float)
+        self.y_hist = np.zeros((4, y0.size))
+        self.f_hist = np.zeros((3, y0.size))
+        self.y_hist[0] = y0
+        self.f_hist[0] = rhs(0.0, y0)
+        self.pc_prev = np.zeros(y0.size)
+        if start is not None:
+            for y in np.asarray(start, dtype=float):
+                self.t += self.dt
+                self.step_count += 1
+                push(self.y_hist, y)
+                push(self.f_hist, rhs(self.t, y))
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.y_hist[0].copy()
+
+    def step(self) -> int:
+        """Advance one step; return the number of corrector iterations."""
+        n, dt = self.step_count, self.dt
+        t_new = self.t + dt
+        predicted = np.empty_like(self.y_hist[0])
+        predict(n, self.y_hist, self.f_hist, dt, predicted)
+        iterate = np.empty_like(predicted)
+        modify(n, predicted, self.pc_prev, iterate)
+        corrected = np.empty_like(iterate)
+        for iteration in range(1, self.max_iterations + 1):
+            correct(n, self.y_hist, self.f_hist, self.rhs(t_new, iterate), dt, corrected)
+            if converged(corrected, iterate, self.scale, self.tolerance):
+                break
+            iterate = corrected.copy()
+        else:
+            raise CorrectorDivergence(f"corrector did not converge in {self.max_iterations} iterations at step {n + 1}")
+        y_new = np.empty_like(corrected)
+        final_value(n, predicted, corrected, y_new)
+        self.pc_prev = predicted - corrected if n >= 3 else np.zeros_like(corrected)
+        push(self.y_hist, y_new)
+        push(self.f_hist, self.rhs(t_new, y_new))
+        self.t, self.step_count = t_new, n + 1
+        return iteration

@@ -1,0 +1,215 @@
+"""Frozen, validated parameter sets for the plate, the flow, the wake and the solver.
+
+Units follow Nuhait & Mook (2010): lengths of the plate are in chords ``c`` unless a name says
+otherwise, angles in radians, speeds as the reduced speed ``V = U / (b omega_theta)`` with
+``b = c/2``. Internally the simulation uses the paper's units (length ``l = c/N_el``, time
+``l/U``); conversions live in :mod:`flutter_env.simulation`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+__all__ = ["Plate", "InitialState", "Flow", "WakeSettings", "SolverSettings"]
+
+
+def _check_finite(obj: object) -> None:
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if isinstance(value, bool) or value is None:
+            continue
+        if isinstance(value, (int, float)) and not math.isfinite(value):
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
+
+
+def _require(condition: bool, owner: object, name: str, message: str) -> None:
+    if not condition:
+        value = getattr(owner, name)
+        raise ValueError(f"{type(owner).__name__}.{name} = {value!r}: {message}")
+
+
+@dataclass(frozen=True)
+class Plate:
+    """Structural data of the rigid plate on plunge and pitch springs (Table 1 by default).
+
+    Parameters
+    ----------
+    mu : float
+        Mass ratio ``m / (pi rho b^2)``.
+    sigma : float
+        Frequency ratio ``omega_h / omega_theta``.
+    r2 : float
+        Squared radius of gyration about the elastic axis in semichords, ``I_e / (m b^2)``.
+    a : float
+        Elastic-axis position aft of mid-chord in semichords (``-1`` leading edge, ``1`` trailing edge).
+    x0 : float
+        Centre of mass aft of the elastic axis in semichords.
+    plunge_cubic, pitch_cubic : float
+        Cubic spring coefficients: the restoring forces are ``K_h h (1 + plunge_cubic (h/b)^2)``
+        and ``K_theta theta (1 + pitch_cubic theta^2)``.
+    plunge_damping, pitch_damping : float
+        Viscous structural damping ratios of the uncoupled modes (``zeta_h``, ``zeta_theta``).
+    """
+
+    mu: float = 20.0
+    sigma: float = 0.6
+    r2: float = 0.25
+    a: float = -0.4
+    x0: float = 0.2
+    plunge_cubic: float = 0.0
+    pitch_cubic: float = 0.0
+    plunge_damping: float = 0.0
+    pitch_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        _require(self.mu > 0, self, "mu", "the mass ratio must be positive")
+        _require(self.sigma > 0, self, "sigma", "the frequency ratio must be positive")
+        _require(-1.0 < self.a < 1.0, self, "a", "the elastic axis must lie inside the chord (-1 < a < 1)")
+        _require(
+            self.r2 > self.x0**2,
+            self,
+            "r2",
+            f"need r2 > x0**2 = {self.x0**2:g} (the mass matrix must be positive definite)",
+        )
+        _require(self.plunge_damping >= 0, self, "plunge_damping", "damping ratios cannot be negative")
+        _require(self.pitch_damping >= 0, self, "pitch_damping", "damping ratios cannot be negative")
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial plunge (chords, positive down), pitch (rad, nose up) and their rates.
+
+    Rates are per unit reduced time ``s = U t / b`` (semichords travelled), so they do not depend
+    on the discretisation.
+    """
+
+    h: float = 0.0
+    h_rate: float = 0.0
+    theta: float = 0.05
+    theta_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+
+
+@dataclass(frozen=True)
+class Flow:
+    """Operating point and discretisation.
+
+    Parameters
+    ----------
+    reduced_speed : float
+        ``V = U / (b omega_theta)``.
+    height : float or None
+        Height ``H`` of the elastic axis above the ground in chords; ``None`` or ``inf`` for no ground.
+    n_elements : int
+        Number of equal bound elements ``N_el`` (the time step is one element length of travel).
+    initial : InitialState
+        Initial structural state.
+    """
+
+    reduced_speed: float = 2.1
+    height: float | None = None
+    n_elements: int = 20
+    initial: InitialState = field(default_factory=InitialState)
+
+    def __post_init__(self) -> None:
+        if self.height is not None and math.isinf(self.height) and self.height > 0:
+            object.__setattr__(self, "height", None)
+        _check_finite(self)
+        _require(self.reduced_speed > 0, self, "reduced_speed", "the reduced speed must be positive")
+        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int):
+            raise ValueError(f"Flow.n_elements = {self.n_elements!r}: must be an integer")
+        _require(self.n_elements >= 2, self, "n_elements", "need at least 2 elements")
+        if self.height is not None:
+            _require(self.height > 0, self, "height", "the elastic axis must start above the ground (H > 0)")
+
+    @property
+    def ground(self) -> bool:
+        return self.height is not None
+
+    def initial_clearance(self, plate: Plate) -> float:
+        """Height above the ground, in chords, of the lowest point of the plate at the start."""
+        if self.height is None:
+            return math.inf
+        s = self.initial
+        # chordwise offsets of the edges from the elastic axis, in chords
+        lowest = max((-(1.0 + plate.a) / 2.0) * math.sin(s.theta), ((1.0 - plate.a) / 2.0) * math.sin(s.theta))
+        return self.height - s.h - lowest
+
+    def check_against(self, plate: Plate) -> None:
+        """Raise ``ValueError`` if the plate starts at or below the ground."""
+        clearance = self.initial_clearance(plate)
+        if clearance <= 0:
+            raise ValueError(
+                f"Flow.height = {self.height!r}: with initial h = {self.initial.h!r}, theta = "
+                f"{self.initial.theta!r} the plate starts {abs(clearance):.4g} chords "
+                "at or below the ground; raise the height or reduce the initial disturbance"
+            )
+
+
+@dataclass(frozen=True)
+class WakeSettings:
+    """Free-wake model and its far-wake treatment.
+
+    The newest ``free_length`` chords of wake are free: every vortex moves with the velocity
+    induced by all bound, near-wake and image vortices plus the free stream. Older vortices are
+    frozen: they drift with the free stream and act on the plate through an expansion that is
+    exact to round-off. Frozen neighbours are merged into groups (circulation and dipole moment
+    kept) while a group's length stays below ``coarsening`` times its distance behind the trailing
+    edge, so a long wake costs little; what lies beyond ``length`` chords becomes one residual vortex
+    that keeps the total circulation zero (Kelvin) and drifts with the free stream.
+    ``free_length=None`` keeps the whole wake free and uncut (cost grows as its length squared).
+
+    ``core_radius`` is the Lamb-Oseen core radius in element lengths, applied to every
+    vortex-induced velocity; at the lattice spacing (>= 0.5 element) its effect is below round-off.
+    """
+
+    free_length: float | None = 4.0
+    length: float = 2000.0
+    coarsening: float = 0.05
+    core_radius: float = 0.1
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        if self.free_length is not None:
+            _require(self.free_length > 0, self, "free_length", "must be positive (or None for an uncut free wake)")
+            _require(self.length >= self.free_length, self, "length", "the wake cannot be shorter than its free part")
+        _require(0 <= self.coarsening <= 0.2, self, "coarsening", "must lie in [0, 0.2] (0: no merging)")
+        _require(0 < self.core_radius <= 0.2, self, "core_radius", "must lie in (0, 0.2] element lengths")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Settings of the iterated Hamming predictor-corrector.
+
+    Parameters
+    ----------
+    tolerance : float
+        The corrector is iterated until the largest change of the state, relative to its scale, is below this.
+    max_iterations : int
+        Corrector iterations allowed per step; exceeding them raises
+        :class:`flutter_env.simulation.SimulationError`.
+    geometric_nonlinearity : bool
+        Keep the ``cos(theta)``, ``sin(theta)`` terms of Eqs. (1)-(2); ``False`` sets them to 1 and 0
+        (the paper's check that the aerodynamics alone produces the LCO).
+    aerodynamics : bool
+        ``False`` switches the air off (in vacuo plate).
+    """
+
+    tolerance: float = 1e-10
+    max_iterations: int = 30
+    geometric_nonlinearity: bool = True
+    aerodynamics: bool = True
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        _require(0 < self.tolerance < 1e-2, self, "tolerance", "must lie in (0, 1e-2)")
+        _require(
+            isinstance(self.max_iterations, int) and self.max_iterations >= 1,
+            self,
+            "max_iterations",
+            "must be a positive integer",
+        )

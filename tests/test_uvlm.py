@@ -1,0 +1,125 @@
+"""The aerodynamic model against analytic theory: Wagner, Theodorsen, ground images."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import fixed_plate
+
+from flutter_env import Flow, InitialState, Simulation, WakeSettings, harmonic_motion
+from flutter_env.theodorsen import harmonic_loads
+
+ALPHA = 0.01
+WAGNER = {1: 0.60061, 2: 0.66929, 4: 0.75797, 10: 0.87504, 20: 0.93665, 50: 0.97676}
+
+
+def wagner_errors(n_elements: int) -> dict[int, float]:
+    sim = fixed_plate(ALPHA, n_elements)
+    history = sim.run(50 * n_elements // 2)
+    lift = history.cn / (2 * math.pi * ALPHA)
+    return {s: lift[int(round(s * n_elements / 2))] / phi - 1 for s, phi in WAGNER.items()}
+
+
+def test_wagner_function_within_one_percent_at_20_elements():
+    errors = wagner_errors(20)
+    for s in (2, 4, 10, 20, 50):
+        assert abs(errors[s]) < 0.01, (s, errors[s])
+
+
+def test_wagner_error_converges_at_first_order():
+    coarse, fine = wagner_errors(20), wagner_errors(40)
+    for s in (1, 2, 4):
+        assert 1.7 < coarse[s] / fine[s] < 2.3
+
+
+def test_steady_lift_tends_to_two_pi_alpha():
+    sim = fixed_plate(ALPHA, 20)
+    history = sim.run(2000)
+    s, cl = history.s, history.cn
+    # Wagner's tail is 1 - O(1/s): extrapolate C_l = C_inf - B/s from s = 100 and 200
+    i1, i2 = np.searchsorted(s, [100.0, 200.0])
+    c_inf = (s[i2] * cl[i2] - s[i1] * cl[i1]) / (s[i2] - s[i1])
+    assert c_inf == pytest.approx(2 * math.pi * ALPHA, rel=2e-3)
+    # lift grows monotonically, up to the quadrupole error of far-wake merges (~1e-5 of C_l)
+    assert np.all(np.diff(cl[5:]) > -1e-5 * cl[6:])
+
+
+def _fit(s: np.ndarray, signal: np.ndarray, k: float) -> complex:
+    basis = np.column_stack([np.cos(k * s), -np.sin(k * s), np.ones_like(s)])
+    coef, *_ = np.linalg.lstsq(basis, signal, rcond=None)
+    return complex(coef[0], coef[1])
+
+
+def harmonic_errors(kind: str, k: float, n_elements: int) -> tuple[float, float, float, float]:
+    amplitude = 0.01
+    if kind == "pitch":
+        motion = harmonic_motion(k, pitch=amplitude)
+        reference = harmonic_loads(k, -0.4, pitch=-1j * amplitude)
+    else:
+        motion = harmonic_motion(k, plunge=amplitude / 2)  # h/b = 0.01
+        reference = harmonic_loads(k, -0.4, plunge=-1j * amplitude)
+    sim = Simulation(flow=Flow(n_elements=n_elements, initial=InitialState(theta=0.0)), motion=motion)
+    period = 2 * math.pi / k
+    history = sim.run(int(6 * period * n_elements / 2))
+    window = history.s > 3 * period
+    cl = _fit(history.s[window], history.cn[window], k)
+    cm = _fit(history.s[window], history.cm[window], k)
+    cl_t, cm_t = reference
+    return (
+        abs(cl) / abs(cl_t) - 1,
+        math.degrees(np.angle(cl / cl_t)),
+        abs(cm) / abs(cm_t) - 1,
+        math.degrees(np.angle(cm / cm_t)),
+    )
+
+
+@pytest.mark.parametrize("kind", ["pitch", "plunge"])
+@pytest.mark.parametrize("k", [0.1, 0.5, 1.0])
+def test_harmonic_loads_match_theodorsen(kind, k):
+    cl_amp, cl_phase, cm_amp, cm_phase = harmonic_errors(kind, k, 40)
+    assert abs(cl_amp) < 0.03 and abs(cl_phase) < 3.0
+    assert abs(cm_amp) < 0.03 and abs(cm_phase) < 3.0
+
+
+def test_harmonic_moment_error_converges():
+    coarse = harmonic_errors("plunge", 1.0, 20)
+    fine = harmonic_errors("plunge", 1.0, 40)
+    assert abs(fine[2]) < 0.6 * abs(coarse[2]) and abs(fine[3]) < 0.6 * abs(coarse[3])
+
+
+def test_ground_plane_has_zero_normal_velocity():
+    sim = Simulation(flow=Flow(reduced_speed=1.95, height=0.5))
+    for _ in range(300):
+        sim.step()
+    x = np.linspace(-2.0, 20.0, 200)
+    u, w = sim.induced_velocity(x, np.zeros_like(x), free_stream=True)
+    assert np.max(np.abs(w)) < 1e-15
+    assert np.min(u) > 0.5  # the stream still flows along the ground
+
+
+def steady_lift(height: float | None, n_elements: int = 20) -> float:
+    alpha = math.radians(0.1)
+    sim = fixed_plate(alpha, n_elements, height=height)
+    sim.run(100 * n_elements)  # 100 chords: the starting vortex-image pair is then negligible
+    return sim.cn / (2 * math.pi * alpha)  # the lumped-vortex plate is exact without ground
+
+
+def test_steady_lift_rises_as_height_falls():
+    lifts = [steady_lift(h) for h in (2.0, 1.0, 0.5, 0.25)]
+    assert np.all(np.diff(lifts) > 0)
+    assert lifts[0] > 1.0
+
+
+@pytest.mark.parametrize("height, ratio", [(0.25, 1.5208), (0.5, 1.1908), (1.0, 1.0574)])
+def test_linear_ground_effect_matches_image_theory(height, ratio):
+    assert steady_lift(height, 20) == pytest.approx(ratio, rel=0.01)
+
+
+def test_wake_vortices_carry_the_shed_circulation_unchanged():
+    sim = Simulation(flow=Flow(reduced_speed=2.0, n_elements=10), wake=WakeSettings(free_length=2.0, length=2.0))
+    shed = []
+    for _ in range(30):
+        sim.step()
+        shed.append(sim.shed_circulation)
+    # the newest wake vortex is the one shed a step earlier; older ones keep their strength
+    np.testing.assert_array_equal(sim.wake_circulation[-10:], shed[-11:-1])
