@@ -31,7 +31,9 @@ class ModalFit:
     residual: float  # RMS misfit relative to the signal's RMS
 
 
-def matrix_pencil(signal: np.ndarray, dt: float, n_modes: int = 4, pencil: float = 1.0 / 3.0) -> ModalFit:
+def matrix_pencil(
+    signal: np.ndarray, dt: float, n_modes: int = 4, pencil: float = 1.0 / 3.0, max_samples: int = 500
+) -> ModalFit:
     """Fit ``n_modes`` damped complex exponentials (``2 n_modes`` real poles) by the matrix pencil
     method (Hua & Sarkar 1990).
 
@@ -45,8 +47,13 @@ def matrix_pencil(signal: np.ndarray, dt: float, n_modes: int = 4, pencil: float
         Number of oscillatory modes sought (each a complex-conjugate pole pair).
     pencil : float
         Pencil parameter as a fraction of the signal length.
+    max_samples : int
+        Longer signals are decimated to at most this many samples (the SVD costs the cube); the
+        caller must sample well above the frequencies of interest, as any time-step history does.
     """
     x = np.asarray(signal, dtype=float)
+    stride = -(-x.size // max_samples)
+    x, dt = x[::stride], dt * stride
     n = x.size
     order = 2 * n_modes
     rows = int(n * pencil)

@@ -280,8 +280,8 @@ class Simulation:
         self._velocity = np.zeros((5, self.n_elements + 2 + a["wake"].shape[1]))
 
     def _record(self, control: float) -> None:
-        if not self.record_history and self._n_hist > 0:
-            self._n_hist = 1
+        if not self.record_history:
+            self._n_hist = 0  # keep only the present level
         if self._n_hist == self._hist.shape[1]:
             self._hist = np.concatenate([self._hist, np.zeros_like(self._hist)], axis=1)
         h, hr, th, thr = self._to_user(self._a["y_hist"][0])
@@ -444,7 +444,11 @@ class Simulation:
         cap = self._a["wake"].shape[1]
         if self._velocity.shape[1] < self.n_elements + 2 + min(int(self._a["counts"][N_FREE_MAX]), cap):
             self._velocity = np.zeros((5, self.n_elements + 2 + cap))
-        self._n_hist = min(snapshot.history_length, self._n_hist) if self.record_history else 1
+        if self.record_history:
+            self._n_hist = min(snapshot.history_length, self._n_hist)
+        else:
+            self._n_hist = 0
+            self._record(0.0)
 
 
 def harmonic_motion(

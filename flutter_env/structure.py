@@ -94,15 +94,19 @@ def natural_frequencies(plate: Plate) -> np.ndarray:
     return np.sqrt(eigh(stiffness, mass, eigvals_only=True))
 
 
-def mechanical_energy(y: np.ndarray, plate: Plate, reduced_speed: float, n_elements: int) -> np.ndarray:
-    """Kinetic plus spring energy per ``m U^2`` for states ``y[..., 4]`` (paper units)."""
-    y = np.asarray(y)
-    n, v = float(n_elements), reduced_speed
-    h, hd, th, thd = y[..., 0], y[..., 1], y[..., 2], y[..., 3]
-    half_n = n / 2.0
-    kinetic = 0.5 * hd**2 + half_n * plate.x0 * hd * thd * np.cos(th) + 0.5 * plate.r2 * half_n**2 * thd**2
-    hb = h / half_n
-    k_h = 4.0 * plate.sigma**2 / (n * n * v * v)
-    spring_h = 0.5 * k_h * h**2 * (1.0 + 0.5 * plate.plunge_cubic * hb**2)
-    spring_t = 0.5 * (plate.r2 / v**2) * th**2 * (1.0 + 0.5 * plate.pitch_cubic * th**2)
-    return kinetic + spring_h + spring_t
+def mechanical_energy(motion, plate: Plate, reduced_speed: float) -> np.ndarray:
+    """Kinetic plus spring energy per ``m U^2`` of a motion in user units.
+
+    ``motion`` has arrays ``h`` (chords), ``h_rate``, ``theta``, ``theta_rate`` (per semichord of
+    travel), e.g. a :class:`~flutter_env.simulation.History`. In semichords ``h_b = 2 h``::
+
+        T = h_b'^2 / 2 + x0 h_b' theta' cos(theta) + r^2 theta'^2 / 2
+        U = (sigma/V)^2 h_b^2 (1 + plunge_cubic h_b^2 / 2) / 2 + (r/V)^2 theta^2 (1 + pitch_cubic theta^2 / 2) / 2
+    """
+    hb, hbd = 2.0 * np.asarray(motion.h), 2.0 * np.asarray(motion.h_rate)
+    th, thd = np.asarray(motion.theta), np.asarray(motion.theta_rate)
+    v2 = reduced_speed**2
+    kinetic = 0.5 * hbd**2 + plate.x0 * hbd * thd * np.cos(th) + 0.5 * plate.r2 * thd**2
+    springs = 0.5 * plate.sigma**2 / v2 * hb**2 * (1.0 + 0.5 * plate.plunge_cubic * hb**2)
+    springs += 0.5 * plate.r2 / v2 * th**2 * (1.0 + 0.5 * plate.pitch_cubic * th**2)
+    return kinetic + springs

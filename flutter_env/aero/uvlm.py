@@ -171,6 +171,9 @@ def solve_plate(
             du, dw = pair_velocity(xc[i], zc[i], xv[j], zv[j], 1.0, core2, ground)
             matrix[i, j] = du * nx + dw * nz
     matrix[n, :] = 1.0
+    if not (np.all(np.isfinite(rhs[:n])) and math.isfinite(theta)):
+        gamma_out[0, :] = np.nan  # a blown-up state: let the caller report it
+        return np.nan, np.nan
     total_wake = residual[2]
     for k in range(n_wake):
         total_wake += wake[GAMMA, k]

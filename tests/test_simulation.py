@@ -1,0 +1,140 @@
+"""The simulation object: Kelvin's theorem, determinism, snapshots, bounded memory, failures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flutter_env import Flow, InitialState, Simulation, SimulationError, SolverSettings, WakeSettings
+from flutter_env.aero.uvlm import Z
+
+
+def near_ground(**kwargs) -> Simulation:
+    return Simulation(flow=Flow(reduced_speed=1.95, height=0.5, initial=InitialState(theta=0.1)), **kwargs)
+
+
+@pytest.mark.parametrize("height", [None, 0.5])
+def test_kelvin_total_circulation_is_zero_every_step(height):
+    # a short wake so that merging and the residual vortex are exercised too
+    sim = Simulation(flow=Flow(reduced_speed=2.0, height=height), wake=WakeSettings(free_length=2.0, length=10.0))
+    scale = abs(sim.bound_circulation.sum())
+    for _ in range(600):
+        sim.step()
+        assert abs(sim.total_circulation) < 1e-13 * scale
+    assert sim.residual_vortex[2] != 0.0 and np.any(sim.wake_weights > 1)
+
+
+def run_record(sim: Simulation, n: int) -> np.ndarray:
+    rows = []
+    for i in range(n):
+        sim.step(0.002 * math.sin(0.1 * i))
+        rows.append((*sim.state, sim.cn, sim.cm))
+    return np.array(rows)
+
+
+def test_same_inputs_give_the_same_bits():
+    a, b = near_ground(), near_ground()
+    np.testing.assert_array_equal(run_record(a, 400), run_record(b, 400))
+    np.testing.assert_array_equal(a.wake_positions, b.wake_positions)
+
+
+def test_restore_continues_bit_identically():
+    sim = near_ground()
+    run_record(sim, 1500)  # the far wake has begun to merge
+    snap = sim.snapshot()
+    first = run_record(sim, 300)
+    wake = sim.wake_positions.copy()
+    sim.restore(snap)
+    np.testing.assert_array_equal(run_record(sim, 300), first)
+    np.testing.assert_array_equal(sim.wake_positions, wake)
+    # a fresh simulation with the same settings continues from the snapshot too
+    other = near_ground()
+    other.restore(snap)
+    np.testing.assert_array_equal(run_record(other, 300), first)
+
+
+def test_snapshot_is_a_copy():
+    sim = near_ground()
+    sim.run(50)
+    snap = sim.snapshot()
+    before = snap.arrays["wake"].copy()
+    sim.run(50)
+    np.testing.assert_array_equal(snap.arrays["wake"], before)
+
+
+def test_restore_rejects_other_settings():
+    snap = near_ground().snapshot()
+    with pytest.raises(ValueError, match="other settings"):
+        Simulation(flow=Flow(n_elements=10)).restore(snap)
+
+
+def test_memory_stays_bounded_over_long_runs():
+    sim = Simulation(flow=Flow(reduced_speed=2.0, height=0.5), record_history=False)
+    sizes = []
+    for _ in range(6):
+        sim.run(4000)
+        sizes.append(sim.wake_size)
+    assert max(sizes) < 300  # 24,000 steps of wake held in under 300 elements
+    assert sim.history.theta.size == 1
+
+
+def test_uncut_free_wake_keeps_every_vortex():
+    sim = Simulation(flow=Flow(reduced_speed=2.0, n_elements=10), wake=WakeSettings(free_length=None))
+    sim.run(700)
+    assert sim.wake_size == 700 and np.all(sim.wake_weights == 1)
+
+
+def test_history_is_in_user_units():
+    flow = Flow(reduced_speed=2.0, n_elements=20, initial=InitialState(h=0.02, theta=0.05, theta_rate=0.01))
+    history = Simulation(flow=flow).run(40)
+    assert history.s[-1] == pytest.approx(4.0)  # 40 elements of travel = 4 semichords
+    assert (history.h[0], history.theta[0], history.theta_rate[0]) == pytest.approx((0.02, 0.05, 0.01))
+    # rates are derivatives per semichord of travel
+    dtheta = np.gradient(history.theta, history.s)
+    np.testing.assert_allclose(dtheta[5:-5], history.theta_rate[5:-5], atol=2e-4)
+
+
+def test_non_finite_control_is_rejected():
+    sim = near_ground()
+    for bad in (math.nan, math.inf):
+        with pytest.raises(ValueError, match="control_moment"):
+            sim.step(bad)
+
+
+def test_corrector_failure_is_reported():
+    sim = Simulation(flow=Flow(reduced_speed=2.0), solver=SolverSettings(tolerance=1e-12, max_iterations=1))
+    with pytest.raises(SimulationError, match="did not converge") as err:
+        sim.step()
+    assert err.value.cause == "corrector"
+
+
+def test_blow_up_is_reported_not_returned():
+    sim = Simulation(flow=Flow(initial=InitialState(theta=0.0)), motion=lambda s: (0.0, 0.0, math.nan, 0.0) if s > 1 else (0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(SimulationError) as err:
+        sim.run(20)
+    assert err.value.cause == "non_finite"
+
+
+def test_wake_pushed_through_the_ground_is_reported():
+    sim = near_ground()
+    sim.run(20)
+    snap = sim.snapshot()
+    snap.arrays["wake"][Z, 3] = -0.1
+    sim.restore(snap)
+    with pytest.raises(SimulationError) as err:
+        sim.step()
+    assert err.value.cause == "wake_ground"
+
+
+def test_clearance_and_plate_points():
+    sim = Simulation(flow=Flow(height=0.5, initial=InitialState(theta=0.1)))
+    edges = sim.plate_points(2)
+    assert edges[0, 0] == pytest.approx(-0.3 * math.cos(0.1))  # leading edge 0.3 c ahead of the axis
+    assert sim.clearance == pytest.approx(0.5 - 0.7 * math.sin(0.1))
+    assert Simulation().clearance == math.inf
+
+
+def test_prescribed_motion_takes_no_control():
+    sim = Simulation(motion=lambda s: (0.0, 0.0, 0.01, 0.0))
+    with pytest.raises(ValueError, match="prescribed"):
+        sim.step(0.1)
