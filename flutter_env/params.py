@@ -199,7 +199,7 @@ class SolverSettings:
         ``False`` switches the air off (in vacuo plate).
     """
 
-    tolerance: float = 1e-10
+    tolerance: float = 1e-9
     max_iterations: int = 30
     geometric_nonlinearity: bool = True
     aerodynamics: bool = True

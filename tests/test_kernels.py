@@ -7,7 +7,7 @@ from flutter_env.aero.kernels import (
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
-    self_induced_velocity,
+    pair_velocity,
     vortex_velocity,
 )
 
@@ -42,24 +42,30 @@ def test_images_make_the_ground_a_streamline(rng):
     assert np.max(np.abs(u)) > 1e-2
 
 
-def test_self_induced_equals_pairwise_sum(rng):
-    n = 25
-    xv, zv, gamma = rng.uniform(0, 10, n), rng.uniform(0.2, 2, n), rng.normal(size=n)
+def test_cored_kernel_is_used_wherever_points_come_close(rng):
+    # the vectorised sum with its cored fix-up equals the scalar cored kernel pair by pair
+    n = 40
+    xv, zv, gamma = rng.uniform(0, 3, n), rng.uniform(0.02, 1, n), rng.normal(size=n)
+    x, z = rng.uniform(0, 3, 60), rng.uniform(0.0, 1, 60)
     for ground in (False, True):
-        u, w = np.zeros(n), np.zeros(n)
-        self_induced_velocity(xv, zv, gamma, n, 0.3, ground, u, w)
-        ur, wr = np.zeros(n), np.zeros(n)
-        induced_velocity(xv, zv, xv, zv, gamma, n, 0.3, ground, ur, wr)  # self term is zero
-        np.testing.assert_allclose(u, ur, atol=1e-14)
-        np.testing.assert_allclose(w, wr, atol=1e-14)
+        u, w = np.zeros(60), np.zeros(60)
+        induced_velocity(x, z, xv, zv, gamma, n, 0.2, ground, u, w)
+        ur, wr = np.zeros(60), np.zeros(60)
+        for i in range(60):
+            for j in range(n):
+                du, dw = pair_velocity(x[i], z[i], xv[j], zv[j], gamma[j], 0.04, ground)
+                ur[i] += du
+                wr[i] += dw
+        np.testing.assert_allclose(u, ur, rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(w, wr, rtol=1e-11, atol=1e-11)
 
 
-def test_self_induced_conserves_linear_impulse_without_ground(rng):
+def test_vortices_as_their_own_targets_conserve_linear_impulse(rng):
     # sum Gamma_i v_i = 0 for free vortices: the impulse of the system is invariant
     n = 40
     xv, zv, gamma = rng.uniform(0, 10, n), rng.uniform(-2, 2, n), rng.normal(size=n)
     u, w = np.zeros(n), np.zeros(n)
-    self_induced_velocity(xv, zv, gamma, n, 0.2, False, u, w)
+    induced_velocity(xv, zv, xv, zv, gamma, n, 0.2, False, u, w)
     assert abs(np.dot(gamma, u)) < 1e-13 and abs(np.dot(gamma, w)) < 1e-13
 
 

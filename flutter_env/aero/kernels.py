@@ -18,7 +18,6 @@ __all__ = [
     "vortex_velocity",
     "pair_velocity",
     "induced_velocity",
-    "self_induced_velocity",
     "far_field_coefficients",
     "far_field_velocity",
 ]
@@ -68,57 +67,51 @@ def induced_velocity(
     u: np.ndarray,
     w: np.ndarray,
 ) -> None:
-    """Add to (u, w) at the points (x, z) the velocity of the first ``n_vortices`` vortices and images."""
-    core2 = core * core
-    for i in range(x.shape[0]):
-        ui = 0.0
-        wi = 0.0
-        for j in range(n_vortices):
-            du, dw = pair_velocity(x[i], z[i], xv[j], zv[j], gamma[j], core2, ground)
-            ui += du
-            wi += dw
-        u[i] += ui
-        w[i] += wi
+    """Add to (u, w) at the points (x, z) the velocity of the first ``n_vortices`` vortices and images.
 
-
-@njit(cache=True)
-def self_induced_velocity(
-    xv: np.ndarray,
-    zv: np.ndarray,
-    gamma: np.ndarray,
-    n_vortices: int,
-    core: float,
-    ground: bool,
-    u: np.ndarray,
-    w: np.ndarray,
-) -> None:
-    """Add to (u, w) the mutual velocities of a set of vortices (each pair visited once) and images."""
+    A point that coincides with a vortex gets nothing from it, so a set of vortices may be passed
+    as its own targets. The loop over points is branch-free (it vectorises); points that come
+    within the core cutoff of any vortex or image are then corrected with the cored kernel.
+    """
     core2 = core * core
-    for i in range(n_vortices):
-        if ground:  # a vortex feels its own image
-            du, dw = vortex_velocity(xv[i], zv[i], xv[i], -zv[i], -gamma[i], core2)
-            u[i] += du
-            w[i] += dw
-        for j in range(i + 1, n_vortices):
-            dx = xv[i] - xv[j]
-            dz = zv[i] - zv[j]
+    cut2 = _CORE_CUTOFF2 * core2
+    n_points = x.shape[0]
+    close = np.zeros(n_points, dtype=np.bool_)
+    for j in range(n_vortices):
+        xj, zj = xv[j], zv[j]
+        gk = gamma[j] / _TWO_PI
+        for i in range(n_points):
+            dx = x[i] - xj
+            dz = z[i] - zj
             r2 = dx * dx + dz * dz
-            if r2 > 0.0:
-                k = 1.0 / (_TWO_PI * r2)
-                if r2 < _CORE_CUTOFF2 * core2:
-                    k *= 1.0 - math.exp(-r2 / core2)
-                # antisymmetric kernel: i feels j, j feels i with the opposite geometry
-                u[i] += gamma[j] * k * dz
-                w[i] -= gamma[j] * k * dx
-                u[j] -= gamma[i] * k * dz
-                w[j] += gamma[i] * k * dx
-            if ground:
-                du, dw = vortex_velocity(xv[i], zv[i], xv[j], -zv[j], -gamma[j], core2)
-                u[i] += du
-                w[i] += dw
-                du, dw = vortex_velocity(xv[j], zv[j], xv[i], -zv[i], -gamma[i], core2)
-                u[j] += du
-                w[j] += dw
+            k = gk / r2 if r2 > 0.0 else 0.0
+            u[i] += k * dz
+            w[i] -= k * dx
+            close[i] |= r2 < cut2
+        if ground:
+            for i in range(n_points):
+                dx = x[i] - xj
+                dz = z[i] + zj
+                r2 = dx * dx + dz * dz
+                k = -gk / r2 if r2 > 0.0 else 0.0
+                u[i] += k * dz
+                w[i] -= k * dx
+                close[i] |= r2 < cut2
+    for i in range(n_points):
+        if not close[i]:
+            continue
+        # inside the cutoff the cored kernel is the plain one times (1 - exp(-r2/core2)): subtract the rest
+        for j in range(n_vortices):
+            for image in range(2 if ground else 1):
+                zj = -zv[j] if image else zv[j]
+                g = -gamma[j] if image else gamma[j]
+                dx = x[i] - xv[j]
+                dz = z[i] - zj
+                r2 = dx * dx + dz * dz
+                if 0.0 < r2 < cut2:
+                    k = g / (_TWO_PI * r2) * math.exp(-r2 / core2)
+                    u[i] -= k * dz
+                    w[i] += k * dx
 
 
 @njit(cache=True)
@@ -145,24 +138,29 @@ def far_field_coefficients(
     """
     order = coefficients.shape[0]
     centre = complex(x0, z0)
-    for k in range(order):
-        coefficients[k] = 0.0
-    scale = 1j / _TWO_PI
+    acc = np.zeros(order, dtype=np.complex128)
     for j in range(start, stop):
         g = gamma[j]
         d = complex(dipole_x[j], dipole_z[j])
-        inv = 1.0 / (complex(xv[j], zv[j]) - centre)
-        power = inv  # inv^(k+1)
-        for k in range(order):
-            coefficients[k] += scale * (-g * power + d * (k + 1) * power * inv)
-            power *= inv
-        if ground:  # image: -Gamma at the mirror point, dipole conj(D) reversed
-            inv = 1.0 / (complex(xv[j], -zv[j]) - centre)
-            power = inv
-            dc = d.conjugate()
-            for k in range(order):
-                coefficients[k] += scale * (g * power - dc * (k + 1) * power * inv)
-                power *= inv
+        for image in range(2 if ground else 1):
+            if image:  # -Gamma at the mirror point, with the mirrored dipole
+                g, d = -g, -d.conjugate()
+                inv = 1.0 / (complex(xv[j], -zv[j]) - centre)
+            else:
+                inv = 1.0 / (complex(xv[j], zv[j]) - centre)
+            power = inv  # inv^(k+1)
+            if d == 0.0:
+                for k in range(order):
+                    acc[k] -= g * power
+                    power *= inv
+            else:
+                for k in range(order):
+                    following = power * inv
+                    acc[k] += d * (k + 1) * following - g * power
+                    power = following
+    scale = 1j / _TWO_PI
+    for k in range(order):
+        coefficients[k] = scale * acc[k]
 
 
 @njit(cache=True)

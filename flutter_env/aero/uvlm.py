@@ -29,8 +29,6 @@ from flutter_env.aero.kernels import (
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
-    pair_velocity,
-    self_induced_velocity,
 )
 
 # Rows of the wake array: position, circulation, dipole moment of a merged group, number of
@@ -94,8 +92,36 @@ class PlateWork:
         self.s_shed = np.array([n + SHED_OFFSET])
         self.matrix = np.zeros((n + 1, n + 1))
         self.rhs = np.zeros(n + 1)
-        # rows: x, z of bound vortices + shed vortex; x, z of control points; u, w at both
-        self.points = np.zeros((8, n + 1))
+        # rows: x, z of bound vortices + shed vortex; x, z of control points; u, w at both; scratch
+        self.points = np.zeros((10, n + 1))
+
+
+@njit(cache=True)
+def solve_dense(matrix: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
+    """Solve ``matrix @ out = rhs`` by Gaussian elimination with partial pivoting, in place
+    (``matrix`` and ``rhs`` are overwritten; no allocation in the time loop)."""
+    m = rhs.shape[0]
+    for col in range(m):
+        pivot = col
+        for r in range(col + 1, m):
+            if abs(matrix[r, col]) > abs(matrix[pivot, col]):
+                pivot = r
+        if pivot != col:
+            for k in range(col, m):
+                matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        inv = 1.0 / matrix[col, col]
+        for r in range(col + 1, m):
+            factor = matrix[r, col] * inv
+            if factor != 0.0:
+                for k in range(col + 1, m):
+                    matrix[r, k] -= factor * matrix[col, k]
+                rhs[r] -= factor * rhs[col]
+    for r in range(m - 1, -1, -1):
+        acc = rhs[r]
+        for k in range(r + 1, m):
+            acc -= matrix[r, k] * out[k]
+        out[r] = acc / matrix[r, r]
 
 
 @njit(cache=True)
@@ -161,15 +187,20 @@ def solve_plate(
 
     c, sn = math.cos(theta), math.sin(theta)
     nx, nz = sn, c
-    core2 = core * core
     for i in range(n):
         xi = s_cp[i] - cfg[CFG_SE]
         up = -xi * sn * theta_rate
         wp = -h_rate - xi * c * theta_rate
         rhs[i] = -((1.0 + uc[i] - up) * nx + (wc[i] - wp) * nz)
-        for j in range(n + 1):
-            du, dw = pair_velocity(xc[i], zc[i], xv[j], zv[j], 1.0, core2, ground)
-            matrix[i, j] = du * nx + dw * nz
+    # influence of unit bound and shed vortices (with images) on the control points' normal velocity
+    du, dw = pts[8, :n], pts[9, :n]
+    unit = np.ones(1)
+    for j in range(n + 1):
+        du[:] = 0.0
+        dw[:] = 0.0
+        induced_velocity(xc, zc, xv[j : j + 1], zv[j : j + 1], unit, 1, core, ground, du, dw)
+        for i in range(n):
+            matrix[i, j] = du[i] * nx + dw[i] * nz
     matrix[n, :] = 1.0
     if not (np.all(np.isfinite(rhs[:n])) and math.isfinite(theta)):
         gamma_out[0, :] = np.nan  # a blown-up state: let the caller report it
@@ -179,7 +210,7 @@ def solve_plate(
         total_wake += wake[GAMMA, k]
     rhs[n] = -total_wake
     gamma_new = gamma_out[0]
-    gamma_new[:] = np.linalg.solve(matrix, rhs)
+    solve_dense(matrix, rhs, gamma_new)
     gamma_out[1] = gamma_prev[0]
 
     # tangential velocity relative to the plate at each bound vortex
@@ -257,8 +288,7 @@ def advance_wake(
     tw = velocity[4, :n_src]
     tu[:] = 0.0
     tw[:] = 0.0
-    self_induced_velocity(sx[n:], sz[n:], sg[n:], n_src - n, core, ground, tu[n:], tw[n:])
-    induced_velocity(sx[n:], sz[n:], sx[:n], sz[:n], sg[:n], n, core, ground, tu[n:], tw[n:])
+    induced_velocity(sx[n:], sz[n:], sx, sz, sg, n_src, core, ground, tu[n:], tw[n:])
 
     for k in range(first_free):  # frozen: drift with the free stream
         wake[X, k] += 1.0

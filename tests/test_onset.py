@@ -1,0 +1,95 @@
+"""Flutter onset in the time domain against Theodorsen, and the analysis helpers on synthetic data."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flutter_env import Plate
+from flutter_env.analysis import (
+    critical_speed_eq12,
+    growth_rate,
+    lco_amplitude,
+    matrix_pencil,
+    oscillation_amplitudes,
+    zero_crossing,
+)
+from flutter_env.onset import critical_speed_from_damping, critical_speed_from_lcos, growth_rate_at, limit_cycle
+from flutter_env.theodorsen import flutter_solution
+
+THEODORSEN = flutter_solution(Plate()).V_c
+
+
+def test_matrix_pencil_recovers_a_known_damped_sinusoid():
+    t = np.arange(3000) * 0.1
+    x = 0.3 * np.exp(-0.013 * t) * np.cos(0.39 * t + 0.4) + 0.05 * np.exp(-0.2 * t) * np.cos(0.6 * t)
+    fit = matrix_pencil(x, 0.1, n_modes=2)
+    slow = np.argmax(fit.amplitude)
+    assert fit.rate[slow] == pytest.approx(-0.013, rel=1e-6)
+    assert fit.omega[slow] == pytest.approx(0.39, rel=1e-7)
+    assert growth_rate(x, 0.1) == pytest.approx(-0.013, rel=1e-6)
+
+
+def test_eq12_is_exact_for_a_hopf_normal_form():
+    # supercritical Hopf: a^2 = (V - V_c) / c3
+    v_c, c3 = 2.07, 0.4
+    amplitude = lambda v: math.sqrt((v - v_c) / c3)  # noqa: E731
+    assert critical_speed_eq12(2.10, amplitude(2.10), 2.11, amplitude(2.11)) == pytest.approx(v_c, rel=1e-12)
+
+
+def test_lco_amplitude_and_steadiness():
+    t = np.linspace(0, 400, 20001)
+    steady = 0.23 * np.sin(0.39 * t)
+    growing = 0.23 * np.exp(0.002 * t) * np.sin(0.39 * t)
+    assert lco_amplitude(steady) == pytest.approx((0.23, True), rel=1e-4)
+    assert lco_amplitude(growing)[1] is False
+    assert oscillation_amplitudes(steady).size > 20
+
+
+def test_zero_crossing_of_a_line_with_its_uncertainty():
+    v = np.array([2.0, 2.05, 2.1, 2.15])
+    fit = zero_crossing(v, 0.2 * (v - 2.09))
+    assert fit.V_c == pytest.approx(2.09, rel=1e-12) and fit.uncertainty < 1e-12
+    noisy = zero_crossing(v, 0.2 * (v - 2.09) + np.array([1e-4, -1e-4, 1e-4, -1e-4]))
+    assert 0 < noisy.uncertainty < 0.01
+
+
+def test_decays_below_and_grows_above_the_flutter_speed():
+    assert growth_rate_at(2.02, window=200.0) < -0.005
+    assert growth_rate_at(2.16, window=200.0) > 0.005
+
+
+@pytest.mark.slow
+def test_time_domain_critical_speed_converges_to_theodorsen():
+    speeds = [2.06, 2.08, 2.10, 2.12]
+    results = {n: critical_speed_from_damping(speeds, n_elements=n)[0].V_c for n in (10, 20, 40)}
+    errors = {n: v / THEODORSEN - 1 for n, v in results.items()}
+    assert abs(errors[20]) < 0.01 and abs(errors[40]) < 0.01
+    assert abs(errors[40]) < abs(errors[20]) < abs(errors[10])
+
+
+@pytest.mark.slow
+def test_far_from_ground_decay_then_limit_cycle():
+    assert limit_cycle(2.02, theta0=0.05, max_length=2000.0).pitch_amplitude == 0.0
+    lco = limit_cycle(2.15, theta0=0.05)
+    assert lco.steady and 0.15 < lco.pitch_amplitude < 0.4
+    # the same limit cycle from a larger initial pitch (paper, Fig. 7)
+    other = limit_cycle(2.15, theta0=0.25)
+    assert other.pitch_amplitude == pytest.approx(lco.pitch_amplitude, rel=2e-3)
+
+
+@pytest.mark.slow
+def test_eq12_agrees_with_the_damping_crossing():
+    damping, _ = critical_speed_from_damping([2.08, 2.10, 2.12])
+    eq12 = critical_speed_from_lcos(limit_cycle(2.13, theta0=0.1), limit_cycle(2.15, theta0=0.2))
+    assert eq12 == pytest.approx(damping.V_c, rel=2e-3)
+    assert abs(eq12 / THEODORSEN - 1) < 0.01
+
+
+@pytest.mark.slow
+def test_ground_lowers_the_critical_speed():
+    far, _ = critical_speed_from_damping([2.08, 2.10, 2.12])
+    near, _ = critical_speed_from_damping([1.88, 1.90, 1.92], height=0.5)
+    assert near.V_c < 0.95 * far.V_c
+    # the near-ground LCOs of the paper's Fig. 10 exist below the far-field flutter speed
+    assert limit_cycle(1.95, height=0.5, theta0=0.05).pitch_amplitude > 0.1
