@@ -5,6 +5,8 @@ a plunge-pitch plate by an iterated Hamming predictor-corrector) follows Nuhait 
 J. Aircraft 47(2), 2010.
 """
 
+import gymnasium
+
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, Snapshot, harmonic_motion
 from flutter_env.theodorsen import flutter_solution
@@ -23,3 +25,9 @@ __all__ = [
     "flutter_solution",
 ]
 __version__ = "0.1.0"
+
+gymnasium.register(
+    id="PlateFlutterGround-v0",
+    entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
+    max_episode_steps=2000,
+)

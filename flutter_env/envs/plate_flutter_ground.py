@@ -1,0 +1,366 @@
+"""Gymnasium environment: suppress the flutter of a plunge-pitch plate flying near the ground."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from flutter_env.envs.lco_cache import developed_lco
+from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
+from flutter_env.simulation import Simulation, SimulationError
+
+__all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES"]
+
+# observation name -> scale (the observation is value / scale)
+OBSERVATION_SCALES = {
+    "h": 0.1,  # chords
+    "h_rate": 0.05,  # chords per semichord of travel
+    "theta": 0.25,  # rad
+    "theta_rate": 0.1,  # rad per semichord of travel
+    "cn": 1.0,
+    "cm": 0.2,
+    "clearance": 1.0,  # chords
+}
+OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
+_OPTIONS = {"reduced_speed", "height", "initial_state", "start"}
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the quadratic cost ``c``; the reward is ``exp(-c)`` (1 for a plate at rest).
+
+    ``c = (theta/theta_ref)^2 + plunge (h/h_ref)^2 + effort a^2``; with the defaults a
+    near-ground LCO (H = 0.5, V = 1.95: 0.23 rad, 0.08 c) costs about 3 per step (reward 0.05).
+    """
+
+    theta_ref: float = 0.1
+    h_ref: float = 0.05
+    plunge: float = 0.5
+    effort: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("theta_ref", "h_ref"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RewardWeights.{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("plunge", "effort"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RewardWeights.{name} cannot be negative, got {getattr(self, name)!r}")
+
+
+class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    A rigid flat plate on plunge and pitch springs flies at reduced speed ``V`` with its elastic axis
+    ``H`` chords above the ground. Above the flutter speed (about 1.90 at H = 0.5 and 2.10 far from
+    the ground for the default plate) it grows into a limit-cycle oscillation (LCO) that brings it
+    close to the ground. The agent applies a moment about the elastic axis to suppress it.
+
+    The physics is the 2-D unsteady vortex-lattice aeroelastic model of Nuhait & Mook (J. Aircraft
+    47(2), 2010): the plate and its free wake as discrete vortices, the ground by images, plate and
+    air integrated together by an iterated Hamming predictor-corrector. One ``step`` is exactly one
+    time step of that model (``Delta t = 1``: the air travels one of the ``N_el`` elements, i.e.
+    ``2/N_el`` semichords), with the action held over it. The wake is hidden state: see
+    Observation Space.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the control moment about the elastic axis (nose up) as a fraction
+    of ``max_control_moment``. Out-of-range actions are clipped; a non-finite action raises
+    ``ValueError``. With ``control=False`` the action is ignored (open loop).
+
+    The default ``max_control_moment = 0.1`` is a moment coefficient on ``rho U^2 c^2 / 2``. In terms
+    of the pitch spring it equals ``K_theta * theta_ref`` with ``theta_ref = 2 V^2 C / (pi mu r^2)``,
+    i.e. the full action holds the plate statically 0.048 rad nose up at ``V = 1.95`` (Table 1
+    plate): about a fifth of the LCO amplitude.
+
+    ## Observation Space
+
+    ``Box(-10, 10, (k * d,), float32)``: the ``d`` selected quantities, each divided by its scale and
+    clipped to [-10, 10], for the last ``k = history_length`` steps (newest last; zeros before the
+    episode start). The LCO stays inside |obs| < 3.
+
+    | Name         | Quantity                                   | Unit                  | Scale |
+    |--------------|--------------------------------------------|-----------------------|-------|
+    | `h`          | plunge of the elastic axis (down positive) | chords                | 0.1   |
+    | `h_rate`     | plunge rate                                | chords per semichord  | 0.05  |
+    | `theta`      | pitch (nose up)                            | rad                   | 0.25  |
+    | `theta_rate` | pitch rate                                 | rad per semichord     | 0.1   |
+    | `cn`         | normal-force coefficient (optional)        | -                     | 1.0   |
+    | `cm`         | moment coefficient about the axis (opt.)   | -                     | 0.2   |
+    | `clearance`  | lowest plate point above ground (optional) | chords                | 1.0   |
+
+    The default set is ``("h", "h_rate", "theta", "theta_rate")``. The aerodynamic state lives in
+    the wake, which the agent does not see: the loads ``cn``, ``cm`` and a history of observations
+    (``history_length > 1``) are what an expert would use against that partial observability.
+
+    ## Rewards
+
+    ``exp(-c)`` with ``c = (theta/0.1)^2 + 0.5 (h/0.05)^2 + 0.1 a^2`` (``a`` the clipped action);
+    1 for a plate at rest, about 0.05 in the uncontrolled near-ground LCO. Rewards are positive, so
+    ending the episode early (by striking the ground) only loses reward. Weights: ``reward_weights``.
+
+    ## Starting State
+
+    ``start="lco"`` (default): a fully developed open-loop LCO of the drawn parameters (the whole
+    aeroelastic state, wake included), computed once per parameter set, cached on disk (see
+    :mod:`flutter_env.envs.lco_cache`), restored and advanced open loop by a random fraction of a
+    cycle. ``start="disturbance"``: the plate at rest but for a random pitch ``|theta_0|`` in
+    [0.01, 0.05] rad and plunge ``|h_0| <= 0.01`` chords (the paper's start), with a fresh wake.
+    ``V`` and ``H`` are drawn uniformly from ``speed_range`` / ``height_range`` when given, on a grid of
+    ``0.01`` in V and ``0.05`` in H (so LCO starts share cached cycles).
+
+    ## Episode End
+
+    Terminated (``info["termination"]`` names the cause) when
+    1. `"ground"`: the plate reaches the ground: its lowest point comes within ``contact_clearance``
+       of Z = 0 (default half an element, ``c / (2 N_el)``: the vortex lattice cannot resolve a
+       smaller gap, and its solution stops converging soon after);
+    2. `"pitch_limit"`: ``|theta| > max_pitch`` (default 0.5 rad), past which the attached-flow model
+       is no longer credible;
+    3. `"non_finite"`, `"corrector"`, `"wake_ground"`: the model failed (a non-finite state, the
+       corrector did not converge, a wake vortex was pushed through the ground).
+    Truncated only by the time limit (``max_episode_steps=2000`` when made with ``gymnasium.make``).
+
+    ## Arguments
+
+    | Argument              | Default                  | Meaning                                              |
+    |-----------------------|--------------------------|------------------------------------------------------|
+    | `render_mode`         | `None`                   | `"rgb_array"` or `"human"`                           |
+    | `plate`               | `Plate()` (Table 1)      | structural data                                      |
+    | `reduced_speed`       | `1.95`                   | V when no `speed_range` is given                     |
+    | `height`              | `0.5`                    | H in chords (`None`: no ground)                      |
+    | `n_elements`          | `20`                     | bound elements N_el                                  |
+    | `wake`                | `WakeSettings()`         | free-wake length and far-wake treatment              |
+    | `solver`              | `SolverSettings()`       | corrector tolerance and iteration cap                |
+    | `max_control_moment`  | `0.1`                    | moment coefficient of action 1                       |
+    | `control`             | `True`                   | `False`: open loop, the action is ignored            |
+    | `observations`        | the four states          | names from the table above                           |
+    | `history_length`      | `1`                      | number of stacked observations                       |
+    | `reward_weights`      | `RewardWeights()`        | cost weights                                         |
+    | `max_pitch`           | `0.5`                    | pitch limit in rad                                   |
+    | `contact_clearance`   | `0.5 / n_elements`       | gap in chords that counts as touching the ground     |
+    | `speed_range`         | `None`                   | `(V_min, V_max)` drawn at each reset                 |
+    | `height_range`        | `None`                   | `(H_min, H_max)` drawn at each reset                 |
+    | `start`               | `"lco"`                  | `"lco"` or `"disturbance"`                           |
+
+    ``reset(seed=..., options=...)`` options: ``reduced_speed``, ``height``, ``initial_state``
+    (an :class:`InitialState`; implies a disturbance start) and ``start``; any other key raises.
+
+    ## Version History
+
+    * v0: initial version.
+
+    ## Example
+
+    >>> import gymnasium as gym
+    >>> import flutter_env  # noqa: F401  (registers the environment)
+    >>> env = gym.make("PlateFlutterGround-v0", start="disturbance")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> obs.shape
+    (4,)
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        plate: Plate | None = None,
+        reduced_speed: float = 1.95,
+        height: float | None = 0.5,
+        n_elements: int = 20,
+        wake: WakeSettings | None = None,
+        solver: SolverSettings | None = None,
+        max_control_moment: float = 0.1,
+        control: bool = True,
+        observations: tuple[str, ...] = ("h", "h_rate", "theta", "theta_rate"),
+        history_length: int = 1,
+        reward_weights: RewardWeights | None = None,
+        max_pitch: float = 0.5,
+        contact_clearance: float | None = None,
+        speed_range: tuple[float, float] | None = None,
+        height_range: tuple[float, float] | None = None,
+        start: str = "lco",
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.plate = plate or Plate()
+        self.wake = wake or WakeSettings()
+        self.solver = solver or SolverSettings()
+        self.n_elements = n_elements
+        self.reward_weights = reward_weights or RewardWeights()
+        if not (math.isfinite(max_control_moment) and max_control_moment > 0):
+            raise ValueError(f"max_control_moment must be positive and finite, got {max_control_moment!r}")
+        if not 0 < max_pitch < math.pi / 2:
+            raise ValueError(f"max_pitch must lie in (0, pi/2) rad, got {max_pitch!r}")
+        unknown = [name for name in observations if name not in OBSERVATION_SCALES]
+        if unknown or not observations:
+            raise ValueError(f"observations: unknown names {unknown}; choose from {list(OBSERVATION_SCALES)}")
+        if not (isinstance(history_length, int) and history_length >= 1):
+            raise ValueError(f"history_length must be a positive integer, got {history_length!r}")
+        self.max_control_moment = float(max_control_moment)
+        self.control = bool(control)
+        self.observations = tuple(observations)
+        self.history_length = history_length
+        self.max_pitch = float(max_pitch)
+        self.contact_clearance = 0.5 / n_elements if contact_clearance is None else float(contact_clearance)
+        if not (math.isfinite(self.contact_clearance) and self.contact_clearance >= 0):
+            raise ValueError(f"contact_clearance must be a non-negative number of chords, got {contact_clearance!r}")
+        self.speed_range = self._check_range("speed_range", speed_range, 0.0)
+        self.height_range = self._check_range("height_range", height_range, 0.0)
+        self.start = self._check_start(start)
+        # validate the nominal operating point now, not at the first reset
+        self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=n_elements).reduced_speed
+        self.height = Flow(height=height).height
+
+        self._scales = np.array([OBSERVATION_SCALES[name] for name in self.observations])
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        size = len(self.observations) * history_length
+        bound = np.full(size, OBSERVATION_BOUND, dtype=np.float32)
+        self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
+        self.sim: Simulation | None = None
+        self._frames = np.zeros((history_length, len(self.observations)))
+        self._figure = None
+
+    # -- validation helpers ------------------------------------------------------------------
+    @staticmethod
+    def _check_range(name: str, value: tuple[float, float] | None, lower: float) -> tuple[float, float] | None:
+        if value is None:
+            return None
+        low, high = (float(v) for v in value)
+        if not (math.isfinite(low) and math.isfinite(high) and lower < low <= high):
+            raise ValueError(f"{name} must be (low, high) with {lower} < low <= high, got {value!r}")
+        return low, high
+
+    @staticmethod
+    def _check_start(start: str) -> str:
+        if start not in ("lco", "disturbance"):
+            raise ValueError(f"start must be 'lco' or 'disturbance', got {start!r}")
+        return start
+
+    # -- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - _OPTIONS
+        if unknown:
+            raise ValueError(f"reset: unknown option(s) {sorted(unknown)}; valid options are {sorted(_OPTIONS)}")
+        speed = options.get("reduced_speed", self._draw(self.speed_range, self.reduced_speed, 0.01))
+        height = options.get("height", self._draw(self.height_range, self.height, 0.05))
+        initial = options.get("initial_state")
+        start = self._check_start(options.get("start", "disturbance" if initial is not None else self.start))
+        if initial is not None and not isinstance(initial, InitialState):
+            raise ValueError(f"reset: initial_state must be an InitialState, got {type(initial).__name__}")
+        if start == "disturbance" and initial is None:
+            theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
+            initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
+        flow = Flow(reduced_speed=float(speed), height=height, n_elements=self.n_elements, initial=initial or InitialState())
+        self.sim = Simulation(self.plate, flow, wake=self.wake, solver=self.solver, record_history=False)
+        if start == "lco":
+            snapshot, _, period = developed_lco(
+                self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver
+            )
+            self.sim.restore(snapshot)
+            self.sim.run(int(self.np_random.integers(0, period)))  # a random phase of the cycle
+        self._frames[:] = 0.0
+        self._push_frame()
+        self._applied = 0.0
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), self._info(None)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.sim is None:
+            raise RuntimeError("PlateFlutterGroundEnv: call reset() before step()")
+        value = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        if not math.isfinite(value):
+            raise ValueError(f"PlateFlutterGroundEnv.step: the action must be finite, got {action!r}")
+        value = min(1.0, max(-1.0, value)) if self.control else 0.0
+        self._applied = value * self.max_control_moment
+        cause = None
+        try:
+            self.sim.step(self._applied)
+        except SimulationError as err:
+            cause = err.cause
+        h, _, theta, _ = self.sim.state
+        if cause is None and self.sim.clearance <= self.contact_clearance:
+            cause = "ground"
+        if cause is None and abs(theta) > self.max_pitch:
+            cause = "pitch_limit"
+        self._push_frame()
+        w = self.reward_weights
+        cost = (theta / w.theta_ref) ** 2 + w.plunge * (h / w.h_ref) ** 2 + w.effort * value**2
+        reward = math.exp(-cost) if math.isfinite(cost) else 0.0
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, cause is not None, False, self._info(cause)
+
+    def _draw(self, bounds: tuple[float, float] | None, nominal: float | None, grid: float) -> float | None:
+        if bounds is None:
+            return nominal
+        value = self.np_random.uniform(*bounds)
+        return float(min(max(round(value / grid) * grid, bounds[0]), bounds[1]))
+
+    def _push_frame(self) -> None:
+        sim = self.sim
+        h, h_rate, theta, theta_rate = sim.state
+        values = {"h": h, "h_rate": h_rate, "theta": theta, "theta_rate": theta_rate, "cn": sim.cn, "cm": sim.cm}
+        if "clearance" in self.observations:
+            clearance = sim.clearance
+            values["clearance"] = clearance if math.isfinite(clearance) else OBSERVATION_BOUND
+        frame = np.array([values[name] for name in self.observations]) / self._scales
+        frame = np.nan_to_num(frame, nan=0.0)
+        self._frames = np.roll(self._frames, -1, axis=0)
+        self._frames[-1] = np.clip(frame, -OBSERVATION_BOUND, OBSERVATION_BOUND)
+
+    def _observation(self) -> np.ndarray:
+        return self._frames.reshape(-1).astype(np.float32)
+
+    def _info(self, cause: str | None) -> dict[str, Any]:
+        sim = self.sim
+        return {
+            "termination": cause,
+            "cn": sim.cn,
+            "cm": sim.cm,
+            "clearance": sim.clearance,
+            "control_moment": self._applied,
+            "wake_size": sim.wake_size,
+            "corrector_iterations": sim.last_iterations,
+            "reduced_speed": sim.flow.reduced_speed,
+            "height": sim.flow.height,
+            "theta": sim.state[2],
+            "h": sim.state[0],
+        }
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self.sim is None:
+            raise RuntimeError("PlateFlutterGroundEnv: call reset() before render()")
+        from flutter_env.envs.rendering import draw_frame
+
+        self._figure, image = draw_frame(self._figure, self.sim, interactive=self.render_mode == "human")
+        return image if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_figure"] = None  # figures do not travel to subprocesses
+        return state

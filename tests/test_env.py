@@ -1,0 +1,239 @@
+"""PlateFlutterGround-v0 as a Gymnasium environment."""
+
+import math
+import pickle
+import time
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import flutter_env  # noqa: F401
+from flutter_env import Flow, InitialState, Simulation
+from flutter_env.envs import PlateFlutterGroundEnv
+from flutter_env.onset import limit_cycle
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
+
+
+def test_make_without_prior_import_and_time_limit():
+    env = gym.make("flutter_env:PlateFlutterGround-v0", start="disturbance")
+    assert env.spec.max_episode_steps == 2000
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4,) and obs.dtype == np.float32
+
+
+def test_gymnasium_env_checker_passes_without_warnings():
+    from gymnasium.utils.env_checker import check_env
+
+    env = PlateFlutterGroundEnv(start="disturbance", observations=("h", "h_rate", "theta", "theta_rate", "cn", "cm", "clearance"), history_length=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+
+
+def test_sb3_env_checker_passes_without_warnings():
+    from stable_baselines3.common.env_checker import check_env
+
+    env = PlateFlutterGroundEnv(start="disturbance")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, warn=True)
+
+
+def rollout(env, seed, n, actions=None):
+    obs, info = env.reset(seed=seed)
+    records = [obs]
+    rng = np.random.default_rng(0)
+    for i in range(n):
+        action = actions[i] if actions is not None else rng.uniform(-1, 1, 1).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        records.append(np.concatenate([obs, [reward, info["cn"], info["cm"], info["control_moment"]]]))
+        assert type(terminated) is bool and type(truncated) is bool
+        if terminated:
+            break
+    return records
+
+
+def test_same_seed_same_episode_different_seed_differs():
+    make = lambda: PlateFlutterGroundEnv(start="disturbance", speed_range=(1.9, 2.0))  # noqa: E731
+    a, b, c = rollout(make(), 7, 300), rollout(make(), 7, 300), rollout(make(), 8, 300)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_open_loop_env_equals_the_bare_simulation():
+    env = PlateFlutterGroundEnv(control=False)
+    initial = InitialState(h=0.0, theta=0.05)
+    obs, _ = env.reset(seed=1, options={"initial_state": initial, "reduced_speed": 1.95})
+    sim = Simulation(flow=Flow(reduced_speed=1.95, height=0.5, initial=initial))
+    for _ in range(400):
+        obs, _, terminated, _, info = env.step(np.array([0.7], dtype=np.float32))  # ignored
+        sim.step()
+        assert info["control_moment"] == 0.0
+        assert (info["h"], info["theta"]) == (sim.state[0], sim.state[2])
+        assert info["cn"] == sim.cn and info["cm"] == sim.cm
+    np.testing.assert_array_equal(obs, np.float32(np.array(sim.state) / np.array([0.1, 0.05, 0.25, 0.1])))
+
+
+def test_lco_start_is_the_open_loop_limit_cycle():
+    env = PlateFlutterGroundEnv(control=False)
+    start = time.perf_counter()
+    env.reset(seed=3)
+    first = time.perf_counter() - start
+    start = time.perf_counter()
+    env.reset(seed=4)
+    cached = time.perf_counter() - start
+    thetas = []
+    for _ in range(1200):
+        _, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+        thetas.append(info["theta"])
+        assert not terminated
+    amplitude = 0.5 * (max(thetas) - min(thetas))
+    reference = limit_cycle(1.95, height=0.5).pitch_amplitude
+    assert amplitude == pytest.approx(reference, rel=0.05)
+    assert cached < 0.2 * first
+
+
+def test_ground_strike_terminates_before_the_plate_goes_under():
+    env = PlateFlutterGroundEnv(height=0.2, reduced_speed=2.2, control=False, start="disturbance", max_pitch=1.2)
+    env.reset(seed=0, options={"initial_state": InitialState(theta=0.1)})
+    for _ in range(20000):
+        _, _, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+        if terminated:
+            break
+        assert info["clearance"] > env.contact_clearance
+    assert info["termination"] == "ground"
+    # caught within one step of closing to half an element (0.025 c), before any point went under
+    assert 0.0 < info["clearance"] <= 0.025
+
+
+def test_pitch_limit_terminates():
+    env = PlateFlutterGroundEnv(height=None, reduced_speed=2.3, control=False, start="disturbance", max_pitch=0.15)
+    env.reset(seed=0)
+    for _ in range(20000):
+        *_, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+        if terminated:
+            break
+    assert info["termination"] == "pitch_limit"
+
+
+def test_actions_are_clipped_and_scaled():
+    env = PlateFlutterGroundEnv(start="disturbance", max_control_moment=0.05)
+    env.reset(seed=0)
+    *_, info = env.step(np.array([3.0], dtype=np.float32))
+    assert info["control_moment"] == 0.05
+    *_, info = env.step(np.array([-0.5], dtype=np.float32))
+    assert info["control_moment"] == -0.025
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_action_raises(bad):
+    env = PlateFlutterGroundEnv(start="disturbance")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([bad], dtype=np.float32))
+
+
+def test_bad_arguments_and_options_raise():
+    with pytest.raises(TypeError, match="wingspan"):
+        gym.make("PlateFlutterGround-v0", wingspan=3.0)
+    with pytest.raises(ValueError, match="height"):
+        PlateFlutterGroundEnv(height=-0.5)
+    with pytest.raises(ValueError, match="reduced_speed"):
+        PlateFlutterGroundEnv(reduced_speed=0.0)
+    with pytest.raises(ValueError, match="observations"):
+        PlateFlutterGroundEnv(observations=("theta", "lift"))
+    with pytest.raises(ValueError, match="start"):
+        PlateFlutterGroundEnv(start="random")
+    env = PlateFlutterGroundEnv(start="disturbance")
+    with pytest.raises(ValueError, match="gust"):
+        env.reset(seed=0, options={"gust": 1.0})
+    with pytest.raises(ValueError, match="height"):
+        env.reset(seed=0, options={"height": 0.0})
+
+
+def test_lco_start_below_flutter_speed_explains_itself():
+    env = PlateFlutterGroundEnv(reduced_speed=1.7)
+    with pytest.raises(ValueError, match="disturbance"):
+        env.reset(seed=0)
+
+
+def test_info_fields():
+    env = PlateFlutterGroundEnv(start="disturbance")
+    _, info = env.reset(seed=0)
+    *_, info = env.step(np.zeros(1, dtype=np.float32))
+    for key in ("cn", "cm", "clearance", "control_moment", "wake_size", "corrector_iterations", "termination"):
+        assert key in info
+    assert info["termination"] is None and info["corrector_iterations"] >= 1
+
+
+def test_pickles_and_closes_twice():
+    env = PlateFlutterGroundEnv(start="disturbance", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.render()
+    clone = pickle.loads(pickle.dumps(env))
+    a = env.step(np.zeros(1, dtype=np.float32))[0]
+    b = clone.step(np.zeros(1, dtype=np.float32))[0]
+    np.testing.assert_array_equal(a, b)
+    env.close()
+    env.close()
+
+
+def test_rgb_array_render():
+    env = PlateFlutterGroundEnv(start="disturbance", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(50):
+        env.step(np.zeros(1, dtype=np.float32))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.std() > 5  # something is drawn
+
+
+def test_record_video(tmp_path):
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(
+        gym.make("PlateFlutterGround-v0", render_mode="rgb_array", start="disturbance", max_episode_steps=30),
+        str(tmp_path / "videos"),
+        episode_trigger=lambda e: True,
+        disable_logger=True,
+    )
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        done = terminated or truncated
+    env.close()
+    assert list((tmp_path / "videos").glob("*.mp4"))
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_gymnasium_vector_envs(mode):
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, vectorization_mode=mode, start="disturbance", max_episode_steps=50)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 4)
+    for _ in range(60):
+        obs, reward, terminated, truncated, _ = envs.step(envs.action_space.sample())
+    envs.close()
+    assert obs.shape == (2, 4) and reward.shape == (2,)
+
+
+def test_sb3_subprocess_vec_env():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # the "module:" prefix makes fresh worker processes import (and so register) flutter_env
+    venv = make_vec_env("flutter_env:PlateFlutterGround-v0", n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={"start": "disturbance"})
+    venv.seed(0)
+    venv.reset()
+    for _ in range(30):
+        obs, rewards, dones, infos = venv.step(np.zeros((2, 1), dtype=np.float32))
+    venv.close()
+    assert obs.shape == (2, 4)
