@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-__all__ = ["Plate", "InitialState", "Flow", "WakeSettings", "SolverSettings"]
+__all__ = ["Plate", "InitialState", "Flow", "WakeSettings", "SolverSettings", "clearance"]
 
 
 def _check_finite(obj: object) -> None:
@@ -132,12 +132,7 @@ class Flow:
 
     def initial_clearance(self, plate: Plate) -> float:
         """Height above the ground, in chords, of the lowest point of the plate at the start."""
-        if self.height is None:
-            return math.inf
-        s = self.initial
-        # chordwise offsets of the edges from the elastic axis, in chords
-        lowest = max((-(1.0 + plate.a) / 2.0) * math.sin(s.theta), ((1.0 - plate.a) / 2.0) * math.sin(s.theta))
-        return self.height - s.h - lowest
+        return clearance(plate, self.height, self.initial.h, self.initial.theta)
 
     def check_against(self, plate: Plate) -> None:
         """Raise ``ValueError`` if the plate starts at or below the ground."""
@@ -148,6 +143,17 @@ class Flow:
                 f"{self.initial.theta!r} the plate starts {abs(clearance):.4g} chords "
                 "at or below the ground; raise the height or reduce the initial disturbance"
             )
+
+
+def clearance(plate: Plate, height: float | None, h: float, theta: float) -> float:
+    """Height in chords of the plate's lowest point over the ground (``inf`` without ground).
+
+    ``h`` is the plunge in chords (down positive), ``theta`` the pitch (nose up).
+    """
+    if height is None:
+        return math.inf
+    drop = math.sin(theta) * (0.5 * (1.0 - plate.a) if theta > 0 else -0.5 * (1.0 + plate.a))
+    return height - h - drop
 
 
 @dataclass(frozen=True)

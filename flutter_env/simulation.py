@@ -39,7 +39,7 @@ from flutter_env.aero.uvlm import (
 )
 from flutter_env.coupled import NON_FINITE, NOT_CONVERGED, OK, WAKE_BELOW_GROUND
 from flutter_env.coupled import coupled_step, initial_solution, prescribed_step
-from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings
+from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, clearance
 from flutter_env.structure import structural_coefficients
 
 __all__ = ["Simulation", "SimulationError", "Snapshot", "History", "harmonic_motion"]
@@ -381,9 +381,8 @@ class Simulation:
     @property
     def clearance(self) -> float:
         """Height of the lowest plate point above the ground in chords (``inf`` without ground)."""
-        if self._cfg[CFG_GROUND] == 0.0:
-            return math.inf
-        return float(self.plate_points(2)[:, 1].min())
+        h, _, theta, _ = self.state
+        return clearance(self.plate, self.flow.height, h, theta)
 
     def induced_velocity(self, x: np.ndarray, z: np.ndarray, free_stream: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (per U) induced at field points (chords) by all vortices and their images.

@@ -28,6 +28,7 @@ OBSERVATION_SCALES = {
 }
 OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
 _OPTIONS = {"reduced_speed", "height", "initial_state", "start"}
+_VALUE_INDEX = {name: i for i, name in enumerate(OBSERVATION_SCALES)}  # order of PlateFlutterGroundEnv._values
 
 
 @dataclass(frozen=True)
@@ -222,7 +223,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=n_elements).reduced_speed
         self.height = Flow(height=height).height
 
-        self._scales = np.array([OBSERVATION_SCALES[name] for name in self.observations])
+        self._scales = [OBSERVATION_SCALES[name] for name in self.observations]
+        self._indices = [_VALUE_INDEX[name] for name in self.observations]
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         size = len(self.observations) * history_length
         bound = np.full(size, OBSERVATION_BOUND, dtype=np.float32)
@@ -272,8 +274,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             self.sim.restore(snapshot)
             self.sim.run(int(self.np_random.integers(0, period)))  # a random phase of the cycle
         self._frames[:] = 0.0
-        self._push_frame()
         self._applied = 0.0
+        self._measure()
+        self._push_frame()
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info(None)
@@ -291,8 +294,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             self.sim.step(self._applied)
         except SimulationError as err:
             cause = err.cause
-        h, _, theta, _ = self.sim.state
-        if cause is None and self.sim.clearance <= self.contact_clearance:
+        self._measure()
+        h, theta, gap = self._values[0], self._values[2], self._values[6]
+        if cause is None and gap <= self.contact_clearance:
             cause = "ground"
         if cause is None and abs(theta) > self.max_pitch:
             cause = "pitch_limit"
@@ -310,35 +314,40 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         value = self.np_random.uniform(*bounds)
         return float(min(max(round(value / grid) * grid, bounds[0]), bounds[1]))
 
-    def _push_frame(self) -> None:
+    def _measure(self) -> None:
+        """Read the quantities the observation, reward and info are made of, once per step."""
         sim = self.sim
         h, h_rate, theta, theta_rate = sim.state
-        values = {"h": h, "h_rate": h_rate, "theta": theta, "theta_rate": theta_rate, "cn": sim.cn, "cm": sim.cm}
-        if "clearance" in self.observations:
-            clearance = sim.clearance
-            values["clearance"] = clearance if math.isfinite(clearance) else OBSERVATION_BOUND
-        frame = np.array([values[name] for name in self.observations]) / self._scales
-        frame = np.nan_to_num(frame, nan=0.0)
-        self._frames = np.roll(self._frames, -1, axis=0)
-        self._frames[-1] = np.clip(frame, -OBSERVATION_BOUND, OBSERVATION_BOUND)
+        self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, sim.clearance)
+
+    def _push_frame(self) -> None:
+        frame = self._frames
+        if self.history_length > 1:
+            frame[:-1] = frame[1:]
+        row = frame[-1]
+        values = self._values
+        for i, index in enumerate(self._indices):
+            x = values[index] / self._scales[i]
+            # NaN only on a failed step (the episode ends there); inf is clearance without ground
+            row[i] = 0.0 if x != x else min(OBSERVATION_BOUND, max(-OBSERVATION_BOUND, x))
 
     def _observation(self) -> np.ndarray:
         return self._frames.reshape(-1).astype(np.float32)
 
     def _info(self, cause: str | None) -> dict[str, Any]:
-        sim = self.sim
+        h, _, theta, _, cn, cm, gap = self._values
         return {
             "termination": cause,
-            "cn": sim.cn,
-            "cm": sim.cm,
-            "clearance": sim.clearance,
+            "cn": cn,
+            "cm": cm,
+            "clearance": gap,
             "control_moment": self._applied,
-            "wake_size": sim.wake_size,
-            "corrector_iterations": sim.last_iterations,
-            "reduced_speed": sim.flow.reduced_speed,
-            "height": sim.flow.height,
-            "theta": sim.state[2],
-            "h": sim.state[0],
+            "wake_size": self.sim.wake_size,
+            "corrector_iterations": self.sim.last_iterations,
+            "reduced_speed": self.sim.flow.reduced_speed,
+            "height": self.sim.flow.height,
+            "theta": theta,
+            "h": h,
         }
 
     # -- rendering ----------------------------------------------------------------------------
