@@ -29,5 +29,6 @@ __version__ = "0.1.0"
 gymnasium.register(
     id="PlateFlutterGround-v0",
     entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
+    vector_entry_point="flutter_env.envs.vector:PlateFlutterGroundVectorEnv",
     max_episode_steps=2000,
 )

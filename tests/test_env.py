@@ -237,3 +237,35 @@ def test_sb3_subprocess_vec_env():
         obs, rewards, dones, infos = venv.step(np.zeros((2, 1), dtype=np.float32))
     venv.close()
     assert obs.shape == (2, 4)
+
+
+def test_native_vector_env_matches_single_envs():
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance", max_episode_steps=40)
+    assert type(envs).__name__ == "PlateFlutterGroundVectorEnv"
+    single = [PlateFlutterGroundEnv(start="disturbance") for _ in range(2)]
+    obs, _ = envs.reset(seed=5)
+    for i, env in enumerate(single):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=5 + i)[0])
+    actions = np.array([[0.3], [-0.6]], dtype=np.float32)
+    for _ in range(40):
+        obs, rewards, terminated, truncated, _ = envs.step(actions)
+        for i, env in enumerate(single):
+            o, r, t, *_ = env.step(actions[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rewards[i] == r and terminated[i] == t
+    assert truncated.all()
+    envs.close()
+
+
+def test_native_vector_env_truncates_and_autoresets():
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance", max_episode_steps=10)
+    envs.reset(seed=0)
+    zeros = np.zeros((2, 1), dtype=np.float32)
+    for _ in range(9):
+        *_, truncated, _ = envs.step(zeros)
+        assert not truncated.any()
+    *_, truncated, _ = envs.step(zeros)
+    assert truncated.all()
+    _, rewards, terminated, truncated, _ = envs.step(zeros)  # the reset step
+    assert not (terminated.any() or truncated.any()) and np.all(rewards == 0)
+    envs.close()
