@@ -253,7 +253,8 @@ def advance_wake(
     s_shed: np.ndarray,
     velocity: np.ndarray,
 ) -> int:
-    """Convect the wake one step (explicit Euler, Delta t = 1) and shed the trailing-edge vortex.
+    """Convect the wake one step (explicit Euler, Delta t = 1, with a wall-respecting vertical
+    update near the ground) and shed the trailing-edge vortex.
 
     ``gamma[0]`` holds the present bound circulations and the shed one. The newest
     ``counts[N_FREE_MAX]`` vortices (with the one being shed) move with the velocity induced by the
@@ -295,13 +296,13 @@ def advance_wake(
     for k in range(n_free_now):
         m = first_free + k
         wake[X, m] = sx[n + 1 + k] + 1.0 + tu[n + 1 + k]
-        wake[Z, m] = sz[n + 1 + k] + tw[n + 1 + k]
+        wake[Z, m] = _height_after(sz[n + 1 + k], tw[n + 1 + k], ground)
     for k in range(n_wake):
         wake[AGE, k] += 1.0
     if counts[N_MERGED] > 0:
         residual[0] += 1.0
     wake[X, n_wake] = sx[n] + 1.0 + tu[n]
-    wake[Z, n_wake] = sz[n] + tw[n]
+    wake[Z, n_wake] = _height_after(sz[n], tw[n], ground)
     wake[GAMMA, n_wake] = gamma[0, n]
     wake[DIPOLE_X, n_wake] = 0.0
     wake[DIPOLE_Z, n_wake] = 0.0
@@ -336,6 +337,20 @@ def advance_wake(
         i += 1
     counts[N_WAKE] = n_wake
     return min(n_wake, n_free_max)
+
+
+@njit(cache=True, inline="always")
+def _height_after(z: float, w: float, ground: bool) -> float:
+    """Height after one step at vertical velocity ``w``.
+
+    Near the ground a vortex's vertical velocity vanishes linearly with its height (w ~ -a z), so
+    explicit Euler would overshoot through Z = 0 once a Delta t > 1. With ground the height is
+    advanced as ``z exp(w / z)``: exact for that linear behaviour, Euler's to first order
+    elsewhere, and never below the ground.
+    """
+    if ground and z > 0.0:
+        return z * math.exp(w / z)
+    return z + w
 
 
 @njit(cache=True)
