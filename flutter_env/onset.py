@@ -95,7 +95,7 @@ def limit_cycle(
     while not steady and sim.reduced_time < max_length:
         history = sim.run(steps_per_chunk)
         amplitude, steady = lco_amplitude(history.theta, tolerance=tolerance)
-        if amplitude < 1e-6 * theta0:
+        if amplitude < 1e-3 * theta0:  # decayed to rest
             return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
     tail = history.s > history.s[-1] - 0.25 * chunk
     plunge = oscillation_amplitudes(history.h[tail])
