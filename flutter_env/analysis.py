@@ -18,6 +18,9 @@ __all__ = [
     "critical_speed_eq12",
     "CrossingFit",
     "zero_crossing",
+    "WorkPerCycle",
+    "last_cycle",
+    "work_per_cycle",
 ]
 
 
@@ -149,3 +152,37 @@ def zero_crossing(speeds: np.ndarray, rates: np.ndarray) -> CrossingFit:
     else:
         err = float("nan")
     return CrossingFit(V_c=float(v_c), uncertainty=err, slope=float(b1))
+
+
+@dataclass(frozen=True)
+class WorkPerCycle:
+    """Work done on the plate by the air over one cycle, per ``rho U^2 c^2 / 2`` (h in chords).
+
+    ``lift``: the normal force on the plunge, ``-closed integral C_n cos(theta) dh`` (h down);
+    ``moment``: ``closed integral C_m d(theta)``. Positive work feeds the motion.
+    """
+
+    lift: float
+    moment: float
+
+    @property
+    def net(self) -> float:
+        return self.lift + self.moment
+
+
+def last_cycle(theta: np.ndarray) -> slice:
+    """Samples of the last complete oscillation of ``theta`` (between upward zero crossings)."""
+    x = np.asarray(theta)
+    up = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+    if up.size < 2:
+        raise ValueError("last_cycle: fewer than two upward zero crossings")
+    return slice(int(up[-2]) + 1, int(up[-1]) + 2)
+
+
+def work_per_cycle(h: np.ndarray, theta: np.ndarray, cn: np.ndarray, cm: np.ndarray) -> WorkPerCycle:
+    """Trapezoidal work integrals over the samples given (one closed cycle)."""
+    h, theta, cn, cm = (np.asarray(a, dtype=float) for a in (h, theta, cn, cm))
+    force = cn * np.cos(theta)
+    lift = -float(np.sum(0.5 * (force[1:] + force[:-1]) * np.diff(h)))
+    moment = float(np.sum(0.5 * (cm[1:] + cm[:-1]) * np.diff(theta)))
+    return WorkPerCycle(lift, moment)

@@ -5,7 +5,13 @@ Each function runs the time-domain simulation; none of them tunes anything to a 
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
+import math
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -19,9 +25,20 @@ from flutter_env.analysis import (
     zero_crossing,
 )
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import Simulation
+from flutter_env.simulation import Simulation, SimulationError
+from flutter_env.theodorsen import flutter_solution
 
-__all__ = ["growth_rate_at", "critical_speed_from_damping", "LimitCycle", "limit_cycle", "critical_speed_from_lcos"]
+__all__ = [
+    "growth_rate_at",
+    "critical_speed_from_damping",
+    "LimitCycle",
+    "limit_cycle",
+    "critical_speed_from_lcos",
+    "SweepSettings",
+    "critical_speeds",
+    "onset_sweep",
+    "main",
+]
 
 
 def growth_rate_at(
@@ -38,16 +55,29 @@ def growth_rate_at(
 
     The first ``skip`` semichords (the impulsive start) are discarded and the next ``window``
     fitted by the matrix pencil method. ``theta0 = 0.01`` keeps the motion linear: the rate differs
-    from that at ``theta0 = 0.001`` by less than 1e-6.
+    from that at ``theta0 = 0.001`` by less than 1e-6. The window ends early once the pitch exceeds
+    ten times ``theta0`` (no longer small) or the run fails; with less than two flutter periods
+    left the rate is returned as ``inf`` (strongly unstable).
     """
     sim = Simulation(
         plate, Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0)),
         wake=wake,
     )  # fmt: skip
     per_semichord = n_elements / 2.0
-    history = sim.run(int(round((skip + window) * per_semichord)))
     first = int(round(skip * per_semichord))
-    return growth_rate(history.theta[first:], 2.0 / n_elements)
+    total = first + int(round(window * per_semichord))
+    limit = 10.0 * abs(theta0)
+    try:
+        while sim.step_count < total:
+            sim.step()
+            if abs(sim.state[2]) > limit:
+                break
+    except SimulationError:
+        pass
+    theta = sim.history.theta[first:]
+    if theta.size * 2.0 / n_elements < 2 * 2 * math.pi / 0.4:  # two periods at k ~ 0.4
+        return math.inf
+    return growth_rate(theta, 2.0 / n_elements)
 
 
 def critical_speed_from_damping(speeds, height: float | None = None, **kwargs) -> tuple[CrossingFit, np.ndarray]:
@@ -58,8 +88,9 @@ def critical_speed_from_damping(speeds, height: float | None = None, **kwargs) -
 
 @dataclass(frozen=True)
 class LimitCycle:
-    """A limit cycle: pitch (rad) and plunge (chords) amplitudes, frequency per semichord, and
-    whether the amplitude test judged it steady."""
+    """A limit cycle: pitch (rad) and plunge (chords) amplitudes, frequency per semichord, whether
+    the amplitude test judged it steady, and whether the plate came within half an element of
+    the ground (then the run stops: the lattice cannot resolve the gap)."""
 
     reduced_speed: float
     pitch_amplitude: float
@@ -67,6 +98,7 @@ class LimitCycle:
     frequency: float
     steady: bool
     steps: int
+    ground_strike: bool = False
 
 
 def limit_cycle(
@@ -92,8 +124,16 @@ def limit_cycle(
     per_semichord = n_elements / 2.0
     steps_per_chunk = int(round(chunk * per_semichord))
     steady = False
+    contact = 0.5 / n_elements
     while not steady and sim.reduced_time < max_length:
-        history = sim.run(steps_per_chunk)
+        for _ in range(steps_per_chunk):
+            sim.step()
+            if sim.clearance <= contact:
+                history = sim.history
+                amplitude = float(np.max(np.abs(history.theta)))
+                return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
+                                  sim.step_count, ground_strike=True)  # fmt: skip
+        history = sim.history
         amplitude, steady = lco_amplitude(history.theta, tolerance=tolerance)
         if amplitude < 1e-3 * theta0:  # decayed to rest
             return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
@@ -109,3 +149,245 @@ def critical_speed_from_lcos(first: LimitCycle, second: LimitCycle) -> float:
     return critical_speed_eq12(
         first.reduced_speed, first.pitch_amplitude, second.reduced_speed, second.pitch_amplitude
     )
+
+
+# -- the onset sweep -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What the onset sweep runs, in semichords of travel and reduced speeds.
+
+    The damping crossing is bracketed on ``coarse_speeds`` speeds over ``speed_range`` (default:
+    0.75 to 1.15 times Theodorsen's V_c), then fitted on ``fine_speeds`` speeds within
+    ``fine_half_width`` of the bracketed crossing. LCOs run at ``V_c + lco_offsets`` from
+    ``theta0 = 0.05`` until steady (``limit_cycle``); a large disturbance (``theta0 = 0.25``) at
+    ``V_c - subcritical_offset`` tells a subcritical bifurcation (it keeps an LCO) from a
+    supercritical one (it decays).
+    """
+
+    n_elements: int = 20
+    speed_range: tuple[float, float] | None = None
+    coarse_speeds: int = 7
+    fine_speeds: int = 4
+    fine_half_width: float = 0.02
+    skip: float = 100.0
+    window: float = 400.0
+    lco_offsets: tuple[float, float] = (0.03, 0.06)
+    subcritical_offset: float = 0.02
+    lco_max_length: float = 20000.0
+
+
+def _rate_job(plate: Plate, height: float | None, v: float, settings: SweepSettings) -> float:
+    return growth_rate_at(v, height, plate, settings.n_elements, skip=settings.skip, window=settings.window)
+
+
+def _lco_job(plate: Plate, height: float | None, v: float, theta0: float, settings: SweepSettings) -> LimitCycle:
+    return limit_cycle(v, height, plate, settings.n_elements, theta0=theta0, max_length=settings.lco_max_length)
+
+
+def _run_all(jobs: list, n_jobs: int, desc: str) -> list:
+    """Run delayed calls through joblib (the configured backend), in order, with a progress bar."""
+    from joblib import Parallel
+    from tqdm.auto import tqdm
+
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
+    return list(tqdm(results, total=len(jobs), desc=desc, unit="run", leave=False))
+
+
+def _bracket(speeds: np.ndarray, rates: np.ndarray) -> float | None:
+    """Linear interpolation at the first sign change of the growth rate from - to +."""
+    for i in range(len(speeds) - 1):
+        if rates[i] < 0 <= rates[i + 1]:
+            return float(speeds[i] - rates[i] * (speeds[i + 1] - speeds[i]) / (rates[i + 1] - rates[i]))
+    return None
+
+
+def critical_speeds(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> tuple:
+    """Damping crossings at each height.
+
+    Returns the coarse speeds, their growth rates (one row per height), and, keyed by the index
+    of each height where the damping changes sign, the fits, the fine speeds and their rates.
+    """
+    from joblib import delayed
+
+    low, high = _speed_range(plate, settings)
+    coarse = np.linspace(low, high, settings.coarse_speeds)
+    jobs = [delayed(_rate_job)(plate, h, float(v), settings) for h in heights for v in coarse]
+    coarse_rates = np.array(_run_all(jobs, n_jobs, "bracketing")).reshape(len(heights), -1)
+    guesses = [_bracket(coarse, r) for r in coarse_rates]
+    fine = {i: np.linspace(g - settings.fine_half_width, g + settings.fine_half_width, settings.fine_speeds)
+            for i, g in enumerate(guesses) if g is not None}  # fmt: skip
+    jobs = [delayed(_rate_job)(plate, heights[i], float(v), settings) for i, speeds in fine.items() for v in speeds]
+    flat = iter(_run_all(jobs, n_jobs, "damping fits"))
+    fine_rates = {i: np.array([next(flat) for _ in speeds]) for i, speeds in fine.items()}
+    fits = {i: zero_crossing(fine[i], fine_rates[i]) for i in fine}
+    return coarse, coarse_rates, fits, fine, fine_rates
+
+
+def _speed_range(plate: Plate, settings: SweepSettings) -> tuple[float, float]:
+    if settings.speed_range is not None:
+        return settings.speed_range
+    v_t = flutter_solution(plate).V_c
+    return 0.75 * v_t, 1.15 * v_t
+
+
+def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> dict:
+    """Critical speeds, LCOs and the bifurcation type at each height; a JSON-ready dict."""
+    from joblib import delayed
+
+    theodorsen = flutter_solution(plate)
+    low, high = _speed_range(plate, settings)
+    coarse, coarse_rates, fits, fine, fine_rates = critical_speeds(plate, heights, settings, n_jobs)
+
+    lco_jobs, keys = [], []
+    for i, fit in fits.items():
+        for offset in settings.lco_offsets:
+            lco_jobs.append(delayed(_lco_job)(plate, heights[i], fit.V_c + offset, 0.05, settings))
+            keys.append((i, "lco"))
+        lco_jobs.append(delayed(_lco_job)(plate, heights[i], fit.V_c - settings.subcritical_offset, 0.25, settings))
+        keys.append((i, "below"))
+    cycles: dict[int, dict[str, list[LimitCycle]]] = {i: {"lco": [], "below": []} for i in fits}
+    for (i, kind), cycle in zip(keys, _run_all(lco_jobs, n_jobs, "limit cycles")):
+        cycles[i][kind].append(cycle)
+
+    results = []
+    for i, h in enumerate(heights):
+        entry: dict = {"H": h, "coarse": [{"V": float(v), "rate": float(r)} for v, r in zip(coarse, coarse_rates[i])]}
+        if i not in fits:
+            entry.update(V_c_damping=None, V_c_damping_uncertainty=None, V_c_eq12=None, lco=[], bifurcation=None,
+                         note=f"no flutter between V = {low:.3f} and {high:.3f}")  # fmt: skip
+            results.append(entry)
+            continue
+        fit = fits[i]
+        lcos = cycles[i]["lco"]
+        below = cycles[i]["below"][0]
+        usable = all(c.steady and not c.ground_strike and c.pitch_amplitude > 0 for c in lcos)
+        entry.update(
+            V_c_damping=fit.V_c,
+            V_c_damping_uncertainty=fit.uncertainty,
+            growth_rates=[{"V": float(v), "rate": float(r)} for v, r in zip(fine[i], fine_rates[i])],
+            V_c_eq12=critical_speed_from_lcos(lcos[0], lcos[1]) if usable else None,
+            lco=[_lco_dict(c) for c in lcos],
+            below_onset=_lco_dict(below),
+            bifurcation="subcritical" if below.pitch_amplitude > 0 and below.steady else "supercritical",
+        )
+        results.append(entry)
+    return {
+        "plate": dataclasses.asdict(plate),
+        "settings": dataclasses.asdict(settings),
+        "theodorsen": {"V_c": theodorsen.V_c, "k": theodorsen.k, "omega_ratio": theodorsen.omega_ratio},
+        "results": results,
+    }
+
+
+def _lco_dict(c: LimitCycle) -> dict:
+    return {
+        "V": c.reduced_speed,
+        "pitch_amplitude": c.pitch_amplitude,
+        "plunge_amplitude": c.plunge_amplitude,
+        "frequency": c.frequency,
+        "steady": c.steady,
+        "ground_strike": c.ground_strike,
+    }
+
+
+def _height(text: str) -> float | None:
+    value = float(text)
+    if math.isinf(value) and value > 0:
+        return None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"height {text!r} must be positive (or inf for no ground)")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    defaults, sweep = Plate(), SweepSettings()
+    parser = argparse.ArgumentParser(
+        prog="python -m flutter_env.onset",
+        description="Open-loop flutter onset of a plunge-pitch plate at several heights above the ground.",
+        epilog="Runs are dispatched through joblib: --backend loky (default, local processes), threading, "
+        "multiprocessing, or dask / ray once their joblib backends are installed and a cluster is up "
+        "(joblib.parallel_config). Results: onset.json and onset.csv in --out.",
+    )
+    for name in ("mu", "sigma", "r2", "a", "x0"):
+        parser.add_argument(f"--{name}", type=float, default=getattr(defaults, name), help=f"plate {name}")
+    parser.add_argument("--heights", type=_height, nargs="+", default=[None, 1.0, 0.5, 0.25],
+                        help="heights H of the elastic axis in chords; inf for no ground (default: inf 1 0.5 0.25)")
+    parser.add_argument("--n-elements", type=int, default=sweep.n_elements)
+    parser.add_argument("--speed-range", type=float, nargs=2, metavar=("V_MIN", "V_MAX"),
+                        help="where to bracket the flutter speed (default: 0.75 to 1.15 x Theodorsen)")
+    parser.add_argument("--skip", type=float, default=sweep.skip, help="semichords discarded before the damping fit")
+    parser.add_argument("--window", type=float, default=sweep.window, help="semichords fitted for the damping")
+    parser.add_argument("--lco-offsets", type=float, nargs=2, default=sweep.lco_offsets,
+                        help="LCO speeds above V_c used for Eq. (12)")
+    parser.add_argument("--lco-max-length", type=float, default=sweep.lco_max_length,
+                        help="semichords an LCO run may take to become steady")
+    parser.add_argument("--jobs", type=int, default=-1, help="parallel processes (default: all cores)")
+    parser.add_argument("--backend", default="loky", help="joblib backend (loky, threading, multiprocessing, dask, ray)")
+    parser.add_argument("--out", type=Path, default=Path("onset-results"), help="output folder")
+    parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    parser.add_argument("--plots", action="store_true", help="also write the figures (PNG) to --out")
+    args = parser.parse_args(argv)
+    try:
+        plate = Plate(mu=args.mu, sigma=args.sigma, r2=args.r2, a=args.a, x0=args.x0)
+        settings = SweepSettings(
+            n_elements=args.n_elements, speed_range=tuple(args.speed_range) if args.speed_range else None,
+            skip=args.skip, window=args.window, lco_offsets=tuple(args.lco_offsets), lco_max_length=args.lco_max_length,
+        )  # fmt: skip
+        Flow(n_elements=args.n_elements)
+    except ValueError as err:
+        parser.error(str(err))
+    from joblib import parallel_config
+
+    start = time.perf_counter()
+    with parallel_config(backend=args.backend):
+        result = onset_sweep(plate, args.heights, settings, n_jobs=args.jobs)
+    result["elapsed_s"] = time.perf_counter() - start
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "onset.json").write_text(json.dumps(result, indent=2))
+    _write_csv(result, args.out / "onset.csv")
+    if args.plots:
+        from flutter_env.plots import onset_figures
+
+        onset_figures(result, plate, args.out)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        _print_table(result)
+    return 0
+
+
+def _write_csv(result: dict, path: Path) -> None:
+    import csv
+
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["H", "V_c_damping", "V_c_damping_uncertainty", "V_c_eq12", "bifurcation",
+                         "V_lco1", "pitch_amplitude1", "plunge_amplitude1", "V_lco2", "pitch_amplitude2", "plunge_amplitude2"])  # fmt: skip
+        for r in result["results"]:
+            lco = [x for c in r["lco"] for x in (c["V"], c["pitch_amplitude"], c["plunge_amplitude"])]
+            writer.writerow(["inf" if r["H"] is None else r["H"], r["V_c_damping"], r["V_c_damping_uncertainty"],
+                             r["V_c_eq12"], r["bifurcation"], *lco])  # fmt: skip
+
+
+def _print_table(result: dict) -> None:
+    t = result["theodorsen"]
+    print(f"Theodorsen (no ground): V_c = {t['V_c']:.4f}  k = {t['k']:.4f}  omega_theta/omega_f = {t['omega_ratio']:.4f}")
+    print(f"{'H':>6s} {'V_c (damping)':>18s} {'V_c (Eq. 12)':>13s} {'bifurcation':>13s}   LCOs (V: pitch, plunge)")
+    for r in result["results"]:
+        h = "inf" if r["H"] is None else f"{r['H']:g}"
+        if r["V_c_damping"] is None:
+            print(f"{h:>6s}   {r['note']}")
+            continue
+        eq12 = f"{r['V_c_eq12']:.4f}" if r["V_c_eq12"] is not None else "-"
+        lcos = "  ".join(
+            f"{c['V']:.3f}: {c['pitch_amplitude']:.3f}, {c['plunge_amplitude']:.3f}" + (" (ground)" if c["ground_strike"] else "")
+            for c in r["lco"]
+        )
+        print(f"{h:>6s} {r['V_c_damping']:>10.4f} +- {r['V_c_damping_uncertainty']:.4f} {eq12:>13s} {r['bifurcation']:>13s}   {lcos}")
+    print(f"({result['elapsed_s']:.0f} s)")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

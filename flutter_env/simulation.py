@@ -42,7 +42,7 @@ from flutter_env.coupled import coupled_step, initial_solution, prescribed_step
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, clearance
 from flutter_env.structure import structural_coefficients
 
-__all__ = ["Simulation", "SimulationError", "Snapshot", "History", "harmonic_motion"]
+__all__ = ["Simulation", "SimulationError", "Snapshot", "History", "harmonic_motion", "recorded_motion"]
 
 HISTORY_FIELDS = ("s", "h", "h_rate", "theta", "theta_rate", "cn", "cm", "control")
 
@@ -54,6 +54,9 @@ class SimulationError(RuntimeError):
     def __init__(self, cause: str, message: str) -> None:
         super().__init__(message)
         self.cause = cause
+
+    def __reduce__(self):  # picklable across worker processes
+        return type(self), (self.cause, str(self))
 
 
 @dataclass(frozen=True)
@@ -465,5 +468,30 @@ def harmonic_motion(
             mean_pitch + pitch * math.sin(k * s),
             pitch * k * math.cos(k * s),
         )
+
+    return motion
+
+
+def recorded_motion(history: History, start: float = 0.0) -> Callable[[float], tuple[float, float, float, float]]:
+    """Prescribed motion replaying a recorded history from reduced time ``start`` on.
+
+    ``motion(0)`` is the recorded state at ``s = start``; between samples the motion is the cubic
+    interpolant of the samples (the recording's own step), so replaying at the same N_el gives
+    the recorded states exactly.
+    """
+    from scipy.interpolate import CubicSpline
+
+    s = history.s - start
+    keep = s >= -1e-9
+    if keep.sum() < 4:
+        raise ValueError("recorded_motion: fewer than 4 samples after start")
+    s = s[keep]
+    curves = [CubicSpline(s, getattr(history, name)[keep]) for name in ("h", "h_rate", "theta", "theta_rate")]
+    end = s[-1]
+
+    def motion(t: float) -> tuple[float, float, float, float]:
+        if t > end + 1e-9:
+            raise ValueError(f"recorded_motion: s = {t:g} is past the end of the recording ({end:g})")
+        return tuple(float(c(t)) for c in curves)  # type: ignore[return-value]
 
     return motion

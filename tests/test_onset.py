@@ -93,3 +93,45 @@ def test_ground_lowers_the_critical_speed():
     assert near.V_c < 0.95 * far.V_c
     # the near-ground LCOs of the paper's Fig. 10 exist below the far-field flutter speed
     assert limit_cycle(1.95, height=0.5, theta0=0.05).pitch_amplitude > 0.1
+
+
+def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_motion_far_away():
+    from flutter_env.plots import imposed_motion_comparison
+
+    near, far, cycle, (w_near, w_far) = imposed_motion_comparison(Plate(), 1.95, 0.5, n_elements=20, steps=10000)
+    assert w_near.lift > 0 > w_near.moment
+    assert abs(w_near.net) < 0.03 * w_near.lift  # a steady LCO takes no net energy from the air
+    assert w_far.net < -0.2 * w_near.lift  # the same motion far from the ground is damped (paper, Sec. V.C)
+    np.testing.assert_allclose(far.theta, near.theta, atol=1e-12)  # the imposed motion is the recorded one
+
+
+def test_onset_cli_json_schema_and_trend(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "flutter_env.onset", "--heights", "inf", "0.5", "--n-elements", "10",
+         "--window", "200", "--lco-max-length", "4000", "--jobs", "2", "--out", str(tmp_path), "--json"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    data = json.loads(out.stdout)
+    assert set(data["theodorsen"]) == {"V_c", "k", "omega_ratio"}
+    far, near = data["results"]
+    assert far["H"] is None and near["H"] == 0.5
+    for r in (far, near):
+        assert {"V_c_damping", "V_c_eq12", "lco", "bifurcation"} <= set(r)
+        assert r["bifurcation"] in ("supercritical", "subcritical")
+        assert {"V", "pitch_amplitude", "plunge_amplitude"} <= set(r["lco"][0])
+    assert near["V_c_damping"] < far["V_c_damping"]
+    assert abs(far["V_c_damping"] / data["theodorsen"]["V_c"] - 1) < 0.02
+    assert (tmp_path / "onset.json").exists() and (tmp_path / "onset.csv").read_text().count("\n") == 3
+
+
+def test_onset_cli_rejects_bad_input():
+    import subprocess
+    import sys
+
+    for args in (["--heights", "-1"], ["--mu", "0"], ["--n-elements", "1"]):
+        out = subprocess.run([sys.executable, "-m", "flutter_env.onset", *args], capture_output=True, text=True)
+        assert out.returncode == 2 and "error" in out.stderr

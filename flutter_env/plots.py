@@ -1,0 +1,253 @@
+"""The paper's figures, regenerated (matplotlib, PNG, off-screen).
+
+``onset_figures`` draws what an onset sweep found and runs the few extra simulations the
+figures need: response histories, phase planes, LCO amplitude against speed, V_c against height
+and x0, loads and work over one near-ground LCO cycle against the same motion imposed far from
+the ground, wake shapes and disturbance-velocity fields.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from flutter_env.analysis import last_cycle, work_per_cycle
+from flutter_env.params import Flow, InitialState, Plate
+from flutter_env.simulation import History, Simulation, recorded_motion
+
+__all__ = ["onset_figures", "imposed_motion_comparison"]
+
+
+def _figure(width: float = 8.0, height: float = 4.5, rows: int = 1, cols: int = 1):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    return fig, axes
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _label(h: float | None) -> str:
+    return "no ground" if h is None else f"H = {h:g}"
+
+
+def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: int) -> History:
+    sim = Simulation(plate, Flow(reduced_speed=v, height=h, n_elements=n, initial=InitialState(theta=theta0)))
+    return sim.run(steps)
+
+
+def imposed_motion_comparison(plate: Plate, v: float, height: float, n_elements: int = 20, steps: int = 12000):
+    """The near-ground LCO at ``v`` and the same motion imposed on the plate far from the ground.
+
+    Returns both histories, the slice of their last common cycle and the work per cycle of each
+    (the paper's Section V.C), and the two simulations at the end of that cycle.
+    """
+    near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n_elements))
+    near_history = near.run(steps)
+    far = Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n_elements), motion=recorded_motion(near_history))
+    far_history = far.run(steps)
+    cycle = last_cycle(near_history.theta)
+    works = [work_per_cycle(x.h[cycle], x.theta[cycle], x.cn[cycle], x.cm[cycle]) for x in (near_history, far_history)]
+    return near_history, far_history, cycle, works
+
+
+def _velocity_grid(sim: Simulation, ground: bool) -> tuple[np.ndarray, ...]:
+    x, z = np.meshgrid(np.linspace(-0.6, 2.5, 26), np.linspace(0.02, 1.1, 12))
+    if not ground:  # the same box around the plate
+        z = z - 0.56 + sim.plate_points(2)[:, 1].mean()
+    u, w = sim.induced_velocity(x, z)
+    return x, z, u, w
+
+
+def _wake_snapshots(plate: Plate, v: float, height: float, n: int, steps: int, phases: int = 8) -> list:
+    """Plate, wake and disturbance velocity at ``phases`` instants of one cycle, near the ground
+    and with the same motion imposed far from it."""
+    near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n))
+    history = near.run(steps)
+    cycle = last_cycle(history.theta)
+    period = cycle.stop - cycle.start - 1
+    replay = [
+        Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n)),
+        Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n), motion=recorded_motion(history)),
+    ]
+    for sim in replay:
+        sim.run(cycle.start)
+    shots = []
+    for k in range(phases):
+        shots.append([
+            (sim.plate_points(2), sim.wake_positions, sim.wake_circulation, _velocity_grid(sim, i == 0))
+            for i, sim in enumerate(replay)
+        ])  # fmt: skip
+        for sim in replay:
+            sim.run(period // phases)
+    return shots
+
+
+def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> list[Path]:
+    """Write the figures for an onset sweep's ``result`` into ``out``; return their paths."""
+    n = int(result["settings"]["n_elements"])
+    out = Path(out)
+    paths: list[Path] = []
+    found = [r for r in result["results"] if r["V_c_damping"] is not None]
+
+    # damping against speed, with the fitted crossings
+    fig, ax = _figure()
+    for r in result["results"]:
+        pts = r["coarse"] + r.get("growth_rates", [])
+        pts = sorted((p["V"], p["rate"]) for p in pts if math.isfinite(p["rate"]))
+        ax[0, 0].plot(*zip(*pts), "o-", label=_label(r["H"]))
+    ax[0, 0].axhline(0.0, color="black", lw=0.8)
+    ax[0, 0].axvline(result["theodorsen"]["V_c"], color="gray", ls="--", label="Theodorsen V_c")
+    ax[0, 0].set(xlabel="reduced speed V", ylabel="growth rate per semichord", title="Small-amplitude damping")
+    ax[0, 0].legend()
+    _save(fig, out / "damping.png")
+    paths.append(out / "damping.png")
+
+    # response histories below and above onset (Figs. 5, 6, 9, 10)
+    cases = [(r["H"], r["V_c_damping"] - 0.05, r["V_c_damping"] + 0.03) for r in found]
+    steps = int(2500 * n / 2)
+    runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v, h, 0.05, steps, n) for h, lo, hi in cases for v in (lo, hi))
+    fig, axes = _figure(10, 2.6 * len(cases), len(cases), 2)
+    for i, (h, lo, hi) in enumerate(cases):
+        for j, (v, hist) in enumerate(((lo, runs[2 * i]), (hi, runs[2 * i + 1]))):
+            a = axes[i, j]
+            a.plot(hist.s, hist.theta, label="theta (rad)", lw=0.8)
+            a.plot(hist.s, hist.h, label="h (chords)", lw=0.8)
+            a.set(title=f"{_label(h)}, V = {v:.3f}", xlabel="s (semichords)")
+            a.legend(loc="upper right", fontsize=7)
+    _save(fig, out / "histories.png")
+    paths.append(out / "histories.png")
+
+    # phase planes from several initial pitches reaching the same LCO (Fig. 7)
+    first = found[0]
+    v7 = first["V_c_damping"] + 0.05
+    thetas0 = (0.05, 0.15, 0.225, 0.25)
+    runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v7, first["H"], t0, int(1500 * n / 2), n) for t0 in thetas0)
+    fig, axes = _figure(10, 2.6, 1, 4)
+    for a, t0, hist in zip(axes[0], thetas0, runs):
+        a.plot(hist.theta, hist.theta_rate, lw=0.4)
+        a.set(title=f"theta0 = {t0}", xlabel="theta", ylabel="d theta / ds")
+    fig.suptitle(f"Phase planes, {_label(first['H'])}, V = {v7:.3f}")
+    _save(fig, out / "phase_planes.png")
+    paths.append(out / "phase_planes.png")
+
+    # LCO amplitude against speed (Fig. 8) with the supercritical parabola through V_c
+    from flutter_env.onset import limit_cycle
+
+    grid = [(r["H"], r["V_c_damping"] + d) for r in found for d in (0.01, 0.02, 0.04, 0.06, 0.08)]
+    cycles = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(v, h, plate, n) for h, v in grid)
+    fig, ax = _figure()
+    for r in found:
+        pts = [(c.reduced_speed, c.pitch_amplitude) for (h, _), c in zip(grid, cycles) if h == r["H"] and not c.ground_strike]
+        line = ax[0, 0].plot(*zip(*pts), "o", label=_label(r["H"]))[0] if pts else None
+        if pts and r["V_c_eq12"] is not None:
+            v_fit = np.linspace(r["V_c_damping"], max(p[0] for p in pts), 50)
+            a2 = np.polyfit([p[0] - r["V_c_damping"] for p in pts[:2]], [p[1] ** 2 for p in pts[:2]], 1)[0]
+            ax[0, 0].plot(v_fit, np.sqrt(np.maximum(a2 * (v_fit - r["V_c_damping"]), 0)), "--", color=line.get_color(), lw=0.8)
+    ax[0, 0].set(xlabel="reduced speed V", ylabel="LCO pitch amplitude (rad)", title="Limit-cycle amplitude (dashed: a^2 ~ V - V_c)")
+    ax[0, 0].legend()
+    _save(fig, out / "lco_amplitude.png")
+    paths.append(out / "lco_amplitude.png")
+
+    # V_c and the LCO pitch amplitude at V = 2.1 against height (Fig. 11)
+    grounded = [r for r in found if r["H"] is not None]
+    if grounded:
+        at21 = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(2.1, r["H"], plate, n) for r in grounded)
+        fig, axes = _figure(10, 3.5, 1, 2)
+        hs = [r["H"] for r in grounded]
+        axes[0, 0].plot(hs, [r["V_c_damping"] for r in grounded], "o-", label="time domain")
+        far = [r for r in found if r["H"] is None]
+        if far:
+            axes[0, 0].axhline(far[0]["V_c_damping"], color="gray", ls="--", label="no ground")
+        axes[0, 0].set(xlabel="H (chords)", ylabel="V_c", title="Critical speed")
+        axes[0, 0].legend()
+        axes[0, 1].plot(hs, [c.pitch_amplitude for c in at21], "o-")
+        for hh, c in zip(hs, at21):
+            if c.ground_strike:
+                axes[0, 1].annotate("ground strike", (hh, c.pitch_amplitude), fontsize=7)
+        axes[0, 1].set(xlabel="H (chords)", ylabel="pitch amplitude (rad)", title="LCO at V = 2.1")
+        _save(fig, out / "height.png")
+        paths.append(out / "height.png")
+
+    # loads over one cycle near the ground and imposed far from it; work per cycle (Figs. 13, 14)
+    near_h = min((r["H"] for r in grounded), default=None, key=lambda x: abs(x - 0.5))
+    if near_h is not None:
+        v_w = next(r["V_c_damping"] for r in grounded if r["H"] == near_h) + 0.05
+        near, far, cycle, works = imposed_motion_comparison(plate, v_w, near_h, n)
+        fig, axes = _figure(10, 6, 2, 2)
+        for col, (hist, w, name) in enumerate(((near, works[0], f"near ground (H = {near_h:g})"), (far, works[1], "far, same motion"))):
+            axes[0, col].plot(hist.s[cycle] - hist.s[cycle][0], hist.cn[cycle], label="C_n")
+            axes[0, col].plot(hist.s[cycle] - hist.s[cycle][0], hist.cm[cycle], label="C_m")
+            axes[0, col].set(title=name, xlabel="s over one cycle")
+            axes[0, col].legend()
+            axes[1, col].plot(hist.h[cycle], hist.cn[cycle] * np.cos(hist.theta[cycle]), label=f"C_n cos(theta) vs h: W = {w.lift:+.4f}")
+            axes[1, col].plot(hist.theta[cycle], hist.cm[cycle], label=f"C_m vs theta: W = {w.moment:+.4f}")
+            axes[1, col].set(title=f"net work {w.net:+.4f}", xlabel="h (chords) / theta (rad)")
+            axes[1, col].legend(fontsize=7)
+        _save(fig, out / "work_per_cycle.png")
+        paths.append(out / "work_per_cycle.png")
+
+        # wake shapes over one cycle (Fig. 15) and disturbance velocity (Fig. 17)
+        shots = _wake_snapshots(plate, v_w, near_h, n, 12000)
+        fig, axes = _figure(10, 1.4 * len(shots), len(shots), 2)
+        for k, pair in enumerate(shots):
+            for col, (plate_xy, wake, gamma, _) in enumerate(pair):
+                a = axes[k, col]
+                a.scatter(wake[:, 0], wake[:, 1], s=3, c=np.where(gamma >= 0, "tab:blue", "tab:red"), linewidths=0)
+                a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
+                if col == 0:
+                    a.axhline(0.0, color="saddlebrown")
+                a.set_xlim(-0.5, 6.0)
+                a.set_aspect("equal", adjustable="datalim")
+                a.set_xticks([])
+        axes[0, 0].set_title(f"near the ground (H = {near_h:g}, V = {v_w:.3f}), eighths of a cycle")
+        axes[0, 1].set_title("same motion, far from the ground")
+        _save(fig, out / "wake_shapes.png")
+        paths.append(out / "wake_shapes.png")
+
+        fig, axes = _figure(10, 6, 2, 2)
+        for row, k in enumerate((len(shots) // 4, 3 * len(shots) // 4)):
+            for col, (plate_xy, _, _, (x, z, u, w)) in enumerate(shots[k]):
+                axes[row, col].quiver(x, z, u, w, scale=3.0, width=0.002)
+                axes[row, col].plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
+                if col == 0:
+                    axes[row, col].axhline(0.0, color="saddlebrown")
+                axes[row, col].set_aspect("equal")
+                axes[row, col].set_title(("near ground" if col == 0 else "far") + f", {'1/4' if row == 0 else '3/4'} cycle")
+        _save(fig, out / "velocity_field.png")
+        paths.append(out / "velocity_field.png")
+
+    # V_c against x0, time domain beside Theodorsen (Fig. 12)
+    from flutter_env.onset import SweepSettings, critical_speeds
+    from flutter_env.theodorsen import flutter_solution
+
+    x0s = (0.1, 0.15, 0.2, 0.25, 0.3)
+    heights = [r["H"] for r in found][:2]
+    fig, ax = _figure()
+    settings = SweepSettings(n_elements=n)
+    plates = [Plate(**{**_plate_dict(plate), "x0": x}) for x in x0s]
+    speeds = [critical_speeds(p, heights, settings, n_jobs=n_jobs) for p in plates]
+    for j, h in enumerate(heights):
+        ax[0, 0].plot(x0s, [fits[j].V_c if j in fits else np.nan for _, _, fits, *_ in speeds], "o-",
+                      label=f"time domain, {_label(h)}")  # fmt: skip
+    ax[0, 0].plot(x0s, [flutter_solution(p).V_c for p in plates], "k--", label="Theodorsen")
+    ax[0, 0].set(xlabel="x0 (semichords aft of the elastic axis)", ylabel="V_c", title="Critical speed against the centre of mass")
+    ax[0, 0].legend()
+    _save(fig, out / "x0.png")
+    paths.append(out / "x0.png")
+    return paths
+
+
+def _plate_dict(plate: Plate) -> dict:
+    import dataclasses
+
+    return dataclasses.asdict(plate)
