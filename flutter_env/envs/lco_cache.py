@@ -64,7 +64,8 @@ def developed_lco(
     Raises
     ------
     ValueError
-        If the motion decays to rest (no LCO at these parameters) or no steady LCO forms.
+        If the motion decays to rest (no LCO at these parameters), reaches the ground, or no
+        steady LCO forms.
     """
     flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=0.05))
     path = cache_directory() / f"lco-{_key(plate, flow, wake, solver)}.npz"
@@ -75,8 +76,16 @@ def developed_lco(
     sim = Simulation(plate, flow, wake=wake, solver=solver)
     steady = False
     amplitude = 0.0
+    contact = 0.5 / n_elements
     while not steady:
-        history = sim.run(chunk)
+        for _ in range(chunk):
+            sim.step()
+            if sim.clearance <= contact:
+                raise ValueError(
+                    f"the open-loop motion at V = {reduced_speed}, H = {height} reaches the ground before a limit "
+                    "cycle forms; use start='disturbance' there"
+                )
+        history = sim.history
         amplitude, steady = lco_amplitude(history.theta)
         if amplitude < 1e-4:
             raise ValueError(

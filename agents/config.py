@@ -1,0 +1,71 @@
+"""The PPO configuration: every hyperparameter of the main job in one place."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["TrainConfig"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training setup of ``train.py`` (saved beside the model as ``config.json``).
+
+    Episodes start from developed open-loop LCOs with V and H drawn uniformly from
+    ``speed_range`` x ``height_range`` (on the environment's 0.01 / 0.05 grid); every draw is above
+    the flutter speed at its height (V_c = 1.90 at H = 0.5, about 1.93 at H = 0.6), so every
+    episode starts in a limit cycle.
+    """
+
+    total_timesteps: int = 1_000_000
+    seed: int = 0
+    n_envs: int = 2
+    episode_steps: int = 1000  # about six flutter cycles near the ground
+    speed_range: tuple[float, float] = (1.94, 2.04)
+    height_range: tuple[float, float] = (0.45, 0.6)
+    max_control_moment: float = 0.1
+    # PPO (Stable-Baselines3 names)
+    learning_rate: float = 3e-4
+    n_steps: int = 1024
+    batch_size: int = 256
+    n_epochs: int = 10
+    gamma: float = 0.995
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float = -1.0
+    net_arch: tuple[int, ...] = (64, 64)
+    normalize_observations: bool = True
+    eval_every: int = 50_000
+    eval_episodes: int = 4
+    env_kwargs: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("total_timesteps", "n_envs", "episode_steps", "n_steps", "batch_size", "n_epochs", "eval_every"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
+                raise ValueError(f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"TrainConfig.gamma must lie in (0, 1], got {self.gamma!r}")
+
+    def env_arguments(self) -> dict:
+        """Keyword arguments of PlateFlutterGroundEnv for training."""
+        return {
+            "speed_range": self.speed_range,
+            "height_range": self.height_range,
+            "max_control_moment": self.max_control_moment,
+            "start": "lco",
+            **self.env_kwargs,
+        }
+
+    def save(self, path: Path) -> None:
+        path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        data = json.loads(Path(path).read_text())
+        for key in ("speed_range", "height_range", "net_arch"):
+            data[key] = tuple(data[key])
+        return cls(**data)

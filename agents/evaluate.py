@@ -1,0 +1,252 @@
+"""Evaluate controllers on the same seeds and starting LCOs: ``python -m agents.evaluate``.
+
+For every controller and every (V, H) of the grid where the open-loop plate settles on a limit
+cycle, each episode starts from the same developed LCO (same seed, same phase) and runs
+``--steps`` steps with the controller. Reported (``--json`` prints one object):
+
+* ``pitch_amplitude``, ``plunge_amplitude``: half the peak-to-peak over the last fifth of the run;
+* ``pitch_reduction``, ``plunge_reduction``: 1 - amplitude / open-loop amplitude;
+* ``time_to_suppress``: semichords (and ``cycles_to_suppress``: open-loop flutter periods) until
+  |theta| stays below 5 % of the open-loop pitch amplitude; ``None`` if it never does;
+* ``rms_moment``, ``peak_moment`` (control moment coefficients), ``saturation`` (fraction of steps
+  at the action bound), ``ground_strike``, ``termination``;
+* per height, ``flutter_speed``: the lowest V of ``--flutter-speeds`` at which the closed loop,
+  started from a 0.05 rad disturbance, no longer returns to rest (|theta| < 0.005 at the end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from agents.controllers import LQG, Controller, OpenLoop, PPOController, VelocityFeedback
+from agents.linear_model import identify
+from flutter_env import InitialState
+from flutter_env.envs import PlateFlutterGroundEnv
+
+__all__ = ["build_controllers", "episode_metrics", "evaluate_grid", "main", "DESIGN_POINT", "VELOCITY_GAINS"]
+
+DESIGN_POINT = (1.95, 0.5)  # (V, H) where the LQR's model is identified and the gains were tuned
+VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_velocity_feedback()
+DEFAULT_POLICY = Path(__file__).parent / "policy"
+
+
+def build_controllers(policy: Path | None) -> dict[str, Controller]:
+    """The baselines, and the PPO policy when ``policy`` holds one."""
+    controllers: dict[str, Controller] = {
+        "open_loop": OpenLoop(),
+        "velocity_feedback": VelocityFeedback(*VELOCITY_GAINS),
+        "lqr": LQG(identify(*DESIGN_POINT, length=1000)),
+    }
+    if policy is not None and (Path(policy) / "model.zip").exists():
+        controllers["ppo"] = PPOController(policy)
+    return controllers
+
+
+def run_episode(controller: Controller, v: float, h: float, seed: int, steps: int, start: str = "lco",
+                initial: InitialState | None = None) -> dict:  # fmt: skip
+    """One controlled episode; the raw histories."""
+    env = PlateFlutterGroundEnv(reduced_speed=v, height=h, start=start)
+    options = {"initial_state": initial} if initial is not None else None
+    obs, info = env.reset(seed=seed, options=options)
+    controller.reset()
+    theta, plunge, moment, saturated = [info["theta"]], [info["h"]], [], 0
+    termination = None
+    for _ in range(steps):
+        action = controller.predict(obs)
+        obs, _, terminated, _, info = env.step(action)
+        theta.append(info["theta"])
+        plunge.append(info["h"])
+        moment.append(info["control_moment"])
+        saturated += abs(float(action[0])) >= 0.999
+        if terminated:
+            termination = info["termination"]
+            break
+    return {
+        "theta": np.array(theta), "h": np.array(plunge), "moment": np.array(moment),
+        "saturated": saturated, "termination": termination, "n_elements": env.n_elements,
+    }  # fmt: skip
+
+
+def _amplitude(x: np.ndarray) -> float:
+    tail = x[-max(len(x) // 5, 2) :]
+    return 0.5 * float(tail.max() - tail.min())
+
+
+def episode_metrics(run: dict, reference_pitch: float, reference_plunge: float, period: float) -> dict:
+    """Metrics of one episode against the open-loop LCO (amplitudes and period in semichords)."""
+    theta, moment = run["theta"], run["moment"]
+    ds = 2.0 / run["n_elements"]
+    above = np.nonzero(np.abs(theta) >= 0.05 * reference_pitch)[0]
+    suppressed = above.size == 0 or above[-1] < len(theta) - 1 - max(int(period / ds), 1)
+    time = (0.0 if above.size == 0 else (above[-1] + 1) * ds) if suppressed and run["termination"] is None else None
+    pitch, plunge = _amplitude(theta), _amplitude(run["h"])
+    return {
+        "pitch_amplitude": pitch,
+        "plunge_amplitude": plunge,
+        "pitch_reduction": 1.0 - pitch / reference_pitch,
+        "plunge_reduction": 1.0 - plunge / reference_plunge,
+        "time_to_suppress": time,
+        "cycles_to_suppress": None if time is None else time / period,
+        "rms_moment": float(np.sqrt(np.mean(moment**2))) if moment.size else 0.0,
+        "peak_moment": float(np.max(np.abs(moment))) if moment.size else 0.0,
+        "saturation": run["saturated"] / max(moment.size, 1),
+        "ground_strike": run["termination"] == "ground",
+        "termination": run["termination"],
+    }
+
+
+def _cell(controllers: dict[str, Controller], v: float, h: float, seed: int, steps: int) -> list[dict]:
+    try:
+        reference = run_episode(OpenLoop(), v, h, seed, steps)
+    except ValueError as err:  # no open-loop LCO here (stable, or it reaches the ground)
+        return [{"V": v, "H": h, "controller": name, "skipped": str(err)} for name in controllers]
+    ref_pitch, ref_plunge = _amplitude(reference["theta"]), _amplitude(reference["h"])
+    crossings = np.nonzero((reference["theta"][:-1] < 0) & (reference["theta"][1:] >= 0))[0]
+    period = float(np.mean(np.diff(crossings))) * 2.0 / reference["n_elements"]
+    rows = []
+    for name, controller in controllers.items():
+        run = reference if name == "open_loop" else run_episode(controller, v, h, seed, steps)
+        rows.append({"controller": name, "V": v, "H": h, "open_loop_pitch_amplitude": ref_pitch,
+                     "open_loop_period": period, **episode_metrics(run, ref_pitch, ref_plunge, period)})  # fmt: skip
+    return rows
+
+
+def _returns_to_rest(controller: Controller, v: float, h: float, steps: int) -> bool:
+    run = run_episode(controller, v, h, 0, steps, start="disturbance", initial=InitialState(theta=0.05))
+    return run["termination"] is None and float(np.max(np.abs(run["theta"][-max(len(run["theta"]) // 5, 2) :]))) < 0.005
+
+
+def closed_loop_flutter_speed(controller: Controller, h: float, speeds: list[float], steps: int) -> float | None:
+    """Lowest speed of ``speeds`` (ascending) at which the closed loop does not return to rest."""
+    for v in speeds:
+        if not _returns_to_rest(controller, v, h, steps):
+            return v
+    return None
+
+
+def evaluate_grid(controllers: dict[str, Controller], speeds: list[float], heights: list[float], steps: int,
+                  flutter_speeds: list[float], seed: int = 0, n_jobs: int = -1) -> dict:  # fmt: skip
+    cells = Parallel(n_jobs=n_jobs)(delayed(_cell)(controllers, v, h, seed, steps) for h in heights for v in speeds)
+    cases = [row for cell in cells for row in cell]
+    jobs = [(name, h) for h in heights for name in controllers]
+    found = Parallel(n_jobs=n_jobs)(
+        delayed(closed_loop_flutter_speed)(controllers[name], h, flutter_speeds, steps) for name, h in jobs
+    )
+    flutter = [{"controller": name, "H": h, "flutter_speed": v} for (name, h), v in zip(jobs, found)]
+    return {"cases": cases, "flutter_speeds": flutter, "steps": steps, "seed": seed,
+            "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]},
+            "velocity_gains": {"pitch": VELOCITY_GAINS[0], "plunge": VELOCITY_GAINS[1]}}  # fmt: skip
+
+
+def tune_velocity_feedback(pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=(-4.0, -2.0, -1.0, 0.0), steps: int = 2000):
+    """Grid search of the velocity-feedback gains at the design point: smallest final pitch
+    amplitude, ties broken by the lower RMS moment. Returns ``(pitch_gain, plunge_gain, table)``."""
+    v, h = DESIGN_POINT
+    table = []
+    for kp in pitch_gains:
+        for kh in plunge_gains:
+            run = run_episode(VelocityFeedback(kp, kh), v, h, 0, steps)
+            table.append((kp, kh, _amplitude(run["theta"]), float(np.sqrt(np.mean(run["moment"] ** 2)))))
+    best = min(table, key=lambda row: (round(row[2], 4), row[3]))
+    return best[0], best[1], table
+
+
+def _print_table(result: dict) -> None:
+    print(f"{'controller':18s} {'V':>5s} {'H':>4s} {'pitch red.':>10s} {'plunge red.':>11s} {'cycles':>7s} "
+          f"{'rms M':>7s} {'peak M':>7s} {'sat.':>5s}  end")  # fmt: skip
+    for c in result["cases"]:
+        if "skipped" in c:
+            continue
+        cycles = "-" if c["cycles_to_suppress"] is None else f"{c['cycles_to_suppress']:.1f}"
+        print(f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} "
+              f"{cycles:>7s} {c['rms_moment']:7.4f} {c['peak_moment']:7.4f} {c['saturation']:5.2f}  {c['termination'] or ''}")  # fmt: skip
+    skipped = sorted({(c["V"], c["H"]) for c in result["cases"] if "skipped" in c})
+    if skipped:
+        print("no open-loop LCO to start from at (V, H):", ", ".join(f"({v:g}, {h:g})" for v, h in skipped))
+    print("closed-loop flutter speed (lowest V that no longer returns to rest):")
+    for f in result["flutter_speeds"]:
+        print(f"  {f['controller']:18s} H = {f['H']:g}: {f['flutter_speed'] if f['flutter_speed'] is not None else '> grid'}")
+
+
+def _plots(result: dict, controllers: dict[str, Controller], out: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    v, h = DESIGN_POINT
+    fig = Figure(figsize=(10, 7), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 1, sharex=True)
+    for name, controller in controllers.items():
+        run = run_episode(controller, v, h, 0, result["steps"])
+        s = np.arange(len(run["theta"])) * 2.0 / run["n_elements"]
+        axes[0].plot(s, run["theta"], lw=0.8, label=name)
+        axes[1].plot(s, run["h"], lw=0.8)
+        axes[2].plot(s[1:], run["moment"], lw=0.8)
+    axes[0].set(ylabel="theta (rad)", title=f"Control from a developed LCO, V = {v}, H = {h}")
+    axes[0].legend(fontsize=8)
+    axes[1].set(ylabel="h (chords)")
+    axes[2].set(ylabel="control moment C_m", xlabel="s (semichords)")
+    fig.tight_layout()
+    fig.savefig(out / "control_histories.png")
+
+    names = [n for n in controllers if n != "open_loop"]
+    cases = [c for c in result["cases"] if "skipped" not in c]
+    speeds = sorted({c["V"] for c in cases})
+    heights = sorted({c["H"] for c in cases})
+    fig = Figure(figsize=(4 * len(names), 3.5), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(names), squeeze=False)[0]
+    for ax, name in zip(axes, names):
+        grid = np.full((len(heights), len(speeds)), np.nan)
+        for c in cases:
+            if c["controller"] == name:
+                grid[heights.index(c["H"]), speeds.index(c["V"])] = c["pitch_reduction"]
+        image = ax.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto")
+        ax.set_xticks(range(len(speeds)), [f"{s:g}" for s in speeds])
+        ax.set_yticks(range(len(heights)), [f"{x:g}" for x in heights])
+        ax.set(title=f"{name}: pitch reduction", xlabel="V", ylabel="H")
+        for (i, j), value in np.ndenumerate(grid):
+            if math.isfinite(value):
+                ax.text(j, i, f"{value:.0%}", ha="center", va="center", fontsize=7, color="white" if value < 0.6 else "black")
+    fig.colorbar(image, ax=list(axes))
+    fig.savefig(out / "reduction_maps.png")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY, help="folder with model.zip (default: the committed policy)")
+    parser.add_argument("--speeds", type=float, nargs="+", default=[1.9, 1.95, 2.0, 2.1, 2.2])
+    parser.add_argument("--heights", type=float, nargs="+", default=[0.3, 0.5, 1.0])
+    parser.add_argument("--steps", type=int, default=3000, help="steps per episode (150 steps ~ one flutter cycle)")
+    parser.add_argument("--flutter-speeds", type=float, nargs="+", default=[round(1.9 + 0.05 * i, 2) for i in range(15)])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=-1)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plots", action="store_true", help="write figures to --out")
+    parser.add_argument("--out", type=Path, default=Path("runs/evaluation"))
+    args = parser.parse_args(argv)
+    if args.steps < 100:
+        parser.error("--steps must be at least 100")
+    controllers = build_controllers(args.policy)
+    result = evaluate_grid(controllers, args.speeds, args.heights, args.steps, sorted(args.flutter_speeds),
+                           seed=args.seed, n_jobs=args.jobs)  # fmt: skip
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "evaluation.json").write_text(json.dumps(result, indent=2))
+    if args.plots:
+        _plots(result, controllers, args.out)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        _print_table(result)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
