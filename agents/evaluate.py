@@ -27,6 +27,7 @@ from joblib import Parallel, delayed
 from agents.controllers import LQG, Controller, OpenLoop, PPOController, VelocityFeedback
 from agents.linear_model import identify
 from flutter_env import InitialState
+from flutter_env.analysis import period_in_samples
 from flutter_env.envs import PlateFlutterGroundEnv
 
 __all__ = ["build_controllers", "episode_metrics", "evaluate_grid", "main", "DESIGN_POINT", "VELOCITY_GAINS"]
@@ -102,17 +103,28 @@ def episode_metrics(run: dict, reference_pitch: float, reference_plunge: float, 
 
 
 def _cell(controllers: dict[str, Controller], v: float, h: float, seed: int, steps: int) -> list[dict]:
+    """All controllers from the same developed LCO; where the open-loop motion reaches the ground
+    before a cycle forms (or its cycle ends the episode), from the same 0.05 rad disturbance."""
+    start, initial = "lco", None
     try:
         reference = run_episode(OpenLoop(), v, h, seed, steps)
-    except ValueError as err:  # no open-loop LCO here (stable, or it reaches the ground)
-        return [{"V": v, "H": h, "controller": name, "skipped": str(err)} for name in controllers]
-    ref_pitch, ref_plunge = _amplitude(reference["theta"]), _amplitude(reference["h"])
-    crossings = np.nonzero((reference["theta"][:-1] < 0) & (reference["theta"][1:] >= 0))[0]
-    period = float(np.mean(np.diff(crossings))) * 2.0 / reference["n_elements"]
+        if reference["termination"] is not None:
+            raise ValueError(f"the open-loop limit cycle ends the episode ({reference['termination']})")
+    except ValueError as err:
+        if "decays" in str(err):  # stable open loop: nothing to suppress
+            return [{"V": v, "H": h, "controller": name, "skipped": str(err)} for name in controllers]
+        start, initial = "disturbance", InitialState(theta=0.05)
+        reference = run_episode(OpenLoop(), v, h, seed, steps, start=start, initial=initial)
+    if reference["termination"] is None:
+        ref_pitch, ref_plunge = _amplitude(reference["theta"]), _amplitude(reference["h"])
+    else:  # measure against the open-loop motion up to its end
+        ref_pitch = 0.5 * float(np.ptp(reference["theta"]))
+        ref_plunge = 0.5 * float(np.ptp(reference["h"]))
+    period = period_in_samples(reference["theta"]) * 2.0 / reference["n_elements"]
     rows = []
     for name, controller in controllers.items():
-        run = reference if name == "open_loop" else run_episode(controller, v, h, seed, steps)
-        rows.append({"controller": name, "V": v, "H": h, "open_loop_pitch_amplitude": ref_pitch,
+        run = reference if name == "open_loop" else run_episode(controller, v, h, seed, steps, start=start, initial=initial)
+        rows.append({"controller": name, "V": v, "H": h, "start": start, "open_loop_pitch_amplitude": ref_pitch,
                      "open_loop_period": period, **episode_metrics(run, ref_pitch, ref_plunge, period)})  # fmt: skip
     return rows
 
@@ -158,17 +170,17 @@ def tune_velocity_feedback(pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=
 
 
 def _print_table(result: dict) -> None:
-    print(f"{'controller':18s} {'V':>5s} {'H':>4s} {'pitch red.':>10s} {'plunge red.':>11s} {'cycles':>7s} "
+    print(f"{'controller':18s} {'V':>5s} {'H':>4s} {'start':>11s} {'pitch red.':>10s} {'plunge red.':>11s} {'cycles':>7s} "
           f"{'rms M':>7s} {'peak M':>7s} {'sat.':>5s}  end")  # fmt: skip
     for c in result["cases"]:
         if "skipped" in c:
             continue
         cycles = "-" if c["cycles_to_suppress"] is None else f"{c['cycles_to_suppress']:.1f}"
-        print(f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} "
+        print(f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['start']:>11s} {c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} "
               f"{cycles:>7s} {c['rms_moment']:7.4f} {c['peak_moment']:7.4f} {c['saturation']:5.2f}  {c['termination'] or ''}")  # fmt: skip
-    skipped = sorted({(c["V"], c["H"]) for c in result["cases"] if "skipped" in c})
-    if skipped:
-        print("no open-loop LCO to start from at (V, H):", ", ".join(f"({v:g}, {h:g})" for v, h in skipped))
+    skipped = sorted({(c["V"], c["H"], c["skipped"].split(";")[0]) for c in result["cases"] if "skipped" in c})
+    for v, h, reason in skipped:
+        print(f"skipped (V = {v:g}, H = {h:g}): {reason}")
     print("closed-loop flutter speed (lowest V that no longer returns to rest):")
     for f in result["flutter_speeds"]:
         print(f"  {f['controller']:18s} H = {f['H']:g}: {f['flutter_speed'] if f['flutter_speed'] is not None else '> grid'}")

@@ -19,6 +19,8 @@ __all__ = [
     "CrossingFit",
     "zero_crossing",
     "WorkPerCycle",
+    "upward_crossings",
+    "period_in_samples",
     "last_cycle",
     "work_per_cycle",
 ]
@@ -170,12 +172,27 @@ class WorkPerCycle:
         return self.lift + self.moment
 
 
-def last_cycle(theta: np.ndarray) -> slice:
-    """Samples of the last complete oscillation of ``theta`` (between upward zero crossings)."""
-    x = np.asarray(theta)
-    up = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+def upward_crossings(signal: np.ndarray) -> np.ndarray:
+    """Indices ``i`` where the signal crosses its mean upward between samples ``i`` and ``i + 1``
+    (the mean, not zero: near the ground a limit cycle oscillates about a nose-up offset)."""
+    x = np.asarray(signal, dtype=float)
+    x = x - x.mean()
+    return np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+
+
+def period_in_samples(signal: np.ndarray) -> float:
+    """Mean spacing of the upward mean crossings."""
+    up = upward_crossings(signal)
     if up.size < 2:
-        raise ValueError("last_cycle: fewer than two upward zero crossings")
+        raise ValueError("period_in_samples: fewer than two oscillations")
+    return float(np.mean(np.diff(up)))
+
+
+def last_cycle(theta: np.ndarray) -> slice:
+    """Samples of the last complete oscillation of ``theta`` (between upward mean crossings)."""
+    up = upward_crossings(theta)
+    if up.size < 2:
+        raise ValueError("last_cycle: fewer than two oscillations")
     return slice(int(up[-2]) + 1, int(up[-1]) + 2)
 
 

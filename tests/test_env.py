@@ -16,8 +16,8 @@ from flutter_env.onset import limit_cycle
 
 
 @pytest.fixture(autouse=True)
-def private_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path / "lco-cache"))  # each test starts cold
 
 
 def test_make_without_prior_import_and_time_limit():

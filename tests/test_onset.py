@@ -69,6 +69,15 @@ def test_time_domain_critical_speed_converges_to_theodorsen():
 
 
 @pytest.mark.slow
+def test_paper_speeds_decay_and_grow_once_the_lattice_is_fine_enough():
+    # V = 2.02 decays at any N_el; V = 2.10 lies 0.1 % below V_c at N_el = 20 (2.1026) but above it
+    # at N_el = 40 (2.0974), where it grows as in the paper
+    assert growth_rate_at(2.02, n_elements=20) < 0
+    assert growth_rate_at(2.10, n_elements=20) < 0
+    assert growth_rate_at(2.10, n_elements=40) > 0
+
+
+@pytest.mark.slow
 def test_far_from_ground_decay_then_limit_cycle():
     assert limit_cycle(2.02, theta0=0.05, max_length=2000.0).pitch_amplitude == 0.0
     lco = limit_cycle(2.15, theta0=0.05)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flutter_env.analysis import lco_amplitude
+from flutter_env.analysis import lco_amplitude, period_in_samples
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import Simulation, Snapshot
 
@@ -94,9 +94,7 @@ def developed_lco(
             )
         if sim.step_count >= max_steps and not steady:
             raise ValueError(f"no steady limit cycle within {max_steps} steps at V = {sim.flow.reduced_speed}")
-    theta = history.theta[-chunk:]
-    crossings = np.nonzero((theta[:-1] < 0) & (theta[1:] >= 0))[0]
-    period = int(round(np.mean(np.diff(crossings))))
+    period = int(round(period_in_samples(history.theta[-chunk:])))
     snapshot = sim.snapshot()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
