@@ -124,15 +124,16 @@ def limit_cycle(
     per_semichord = n_elements / 2.0
     steps_per_chunk = int(round(chunk * per_semichord))
     steady = False
-    contact = 0.5 / n_elements
     while not steady and sim.reduced_time < max_length:
-        for _ in range(steps_per_chunk):
-            sim.step()
-            if sim.clearance <= contact:
-                history = sim.history
-                amplitude = float(np.max(np.abs(history.theta)))
-                return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
-                                  sim.step_count, ground_strike=True)  # fmt: skip
+        try:
+            sim.run(steps_per_chunk)
+        except SimulationError as err:
+            if err.cause != "ground":
+                raise
+            history = sim.history
+            amplitude = float(np.max(np.abs(history.theta)))
+            return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
+                              sim.step_count, ground_strike=True)  # fmt: skip
         history = sim.history
         amplitude, steady = lco_amplitude(history.theta, tolerance=tolerance)
         if amplitude < 1e-3 * theta0:  # decayed to rest

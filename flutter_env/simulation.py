@@ -103,6 +103,11 @@ class Simulation:
         then follows it and :meth:`step` only advances the air (the structural equations are unused).
     record_history : bool
         Keep the histories returned by :attr:`history` (8 floats per step).
+    contact_clearance : float, optional
+        Gap in chords at which the plate counts as touching the ground: a step that ends with the
+        lowest point this close raises ``SimulationError`` with cause ``"ground"``. The default is
+        half an element, ``c / (2 N_el)``: the lattice cannot resolve a smaller gap, and its
+        solution stops converging soon after.
 
     Examples
     --------
@@ -122,6 +127,7 @@ class Simulation:
         solver: SolverSettings | None = None,
         motion: Callable[[float], tuple[float, float, float, float]] | None = None,
         record_history: bool = True,
+        contact_clearance: float | None = None,
     ) -> None:
         self.plate = plate or Plate()
         self.flow = flow or Flow()
@@ -136,6 +142,14 @@ class Simulation:
             if not isinstance(value, kind):
                 raise TypeError(f"Simulation: {name} must be a {kind.__name__}, got {type(value).__name__}")
         self.flow.check_against(self.plate)
+        self.contact_clearance = 0.5 / self.flow.n_elements if contact_clearance is None else float(contact_clearance)
+        if not (math.isfinite(self.contact_clearance) and self.contact_clearance >= 0):
+            raise ValueError(f"Simulation: contact_clearance must be a non-negative gap in chords, got {contact_clearance!r}")
+        if self.flow.initial_clearance(self.plate) <= self.contact_clearance:
+            raise ValueError(
+                f"Flow.height = {self.flow.height!r}: the plate starts within the contact clearance "
+                f"({self.contact_clearance:.4g} c) of the ground; raise the height or reduce the initial disturbance"
+            )
         self.motion = motion
         self.record_history = record_history
         n = self.flow.n_elements
@@ -217,8 +231,9 @@ class Simulation:
         ValueError
             If ``control_moment`` is not finite.
         SimulationError
-            If the corrector does not converge, the state turns non-finite or a wake vortex is
-            driven through the ground. The simulation is left at the failed level.
+            If the plate reaches the ground (``cause="ground"``), the corrector does not converge,
+            the state turns non-finite or a wake vortex is driven through the ground. The
+            simulation is left at the failed level.
         """
         control = float(control_moment)
         if not math.isfinite(control):
@@ -246,6 +261,10 @@ class Simulation:
         self._record(control)
         if status != OK:
             self._raise(status)
+        if self.clearance <= self.contact_clearance:
+            raise SimulationError(
+                "ground", f"the plate reached the ground at step {self.step_count} (clearance {self.clearance:.4g} c)"
+            )
         counts = a["counts"]
         if counts[N_WAKE] >= counts[CAPACITY] - 1:  # the next step needs one free column
             self._grow_wake()

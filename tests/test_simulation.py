@@ -138,3 +138,16 @@ def test_prescribed_motion_takes_no_control():
     sim = Simulation(motion=lambda s: (0.0, 0.0, 0.01, 0.0))
     with pytest.raises(ValueError, match="prescribed"):
         sim.step(0.1)
+
+
+def test_ground_contact_is_reported_before_the_plate_goes_under():
+    sim = Simulation(flow=Flow(reduced_speed=2.2, height=0.2, initial=InitialState(theta=0.1)))
+    with pytest.raises(SimulationError) as err:
+        sim.run(20000)
+    assert err.value.cause == "ground"
+    assert 0.0 < sim.clearance <= 0.5 / 20  # within half an element, not below the ground
+
+
+def test_start_inside_the_contact_clearance_is_rejected():
+    with pytest.raises(ValueError, match="contact clearance"):
+        Simulation(flow=Flow(height=0.02, initial=InitialState(theta=0.0)))

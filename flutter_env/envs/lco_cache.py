@@ -17,7 +17,7 @@ import numpy as np
 
 from flutter_env.analysis import lco_amplitude, period_in_samples
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import Simulation, Snapshot
+from flutter_env.simulation import Simulation, SimulationError, Snapshot
 
 __all__ = ["cache_directory", "developed_lco"]
 
@@ -76,16 +76,14 @@ def developed_lco(
     sim = Simulation(plate, flow, wake=wake, solver=solver)
     steady = False
     amplitude = 0.0
-    contact = 0.5 / n_elements
     while not steady:
-        for _ in range(chunk):
-            sim.step()
-            if sim.clearance <= contact:
-                raise ValueError(
-                    f"the open-loop motion at V = {reduced_speed}, H = {height} reaches the ground before a limit "
-                    "cycle forms; use start='disturbance' there"
-                )
-        history = sim.history
+        try:
+            history = sim.run(chunk)
+        except SimulationError as err:
+            raise ValueError(
+                f"the open-loop motion at V = {reduced_speed}, H = {height} fails before a limit cycle forms "
+                f"({err}); use start='disturbance' there"
+            ) from err
         amplitude, steady = lco_amplitude(history.theta)
         if amplitude < 1e-4:
             raise ValueError(

@@ -215,7 +215,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.max_pitch = float(max_pitch)
         self.contact_clearance = 0.5 / n_elements if contact_clearance is None else float(contact_clearance)
         if not (math.isfinite(self.contact_clearance) and self.contact_clearance >= 0):
-            raise ValueError(f"contact_clearance must be a non-negative number of chords, got {contact_clearance!r}")
+            raise ValueError(f"contact_clearance must be a non-negative gap in chords, got {contact_clearance!r}")
         self.speed_range = self._check_range("speed_range", speed_range, 0.0)
         self.height_range = self._check_range("height_range", height_range, 0.0)
         self.start = self._check_start(start)
@@ -266,7 +266,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
             initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
         flow = Flow(reduced_speed=float(speed), height=height, n_elements=self.n_elements, initial=initial or InitialState())
-        self.sim = Simulation(self.plate, flow, wake=self.wake, solver=self.solver, record_history=False)
+        self.sim = Simulation(
+            self.plate, flow, wake=self.wake, solver=self.solver, record_history=False,
+            contact_clearance=self.contact_clearance,
+        )  # fmt: skip
         if start == "lco":
             snapshot, _, period = developed_lco(
                 self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver
@@ -295,9 +298,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         except SimulationError as err:
             cause = err.cause
         self._measure()
-        h, theta, gap = self._values[0], self._values[2], self._values[6]
-        if cause is None and gap <= self.contact_clearance:
-            cause = "ground"
+        h, theta = self._values[0], self._values[2]
         if cause is None and abs(theta) > self.max_pitch:
             cause = "pitch_limit"
         self._push_frame()
