@@ -91,6 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-evaluate", action="store_true", help="skip the evaluation after training")
     args = parser.parse_args(argv)
+    if args.tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            parser.error("--tensorboard needs the tensorboard package: pip install tensorboard")
     config = dataclasses.replace(defaults, total_timesteps=args.total_timesteps, seed=args.seed, n_envs=args.n_envs)
     out = train(config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress)
     print(f"trained policy written to {out}")
