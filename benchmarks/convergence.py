@@ -9,7 +9,6 @@ free-wake length; Theodorsen's V_c beside the far-field results.
 
 from __future__ import annotations
 
-import numpy as np
 from joblib import Parallel, delayed
 
 from flutter_env import Plate, WakeSettings

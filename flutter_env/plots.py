@@ -82,7 +82,7 @@ def _wake_snapshots(plate: Plate, v: float, height: float, n: int, steps: int, p
     for sim in replay:
         sim.run(cycle.start)
     shots = []
-    for k in range(phases):
+    for _ in range(phases):
         shots.append([
             (sim.plate_points(2), sim.wake_positions, sim.wake_circulation, _velocity_grid(sim, i == 0))
             for i, sim in enumerate(replay)
