@@ -144,3 +144,18 @@ def test_onset_cli_rejects_bad_input():
     for args in (["--heights", "-1"], ["--mu", "0"], ["--n-elements", "1"]):
         out = subprocess.run([sys.executable, "-m", "flutter_env.onset", *args], capture_output=True, text=True)
         assert out.returncode == 2 and "error" in out.stderr
+
+
+@pytest.mark.slow
+def test_onset_plots_write_every_figure(tmp_path):
+    import subprocess
+    import sys
+
+    subprocess.run(
+        [sys.executable, "-m", "flutter_env.onset", "--heights", "inf", "0.5", "--n-elements", "10",
+         "--window", "200", "--lco-max-length", "4000", "--out", str(tmp_path), "--plots"],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    expected = {"damping", "histories", "phase_planes", "lco_amplitude", "height", "work_per_cycle",
+                "wake_shapes", "velocity_field", "x0"}  # fmt: skip
+    assert expected <= {p.stem for p in tmp_path.glob("*.png")}
