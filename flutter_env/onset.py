@@ -25,13 +25,14 @@ from flutter_env.analysis import (
     zero_crossing,
 )
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import Simulation, SimulationError
+from flutter_env.simulation import History, Simulation, SimulationError
 from flutter_env.theodorsen import flutter_solution
 
 __all__ = [
     "growth_rate_at",
     "critical_speed_from_damping",
     "LimitCycle",
+    "settle",
     "limit_cycle",
     "critical_speed_from_lcos",
     "SweepSettings",
@@ -101,6 +102,23 @@ class LimitCycle:
     ground_strike: bool = False
 
 
+def settle(
+    sim: Simulation, chunk_steps: int, max_steps: int, tolerance: float, rest_amplitude: float
+) -> tuple[History, float, bool, bool]:
+    """Run ``sim`` in chunks until its pitch LCO is steady (``lco_amplitude`` with ``tolerance``),
+    has decayed below ``rest_amplitude``, or ``max_steps`` have passed.
+
+    Returns the history, the amplitude, whether it is steady and whether it decayed. A
+    ``SimulationError`` (the plate reaching the ground, say) propagates to the caller.
+    """
+    while True:
+        history = sim.run(chunk_steps)
+        amplitude, steady = lco_amplitude(history.theta, tolerance=tolerance)
+        decayed = amplitude < rest_amplitude
+        if steady or decayed or sim.step_count >= max_steps:
+            return history, amplitude, steady, decayed
+
+
 def limit_cycle(
     reduced_speed: float,
     height: float | None = None,
@@ -122,22 +140,19 @@ def limit_cycle(
     flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0))
     sim = Simulation(plate, flow, wake=wake, solver=solver)
     per_semichord = n_elements / 2.0
-    steps_per_chunk = int(round(chunk * per_semichord))
-    steady = False
-    while not steady and sim.reduced_time < max_length:
-        try:
-            sim.run(steps_per_chunk)
-        except SimulationError as err:
-            if err.cause != "ground":
-                raise
-            history = sim.history
-            amplitude = float(np.max(np.abs(history.theta)))
-            return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
-                              sim.step_count, ground_strike=True)  # fmt: skip
+    try:
+        history, amplitude, steady, decayed = settle(
+            sim, int(round(chunk * per_semichord)), math.ceil(max_length * per_semichord), tolerance, 1e-3 * theta0
+        )
+    except SimulationError as err:
+        if err.cause != "ground":
+            raise
         history = sim.history
-        amplitude, steady = lco_amplitude(history.theta, tolerance=tolerance)
-        if amplitude < 1e-3 * theta0:  # decayed to rest
-            return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
+        amplitude = float(np.max(np.abs(history.theta)))
+        return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
+                          sim.step_count, ground_strike=True)  # fmt: skip
+    if decayed:
+        return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
     tail = history.s > history.s[-1] - 0.25 * chunk
     plunge = oscillation_amplitudes(history.h[tail])
     fit = matrix_pencil(history.theta[tail], 2.0 / n_elements, n_modes=1)

@@ -42,9 +42,17 @@ from flutter_env.coupled import coupled_step, initial_solution, prescribed_step
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, clearance
 from flutter_env.structure import structural_coefficients
 
-__all__ = ["Simulation", "SimulationError", "Snapshot", "History", "harmonic_motion", "recorded_motion"]
+__all__ = ["Simulation", "SimulationError", "resolve_contact_clearance", "Snapshot", "History", "harmonic_motion", "recorded_motion"]
 
 HISTORY_FIELDS = ("s", "h", "h_rate", "theta", "theta_rate", "cn", "cm", "control")
+
+
+def resolve_contact_clearance(value: float | None, n_elements: int) -> float:
+    """The gap in chords that counts as touching the ground: ``value``, or half an element."""
+    gap = 0.5 / n_elements if value is None else float(value)
+    if not (math.isfinite(gap) and gap >= 0):
+        raise ValueError(f"contact_clearance must be a non-negative gap in chords, got {value!r}")
+    return gap
 
 
 class SimulationError(RuntimeError):
@@ -142,9 +150,7 @@ class Simulation:
             if not isinstance(value, kind):
                 raise TypeError(f"Simulation: {name} must be a {kind.__name__}, got {type(value).__name__}")
         self.flow.check_against(self.plate)
-        self.contact_clearance = 0.5 / self.flow.n_elements if contact_clearance is None else float(contact_clearance)
-        if not (math.isfinite(self.contact_clearance) and self.contact_clearance >= 0):
-            raise ValueError(f"Simulation: contact_clearance must be a non-negative gap in chords, got {contact_clearance!r}")
+        self.contact_clearance = resolve_contact_clearance(contact_clearance, self.flow.n_elements)
         if self.flow.initial_clearance(self.plate) <= self.contact_clearance:
             raise ValueError(
                 f"Flow.height = {self.flow.height!r}: the plate starts within the contact clearance "

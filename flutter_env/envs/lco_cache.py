@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flutter_env.analysis import lco_amplitude, period_in_samples
+from flutter_env.analysis import period_in_samples
+from flutter_env.onset import settle
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import Simulation, SimulationError, Snapshot
 
@@ -74,24 +75,20 @@ def developed_lco(
             arrays = {k[len("state_") :]: data[k] for k in data.files if k.startswith("state_")}
             return Snapshot(arrays, 1), float(data["amplitude"]), int(data["period"])
     sim = Simulation(plate, flow, wake=wake, solver=solver)
-    steady = False
-    amplitude = 0.0
-    while not steady:
-        try:
-            history = sim.run(chunk)
-        except SimulationError as err:
-            raise ValueError(
-                f"the open-loop motion at V = {reduced_speed}, H = {height} fails before a limit cycle forms "
-                f"({err}); use start='disturbance' there"
-            ) from err
-        amplitude, steady = lco_amplitude(history.theta)
-        if amplitude < 1e-4:
-            raise ValueError(
-                f"no limit cycle at V = {sim.flow.reduced_speed}, H = {sim.flow.height}: the motion decays; "
-                "use start='disturbance' below the flutter speed"
-            )
-        if sim.step_count >= max_steps and not steady:
-            raise ValueError(f"no steady limit cycle within {max_steps} steps at V = {sim.flow.reduced_speed}")
+    try:
+        history, amplitude, steady, decayed = settle(sim, chunk, max_steps, tolerance=2e-3, rest_amplitude=1e-4)
+    except SimulationError as err:
+        raise ValueError(
+            f"the open-loop motion at V = {reduced_speed}, H = {height} fails before a limit cycle forms "
+            f"({err}); use start='disturbance' there"
+        ) from err
+    if decayed:
+        raise ValueError(
+            f"no limit cycle at V = {reduced_speed}, H = {height}: the motion decays; "
+            "use start='disturbance' below the flutter speed"
+        )
+    if not steady:
+        raise ValueError(f"no steady limit cycle within {max_steps} steps at V = {reduced_speed}")
     period = int(round(period_in_samples(history.theta[-chunk:])))
     snapshot = sim.snapshot()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from flutter_env.envs.lco_cache import developed_lco
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import Simulation, SimulationError
+from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
 
 __all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES"]
 
@@ -213,9 +213,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observations = tuple(observations)
         self.history_length = history_length
         self.max_pitch = float(max_pitch)
-        self.contact_clearance = 0.5 / n_elements if contact_clearance is None else float(contact_clearance)
-        if not (math.isfinite(self.contact_clearance) and self.contact_clearance >= 0):
-            raise ValueError(f"contact_clearance must be a non-negative gap in chords, got {contact_clearance!r}")
+        self.contact_clearance = resolve_contact_clearance(contact_clearance, n_elements)
         self.speed_range = self._check_range("speed_range", speed_range, 0.0)
         self.height_range = self._check_range("height_range", height_range, 0.0)
         self.start = self._check_start(start)
