@@ -19,7 +19,7 @@ import numpy as np
 
 from flutter_env import Flow, InitialState, Simulation, WakeSettings
 from flutter_env.analysis import lco_amplitude
-from flutter_env.onset import critical_speed_from_damping
+from flutter_env.stability import critical_speed_from_damping
 
 
 def steps_per_second(flow: Flow, wake: WakeSettings, warmup: int = 3000, block: int = 1000, repeats: int = 7) -> float:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from joblib import Parallel, delayed
 
 from flutter_env import Plate, WakeSettings
-from flutter_env.onset import critical_speed_from_damping, limit_cycle
+from flutter_env.stability import critical_speed_from_damping, limit_cycle
 from flutter_env.theodorsen import flutter_solution
 
 SPEEDS = {None: [2.06, 2.08, 2.10, 2.12], 0.5: [1.88, 1.90, 1.92, 1.94]}

@@ -7,6 +7,8 @@ J. Aircraft 47(2), 2010.
 
 import gymnasium
 
+from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS
+
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, Snapshot, harmonic_motion
 from flutter_env.theodorsen import flutter_solution
@@ -30,5 +32,5 @@ gymnasium.register(
     id="PlateFlutterGround-v0",
     entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
     vector_entry_point="flutter_env.envs.vector:PlateFlutterGroundVectorEnv",
-    max_episode_steps=2000,
+    max_episode_steps=MAX_EPISODE_STEPS,
 )

@@ -9,171 +9,173 @@ control ``u`` of this step at every past level, so the input is a true zero-orde
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof
 
-from flutter_env.aero.uvlm import (
-    CFG_AERO,
-    CFG_GROUND,
-    CFG_SE,
-    CFG_ZREF,
-    N_WAKE,
-    STEP,
-    Z,
-    advance_wake,
-    solve_plate,
-    update_far_field,
-)
+from flutter_env.aero.uvlm import advance_wake, solve_plate, update_far_field
 from flutter_env.integrator import converged, correct, final_value, modify, predict, push
+from flutter_env.state import Config, State, Work
 from flutter_env.structure import control_influence, structural_rhs
+
+__all__ = [
+    "OK",
+    "NOT_CONVERGED",
+    "NON_FINITE",
+    "WAKE_BELOW_GROUND",
+    "step",
+    "prescribed_step",
+    "initial_solution",
+    "compiled",
+]
 
 # status codes of a step
 OK, NOT_CONVERGED, NON_FINITE, WAKE_BELOW_GROUND = 0, 1, 2, 3
 
 
+def compiled(kernel, *args) -> Callable:
+    """The machine-code entry of ``kernel`` for the types of ``args``, compiled if need be.
+
+    Calling it skips numba's per-call typing of the arguments, which for the nested NamedTuples
+    of :mod:`flutter_env.state` costs about 10 us, 8 % of a step. Valid for arguments of the same
+    types only: the state's constructors make every array C-contiguous float64 (or int64 or
+    complex128) of fixed dimensions, so a state grown, copied or loaded keeps its types.
+    """
+    types = tuple(typeof(a) for a in args)
+    if types not in kernel.overloads:
+        kernel.compile(types)
+    return kernel.overloads[types].entry_point
+
+
 @njit(cache=True)
-def kinematics_of(cfg: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+def kinematics_of(config: Config, y: np.ndarray, out: np.ndarray) -> None:
     """Plate kinematics ``(z_ea, theta, h_rate, theta_rate)`` of a structural state."""
-    out[0] = cfg[CFG_ZREF] - y[0]
+    out[0] = config.z_reference - y[0]
     out[1] = y[2]
     out[2] = y[1]
     out[3] = y[3]
 
 
 @njit(cache=True)
-def _prepare_wake(cfg, y, gamma, wake, counts, residual, far, far_centre, s_bound, s_shed, velocity, kin):
+def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> int:
     """Convect and shed from the present level, then expand the far wake about the mid-chord."""
-    kinematics_of(cfg, y, kin)
-    if cfg[CFG_AERO] == 0.0:
+    y = state.integrator.y[0]
+    kinematics_of(config, y, kin)
+    if not config.aerodynamics:
         return 0
-    n_free = advance_wake(cfg, kin, gamma, wake, counts, residual, s_bound, s_shed, velocity)
-    n = s_bound.shape[0]
-    xi_mid = 0.5 * n - cfg[CFG_SE]
-    far_centre[0] = xi_mid * math.cos(y[2])
-    far_centre[1] = kin[0] - xi_mid * math.sin(y[2])
-    update_far_field(cfg, wake, counts, n_free, residual, far_centre, far)
+    n_free = advance_wake(config, kin, state.circulation, state.wake, state.far, work)
+    xi_mid = 0.5 * config.n_elements - config.s_elastic_axis
+    state.far.centre[0] = xi_mid * math.cos(y[2])
+    state.far.centre[1] = kin[0] - xi_mid * math.sin(y[2])
+    update_far_field(config, state.wake, state.far, n_free)
     return n_free
 
 
 @njit(cache=True)
-def _loads(cfg, kin, wake, counts, n_free, residual, far, far_centre, gamma_prev, order, s_bound, s_cp, s_shed,
-           matrix, rhs, pts, gamma):  # fmt: skip
+def _loads(
+    config: Config, state: State, work: Work, kin: np.ndarray, n_free: int, gamma_prev: np.ndarray, order: int
+) -> tuple[float, float]:
     """UVLM loads ``(C_n, C_m)`` of the plate kinematics, or none with the air switched off."""
-    if cfg[CFG_AERO] == 0.0:
+    if not config.aerodynamics:
         return 0.0, 0.0
-    return solve_plate(cfg, kin, wake, counts, n_free, residual, far, far_centre, gamma_prev, order,
-                       s_bound, s_cp, s_shed, matrix, rhs, pts, gamma)  # fmt: skip
+    return solve_plate(config, kin, state.wake, state.far, n_free, gamma_prev, order, work, state.circulation)
 
 
 @njit(cache=True)
-def _wake_status(cfg: np.ndarray, wake: np.ndarray, counts: np.ndarray) -> int:
-    if cfg[CFG_GROUND] != 0.0:
-        for k in range(counts[N_WAKE]):
-            if wake[Z, k] <= 0.0:
+def _wake_status(config: Config, state: State) -> int:
+    if config.ground:
+        for k in range(state.wake.count[0]):
+            if state.wake.z[k] <= 0.0:
                 return WAKE_BELOW_GROUND
     return OK
 
 
 @njit(cache=True)
-def coupled_step(
-    cfg, coeffs, scale, tolerance, max_iterations, control,
-    y_hist, f_hist, b_hist, pc_prev, loads, gamma,
-    wake, counts, residual, far, far_centre,
-    s_bound, s_cp, s_shed, matrix, rhs, pts, velocity,
-):  # fmt: skip
+def _finish(config: Config, state: State, y_new: np.ndarray, cn: float, cm: float) -> None:
+    """Store the new level: its state, its rate without control and the control influence."""
+    rate = np.empty(4)
+    influence = np.empty(4)
+    structural_rhs(y_new, cn, cm, 0.0, config.structure, rate)
+    control_influence(y_new, config.structure, influence)
+    integrator = state.integrator
+    push(integrator.y, y_new)
+    push(integrator.rate, rate)
+    push(integrator.control_influence, influence)
+    state.loads[0] = cn
+    state.loads[1] = cm
+    integrator.step[0] += 1
+
+
+@njit(cache=True)
+def step(config: Config, state: State, work: Work, control: float) -> tuple[int, int]:
     """Advance the plate and the air by one step; return ``(status, corrector iterations)``.
 
-    ``y_hist``/``f_hist``/``b_hist`` are newest-first histories of the state, its rate without
-    control and the control influence; ``loads`` holds ``(C_n, C_m)`` and ``gamma`` the bound and
-    shed circulations of the present level. On return they describe the new level.
+    ``control`` is the control moment coefficient held over the step. On return ``state``
+    describes the new level (also after a failed step, whose status says what went wrong).
     """
-    step = counts[STEP]
+    integrator = state.integrator
+    n = integrator.step[0]
     kin = np.empty(4)
-    n_free = _prepare_wake(cfg, y_hist[0], gamma, wake, counts, residual, far, far_centre, s_bound, s_shed, velocity, kin)
-    gamma_prev = gamma.copy()
-    order = 2 if step >= 1 else 1
+    n_free = _prepare_wake(config, state, work, kin)
+    gamma_prev = state.circulation.copy()
+    order = 2 if n >= 1 else 1
 
-    f_eff = f_hist + b_hist * control
+    f_eff = integrator.rate + integrator.control_influence * control
     predicted = np.empty(4)
     iterate = np.empty(4)
     corrected = np.empty(4)
     rate = np.empty(4)
-    influence = np.empty(4)
-    predict(step, y_hist, f_eff, 1.0, predicted)
-    modify(step, predicted, pc_prev, iterate)
+    predict(n, integrator.y, f_eff, 1.0, predicted)
+    modify(n, predicted, integrator.predictor_error, iterate)
     status = NOT_CONVERGED
     iterations = 0
-    for iterations in range(1, max_iterations + 1):
-        kinematics_of(cfg, iterate, kin)
-        cn, cm = _loads(cfg, kin, wake, counts, n_free, residual, far, far_centre, gamma_prev, order,
-                         s_bound, s_cp, s_shed, matrix, rhs, pts, gamma)  # fmt: skip
-        structural_rhs(iterate, cn, cm, control, coeffs, rate)
-        correct(step, y_hist, f_eff, rate, 1.0, corrected)
-        if converged(corrected, iterate, scale, tolerance):
+    for iterations in range(1, config.max_iterations + 1):
+        kinematics_of(config, iterate, kin)
+        cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
+        structural_rhs(iterate, cn, cm, control, config.structure, rate)
+        correct(n, integrator.y, f_eff, rate, 1.0, corrected)
+        if converged(corrected, iterate, config.scale, config.tolerance):
             status = OK
             break
         iterate[:] = corrected
     y_new = np.empty(4)
-    final_value(step, predicted, corrected, y_new)
-    kinematics_of(cfg, y_new, kin)
-    cn, cm = _loads(cfg, kin, wake, counts, n_free, residual, far, far_centre, gamma_prev, order,
-                         s_bound, s_cp, s_shed, matrix, rhs, pts, gamma)  # fmt: skip
-    structural_rhs(y_new, cn, cm, 0.0, coeffs, rate)
-    control_influence(y_new, coeffs, influence)
-    if step >= 3:
-        pc_prev[:] = predicted - corrected
-    push(y_hist, y_new)
-    push(f_hist, rate)
-    push(b_hist, influence)
-    loads[0] = cn
-    loads[1] = cm
-    counts[STEP] = step + 1
+    final_value(n, predicted, corrected, y_new)
+    kinematics_of(config, y_new, kin)
+    cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
+    if n >= 3:
+        integrator.predictor_error[:] = predicted - corrected
+    _finish(config, state, y_new, cn, cm)
     if not (np.all(np.isfinite(y_new)) and math.isfinite(cn) and math.isfinite(cm)):
         return NON_FINITE, iterations
     if status == OK:
-        status = _wake_status(cfg, wake, counts)
+        status = _wake_status(config, state)
     return status, iterations
 
 
 @njit(cache=True)
-def prescribed_step(
-    cfg, coeffs, y_new, y_hist, f_hist, b_hist, loads, gamma,
-    wake, counts, residual, far, far_centre,
-    s_bound, s_cp, s_shed, matrix, rhs, pts, velocity,
-):  # fmt: skip
-    """Advance the air by one step with the plate moved to the given state (prescribed motion)."""
+def prescribed_step(config: Config, state: State, work: Work, y_new: np.ndarray) -> int:
+    """Advance the air by one step with the plate moved to the state ``y_new`` (prescribed motion)."""
     kin = np.empty(4)
-    n_free = _prepare_wake(cfg, y_hist[0], gamma, wake, counts, residual, far, far_centre, s_bound, s_shed, velocity, kin)
-    gamma_prev = gamma.copy()
-    order = 2 if counts[STEP] >= 1 else 1
-    kinematics_of(cfg, y_new, kin)
-    cn, cm = _loads(cfg, kin, wake, counts, n_free, residual, far, far_centre, gamma_prev, order,
-                         s_bound, s_cp, s_shed, matrix, rhs, pts, gamma)  # fmt: skip
-    rate = np.empty(4)
-    influence = np.empty(4)
-    structural_rhs(y_new, cn, cm, 0.0, coeffs, rate)
-    control_influence(y_new, coeffs, influence)
-    push(y_hist, y_new)
-    push(f_hist, rate)
-    push(b_hist, influence)
-    loads[0] = cn
-    loads[1] = cm
-    counts[STEP] += 1
+    n_free = _prepare_wake(config, state, work, kin)
+    gamma_prev = state.circulation.copy()
+    order = 2 if state.integrator.step[0] >= 1 else 1
+    kinematics_of(config, y_new, kin)
+    cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
+    _finish(config, state, y_new, cn, cm)
     if not (math.isfinite(cn) and math.isfinite(cm)):
         return NON_FINITE
-    return _wake_status(cfg, wake, counts)
+    return _wake_status(config, state)
 
 
 @njit(cache=True)
-def initial_solution(cfg, coeffs, y_hist, f_hist, b_hist, loads, gamma, wake, counts, far, far_centre,
-                     s_bound, s_cp, s_shed, matrix, rhs, pts):  # fmt: skip
+def initial_solution(config: Config, state: State, work: Work) -> None:
     """Level 0: the just-started flow (no wake yet; the impulsive d/dt pulse is not applied)."""
     kin = np.empty(4)
-    kinematics_of(cfg, y_hist[0], kin)
-    cn, cm = _loads(cfg, kin, wake, counts, 0, np.zeros(3), far, far_centre, gamma.copy(), 0,
-                         s_bound, s_cp, s_shed, matrix, rhs, pts, gamma)  # fmt: skip
-    structural_rhs(y_hist[0], cn, cm, 0.0, coeffs, f_hist[0])
-    control_influence(y_hist[0], coeffs, b_hist[0])
-    loads[0] = cn
-    loads[1] = cm
+    integrator = state.integrator
+    kinematics_of(config, integrator.y[0], kin)
+    cn, cm = _loads(config, state, work, kin, 0, state.circulation.copy(), 0)
+    structural_rhs(integrator.y[0], cn, cm, 0.0, config.structure, integrator.rate[0])
+    control_influence(integrator.y[0], config.structure, integrator.control_influence[0])
+    state.loads[0] = cn
+    state.loads[1] = cm

@@ -8,18 +8,28 @@ otherwise, angles in radians, speeds as the reduced speed ``V = U / (b omega_the
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 
 __all__ = ["Plate", "InitialState", "Flow", "WakeSettings", "SolverSettings", "clearance"]
 
 
 def _check_finite(obj: object) -> None:
+    """Every numeric field a finite real number (bools and None are checked by their owners)."""
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
-        if isinstance(value, bool) or value is None:
+        if isinstance(value, bool) or dataclasses.is_dataclass(value):
             continue
-        if isinstance(value, (int, float)) and not math.isfinite(value):
+        if value is None and "None" in str(f.type):  # an optional setting left unset
+            continue
+        if not isinstance(value, numbers.Real):
+            raise TypeError(f"{type(obj).__name__}.{f.name} must be a real number, got {value!r}")
+        if type(value) not in (int, float):  # NumPy scalars: plain Python numbers, so settings hash alike
+            value = int(value) if isinstance(value, numbers.Integral) else float(value)
+            object.__setattr__(obj, f.name, value)
+        if not math.isfinite(value):
             raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
 
 
@@ -116,12 +126,15 @@ class Flow:
     initial: InitialState = field(default_factory=InitialState)
 
     def __post_init__(self) -> None:
-        if self.height is not None and math.isinf(self.height) and self.height > 0:
+        if not isinstance(self.initial, InitialState):
+            raise TypeError(f"Flow.initial must be an InitialState, got {type(self.initial).__name__}")
+        if isinstance(self.height, numbers.Real) and math.isinf(self.height) and self.height > 0:
             object.__setattr__(self, "height", None)
         _check_finite(self)
         _require(self.reduced_speed > 0, self, "reduced_speed", "the reduced speed must be positive")
-        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int):
-            raise ValueError(f"Flow.n_elements = {self.n_elements!r}: must be an integer")
+        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, numbers.Integral):
+            raise TypeError(f"Flow.n_elements = {self.n_elements!r}: must be an integer")
+        object.__setattr__(self, "n_elements", int(self.n_elements))
         _require(self.n_elements >= 2, self, "n_elements", "need at least 2 elements")
         if self.height is not None:
             _require(self.height > 0, self, "height", "the elastic axis must start above the ground (H > 0)")
@@ -211,10 +224,13 @@ class SolverSettings:
     aerodynamics: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("geometric_nonlinearity", "aerodynamics"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"SolverSettings.{name} must be a bool, got {getattr(self, name)!r}")
         _check_finite(self)
         _require(0 < self.tolerance < 1e-2, self, "tolerance", "must lie in (0, 1e-2)")
         _require(
-            isinstance(self.max_iterations, int) and self.max_iterations >= 1,
+            isinstance(self.max_iterations, int) and not isinstance(self.max_iterations, bool) and self.max_iterations >= 1,
             self,
             "max_iterations",
             "must be a positive integer",

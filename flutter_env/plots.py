@@ -14,11 +14,13 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
-from flutter_env.analysis import last_cycle, work_per_cycle
+from flutter_env.analysis import last_cycle
 from flutter_env.params import Flow, InitialState, Plate
 from flutter_env.simulation import History, Simulation, recorded_motion
+from flutter_env.stability import SweepSettings, critical_speeds, imposed_motion_comparison, limit_cycle
+from flutter_env.theodorsen import flutter_solution
 
-__all__ = ["onset_figures", "imposed_motion_comparison"]
+__all__ = ["onset_figures"]
 
 
 def _figure(width: float = 8.0, height: float = 4.5, rows: int = 1, cols: int = 1):
@@ -43,21 +45,6 @@ def _label(h: float | None) -> str:
 def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: int) -> History:
     sim = Simulation(plate, Flow(reduced_speed=v, height=h, n_elements=n, initial=InitialState(theta=theta0)))
     return sim.run(steps)
-
-
-def imposed_motion_comparison(plate: Plate, v: float, height: float, n_elements: int = 20, steps: int = 12000):
-    """The near-ground LCO at ``v`` and the same motion imposed on the plate far from the ground.
-
-    Returns both histories, the slice of their last common cycle and the work per cycle of each
-    (the paper's Section V.C), and the two simulations at the end of that cycle.
-    """
-    near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n_elements))
-    near_history = near.run(steps)
-    far = Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n_elements), motion=recorded_motion(near_history))
-    far_history = far.run(steps)
-    cycle = last_cycle(near_history.theta)
-    works = [work_per_cycle(x.h[cycle], x.theta[cycle], x.cn[cycle], x.cm[cycle]) for x in (near_history, far_history)]
-    return near_history, far_history, cycle, works
 
 
 def _velocity_grid(sim: Simulation, ground: bool) -> tuple[np.ndarray, ...]:
@@ -141,8 +128,6 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     paths.append(out / "phase_planes.png")
 
     # LCO amplitude against speed (Fig. 8) with the supercritical parabola through V_c
-    from flutter_env.onset import limit_cycle
-
     grid = [(r["H"], r["V_c_damping"] + d) for r in found for d in (0.01, 0.02, 0.04, 0.06, 0.08)]
     cycles = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(v, h, plate, n) for h, v in grid)
     fig, ax = _figure()
@@ -227,9 +212,6 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         paths.append(out / "velocity_field.png")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
-    from flutter_env.onset import SweepSettings, critical_speeds
-    from flutter_env.theodorsen import flutter_solution
-
     x0s = (0.1, 0.15, 0.2, 0.25, 0.3)
     heights = [r["H"] for r in found][:2]
     fig, ax = _figure()

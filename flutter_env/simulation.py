@@ -15,49 +15,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flutter_env.aero.kernels import induced_velocity
-from flutter_env.aero.uvlm import (
-    AGE,
-    CAPACITY,
-    CFG_GROUND,
-    CFG_ZREF,
-    DIPOLE_X,
-    DIPOLE_Z,
-    FAR_FIELD_ORDER,
-    GAMMA,
-    MAX_AGE,
-    N_FREE_MAX,
-    N_WAKE,
-    STEP,
-    WAKE_ROWS,
-    WEIGHT,
-    X,
-    Z,
-    PlateWork,
-    configuration,
-    plate_points,
-)
-from flutter_env.coupled import NON_FINITE, NOT_CONVERGED, OK, WAKE_BELOW_GROUND
-from flutter_env.coupled import coupled_step, initial_solution, prescribed_step
+from flutter_env import coupled
+from flutter_env.aero.kernels import dipole_velocity, induced_velocity
+from flutter_env.aero.uvlm import plate_points
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, clearance
-from flutter_env.structure import structural_coefficients
+from flutter_env.state import (
+    Snapshot,
+    State,
+    copy_state,
+    fingerprint,
+    grow_wake,
+    make_config,
+    make_state,
+    make_work,
+    trajectory_settings,
+)
 
-__all__ = ["Simulation", "SimulationError", "resolve_contact_clearance", "Snapshot", "History", "harmonic_motion", "recorded_motion"]
+__all__ = [
+    "Simulation",
+    "SimulationError",
+    "resolve_contact_clearance",
+    "Snapshot",
+    "History",
+    "harmonic_motion",
+    "recorded_motion",
+]
 
 HISTORY_FIELDS = ("s", "h", "h_rate", "theta", "theta_rate", "cn", "cm", "control")
+# Initial history capacity in levels (a flutter cycle is about 150 steps at N_el = 20); it
+# doubles when full, so long recorded runs cost amortised O(1) per step.
+HISTORY_CAPACITY = 1024
 
 
 def resolve_contact_clearance(value: float | None, n_elements: int) -> float:
     """The gap in chords that counts as touching the ground: ``value``, or half an element."""
-    gap = 0.5 / n_elements if value is None else float(value)
-    if not (math.isfinite(gap) and gap >= 0):
+    gap = 0.5 / n_elements if value is None else value
+    if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not (math.isfinite(gap) and gap >= 0):
         raise ValueError(f"contact_clearance must be a non-negative gap in chords, got {value!r}")
-    return gap
+    return float(gap)
 
 
 class SimulationError(RuntimeError):
-    """The simulation cannot continue: corrector divergence, a non-finite state, or a wake
-    vortex driven through the ground. ``cause`` names which."""
+    """The simulation cannot continue: corrector divergence, a non-finite state, a wake vortex
+    driven through the ground, the plate reaching the ground, or a step asked of a simulation
+    that has already failed. ``cause`` names which (``"corrector"``, ``"non_finite"``,
+    ``"wake_ground"``, ``"ground"``, ``"halted"``)."""
 
     def __init__(self, cause: str, message: str) -> None:
         super().__init__(message)
@@ -79,18 +81,6 @@ class History:
     cn: np.ndarray
     cm: np.ndarray
     control: np.ndarray
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """Complete state of a simulation (structure, integrator histories, circulation, wake)."""
-
-    arrays: dict[str, np.ndarray]
-    history_length: int
-
-
-# arrays that make up the dynamic state (scratch arrays are not part of it)
-_STATE = ("y_hist", "f_hist", "b_hist", "pc_prev", "loads", "gamma", "wake", "counts", "residual", "far", "far_centre")
 
 
 class Simulation:
@@ -117,6 +107,12 @@ class Simulation:
         half an element, ``c / (2 N_el)``: the lattice cannot resolve a smaller gap, and its
         solution stops converging soon after.
 
+    Notes
+    -----
+    After a ``SimulationError`` the simulation refuses further steps (cause ``"halted"``) until
+    :meth:`reset` or :meth:`restore`. Snapshots carry a fingerprint of every setting that shapes
+    the trajectory; :meth:`restore` refuses one of other settings and names them.
+
     Examples
     --------
     >>> from flutter_env import Flow, Simulation
@@ -137,10 +133,10 @@ class Simulation:
         record_history: bool = True,
         contact_clearance: float | None = None,
     ) -> None:
-        self.plate = plate or Plate()
-        self.flow = flow or Flow()
-        self.wake_settings = wake or WakeSettings()
-        self.solver = solver or SolverSettings()
+        self.plate = Plate() if plate is None else plate
+        self.flow = Flow() if flow is None else flow
+        self.wake_settings = WakeSettings() if wake is None else wake
+        self.solver = SolverSettings() if solver is None else solver
         for name, value, kind in (
             ("plate", self.plate, Plate),
             ("flow", self.flow, Flow),
@@ -149,6 +145,10 @@ class Simulation:
         ):
             if not isinstance(value, kind):
                 raise TypeError(f"Simulation: {name} must be a {kind.__name__}, got {type(value).__name__}")
+        if motion is not None and not callable(motion):
+            raise TypeError(f"Simulation: motion must be a callable s -> (h, h_rate, theta, theta_rate), got {motion!r}")
+        if not isinstance(record_history, bool):
+            raise TypeError(f"Simulation: record_history must be a bool, got {record_history!r}")
         self.flow.check_against(self.plate)
         self.contact_clearance = resolve_contact_clearance(contact_clearance, self.flow.n_elements)
         if self.flow.initial_clearance(self.plate) <= self.contact_clearance:
@@ -158,60 +158,41 @@ class Simulation:
             )
         self.motion = motion
         self.record_history = record_history
-        n = self.flow.n_elements
-        self.n_elements = n
-        ws = self.wake_settings
-        self._cfg = configuration(
-            n, self.plate.a, ws.core_radius, self.flow.height, self.solver.aerodynamics, ws.coarsening
-        )
-        self._coeffs = structural_coefficients(
-            self.plate, self.flow.reduced_speed, n, self.solver.geometric_nonlinearity
-        )
-        omega = 2.0 / (n * self.flow.reduced_speed)  # pitch frequency per step
-        h_scale = 1e-3 * n / 2.0
-        self._scale = np.array([h_scale, h_scale * omega, 1e-3, 1e-3 * omega])
-
-        unbounded = 1 << 62
-        if ws.free_length is None:
-            n_free_max = max_age = unbounded
-        else:
-            n_free_max = max(1, int(round(ws.free_length * n)))
-            max_age = int(round(ws.length * n))
-        capacity = 256
-        self._work = PlateWork(n)
-        a = {}
-        a["y_hist"] = np.zeros((4, 4))
-        a["f_hist"] = np.zeros((3, 4))
-        a["b_hist"] = np.zeros((3, 4))
-        a["pc_prev"] = np.zeros(4)
-        a["loads"] = np.zeros(2)
-        a["gamma"] = np.zeros((2, n + 1))  # present and previous level
-        a["wake"] = np.zeros((WAKE_ROWS, capacity))
-        a["counts"] = np.zeros(6, dtype=np.int64)
-        a["counts"][N_FREE_MAX] = n_free_max
-        a["counts"][CAPACITY] = capacity
-        a["counts"][MAX_AGE] = max_age
-        a["residual"] = np.zeros(3)
-        a["far"] = np.zeros(FAR_FIELD_ORDER, dtype=np.complex128)
-        a["far_centre"] = np.zeros(2)
-        self._a = a
-        self._velocity = np.zeros((5, n + 2 + min(n_free_max, capacity)))
-        self._hist = np.zeros((len(HISTORY_FIELDS), 1024))
-        self._n_hist = 0
-        self.last_iterations = 0
+        self.n_elements = self.flow.n_elements
+        self.settings = trajectory_settings(self.plate, self.flow, self.wake_settings, self.solver)
+        self.fingerprint = fingerprint(self.settings)
+        self.config = make_config(self.plate, self.flow, self.wake_settings, self.solver)
 
         init = self.flow.initial
         y0 = self._to_internal(init.h, init.h_rate, init.theta, init.theta_rate)
         if motion is not None:
             y0 = self._to_internal(*motion(0.0))
-        a["y_hist"][0] = y0
-        w = self._work
-        initial_solution(
-            self._cfg, self._coeffs, a["y_hist"], a["f_hist"], a["b_hist"], a["loads"], a["gamma"],
-            a["wake"], a["counts"], a["far"], a["far_centre"],
-            w.s_bound, w.s_cp, w.s_shed, w.matrix, w.rhs, w.points,
-        )  # fmt: skip
+        self._state = make_state(self.config, y0)
+        self._work = make_work(self.config)
+        coupled.initial_solution(self.config, self._state, self._work)
+        self._resolve_kernel()
+        self._hist = np.zeros((len(HISTORY_FIELDS), HISTORY_CAPACITY))
+        self._n_hist = 0
+        self.last_iterations = 0
+        self._failure: SimulationError | None = None
         self._record(0.0)
+        self._initial = self.snapshot()
+
+    def _resolve_kernel(self) -> None:
+        if self.motion is None:
+            self._step_kernel = coupled.compiled(coupled.step, self.config, self._state, self._work, 0.0)
+        else:
+            y = self._state.integrator.y[0]
+            self._step_kernel = coupled.compiled(coupled.prescribed_step, self.config, self._state, self._work, y)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_step_kernel"]  # machine code does not pickle; resolved again on arrival
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._resolve_kernel()
 
     # -- unit conversions -------------------------------------------------------------------
     def _to_internal(self, h: float, h_rate: float, theta: float, theta_rate: float) -> np.ndarray:
@@ -234,49 +215,53 @@ class Simulation:
 
         Raises
         ------
-        ValueError
-            If ``control_moment`` is not finite.
+        TypeError, ValueError
+            If ``control_moment`` is not a real number or not finite.
         SimulationError
             If the plate reaches the ground (``cause="ground"``), the corrector does not converge,
             the state turns non-finite or a wake vortex is driven through the ground. The
-            simulation is left at the failed level.
+            simulation is left at the failed level and refuses further steps (``"halted"``) until
+            :meth:`reset` or :meth:`restore`.
         """
+        if isinstance(control_moment, (complex, np.complexfloating)) or isinstance(control_moment, bool):
+            raise TypeError(f"Simulation.step: control_moment must be a real number, got {control_moment!r}")
         control = float(control_moment)
         if not math.isfinite(control):
             raise ValueError(f"Simulation.step: control_moment must be finite, got {control_moment!r}")
-        a, w = self._a, self._work
+        if self._failure is not None:
+            raise SimulationError(
+                "halted",
+                f"Simulation.step: the simulation failed at step {self.step_count} ({self._failure.cause}: "
+                f"{self._failure}); call reset() or restore() before stepping again",
+            )
         if self.motion is not None:
             if control != 0.0:
                 raise ValueError("Simulation.step: a prescribed-motion simulation takes no control moment")
             s_new = (self.step_count + 1) * 2.0 / self.n_elements
             y_new = self._to_internal(*self.motion(s_new))
-            status = prescribed_step(
-                self._cfg, self._coeffs, y_new, a["y_hist"], a["f_hist"], a["b_hist"], a["loads"], a["gamma"],
-                a["wake"], a["counts"], a["residual"], a["far"], a["far_centre"],
-                w.s_bound, w.s_cp, w.s_shed, w.matrix, w.rhs, w.points, self._velocity,
-            )  # fmt: skip
+            status = self._step_kernel(self.config, self._state, self._work, y_new)
             iterations = 0
         else:
-            status, iterations = coupled_step(
-                self._cfg, self._coeffs, self._scale, self.solver.tolerance, self.solver.max_iterations, control,
-                a["y_hist"], a["f_hist"], a["b_hist"], a["pc_prev"], a["loads"], a["gamma"],
-                a["wake"], a["counts"], a["residual"], a["far"], a["far_centre"],
-                w.s_bound, w.s_cp, w.s_shed, w.matrix, w.rhs, w.points, self._velocity,
-            )  # fmt: skip
+            status, iterations = self._step_kernel(self.config, self._state, self._work, control)
         self.last_iterations = iterations
         self._record(control)
-        if status != OK:
-            self._raise(status)
+        if status != coupled.OK:
+            self._fail(self._error(status))
         if self.clearance <= self.contact_clearance:
-            raise SimulationError(
-                "ground", f"the plate reached the ground at step {self.step_count} (clearance {self.clearance:.4g} c)"
+            self._fail(
+                SimulationError(
+                    "ground",
+                    f"the plate reached the ground at step {self.step_count} (clearance {self.clearance:.4g} c)",
+                )
             )
-        counts = a["counts"]
-        if counts[N_WAKE] >= counts[CAPACITY] - 1:  # the next step needs one free column
-            self._grow_wake()
+        wake = self._state.wake
+        if wake.count[0] >= wake.x.shape[0] - 1:  # the next step needs one free slot
+            self._state, self._work = grow_wake(self.config, self._state, self._work)
 
     def run(self, n_steps: int, control_moment: float = 0.0, progress: bool = False) -> History:
         """Take ``n_steps`` steps with a constant control moment; return the history."""
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"Simulation.run: n_steps must be a non-negative integer, got {n_steps!r}")
         steps = range(int(n_steps))
         if progress:
             from tqdm.auto import tqdm
@@ -286,42 +271,48 @@ class Simulation:
             self.step(control_moment)
         return self.history
 
-    def _raise(self, status: int) -> None:
+    def reset(self) -> None:
+        """Return to the initial state (level 0), clearing any failure."""
+        self.restore(self._initial)
+
+    def _fail(self, error: SimulationError) -> None:
+        self._failure = error
+        raise error
+
+    def _error(self, status: int) -> SimulationError:
         level = self.step_count
-        if status == NOT_CONVERGED:
-            raise SimulationError(
+        if status == coupled.NOT_CONVERGED:
+            return SimulationError(
                 "corrector",
                 f"the corrector did not converge in {self.solver.max_iterations} iterations at step {level} "
                 f"(tolerance {self.solver.tolerance:g}); raise SolverSettings.max_iterations or the tolerance",
             )
-        if status == NON_FINITE:
-            raise SimulationError("non_finite", f"the state became non-finite at step {level} (numerical blow-up)")
-        if status == WAKE_BELOW_GROUND:
-            raise SimulationError("wake_ground", f"a wake vortex was driven through the ground at step {level}")
-        raise SimulationError("unknown", f"step {level} failed with status {status}")
-
-    def _grow_wake(self) -> None:
-        a = self._a
-        old = a["wake"]
-        a["wake"] = np.concatenate([old, np.zeros_like(old)], axis=1)
-        a["counts"][CAPACITY] = a["wake"].shape[1]
-        self._velocity = np.zeros((5, self.n_elements + 2 + a["wake"].shape[1]))
+        if status == coupled.NON_FINITE:
+            return SimulationError("non_finite", f"the state became non-finite at step {level} (numerical blow-up)")
+        if status == coupled.WAKE_BELOW_GROUND:
+            return SimulationError("wake_ground", f"a wake vortex was driven through the ground at step {level}")
+        return SimulationError("unknown", f"step {level} failed with status {status}")
 
     def _record(self, control: float) -> None:
         if not self.record_history:
             self._n_hist = 0  # keep only the present level
         if self._n_hist == self._hist.shape[1]:
             self._hist = np.concatenate([self._hist, np.zeros_like(self._hist)], axis=1)
-        h, hr, th, thr = self._to_user(self._a["y_hist"][0])
-        col = self._hist[:, self._n_hist]
-        col[:] = (self.reduced_time, h, hr, th, thr, self._a["loads"][0], self._a["loads"][1], control)
+        h, hr, th, thr = self._to_user(self._state.integrator.y[0])
+        loads = self._state.loads
+        self._hist[:, self._n_hist] = (self.reduced_time, h, hr, th, thr, loads[0], loads[1], control)
         self._n_hist += 1
 
     # -- state access ---------------------------------------------------------------------
     @property
+    def failed(self) -> bool:
+        """Whether a step has raised ``SimulationError`` since the last reset or restore."""
+        return self._failure is not None
+
+    @property
     def step_count(self) -> int:
         """Number of steps taken."""
-        return int(self._a["counts"][STEP])
+        return int(self._state.integrator.step[0])
 
     @property
     def reduced_time(self) -> float:
@@ -329,27 +320,35 @@ class Simulation:
         return self.step_count * 2.0 / self.n_elements
 
     @property
+    def dynamic_state(self) -> State:
+        """The typed state the compiled step advances (paper units; see :mod:`flutter_env.state`).
+
+        Its arrays are the simulation's own: read them, and use :meth:`snapshot` for a copy.
+        """
+        return self._state
+
+    @property
     def state(self) -> tuple[float, float, float, float]:
         """``(h, h_rate, theta, theta_rate)`` in user units."""
-        return self._to_user(self._a["y_hist"][0])
+        return self._to_user(self._state.integrator.y[0])
 
     @property
     def cn(self) -> float:
-        return float(self._a["loads"][0])
+        return float(self._state.loads[0])
 
     @property
     def cm(self) -> float:
-        return float(self._a["loads"][1])
+        return float(self._state.loads[1])
 
     @property
     def bound_circulation(self) -> np.ndarray:
         """Bound circulations (clockwise positive, per ``U c``), leading edge first."""
-        return self._a["gamma"][0, : self.n_elements] / self.n_elements
+        return self._state.circulation[0, : self.n_elements] / self.n_elements
 
     @property
     def shed_circulation(self) -> float:
         """Circulation of the vortex shed at the present level (per ``U c``)."""
-        return float(self._a["gamma"][0, self.n_elements] / self.n_elements)
+        return float(self._state.circulation[0, self.n_elements] / self.n_elements)
 
     @property
     def wake_positions(self) -> np.ndarray:
@@ -358,52 +357,49 @@ class Simulation:
         Free-wake elements are single vortices; far downstream an element may stand for a merged
         group (see :attr:`wake_weights`).
         """
-        k = int(self._a["counts"][N_WAKE])
-        return self._a["wake"][[X, Z], :k].T / self.n_elements
+        wake, k = self._state.wake, self.wake_size
+        return np.column_stack([wake.x[:k], wake.z[:k]]) / self.n_elements
 
     @property
     def wake_circulation(self) -> np.ndarray:
         """Circulations of the wake elements (per ``U c``), oldest first."""
-        k = int(self._a["counts"][N_WAKE])
-        return self._a["wake"][GAMMA, :k] / self.n_elements
+        return self._state.wake.gamma[: self.wake_size] / self.n_elements
 
     @property
     def wake_weights(self) -> np.ndarray:
         """Number of shed vortices each wake element holds (1 for every free vortex)."""
-        k = int(self._a["counts"][N_WAKE])
-        return self._a["wake"][WEIGHT, :k].astype(int)
+        return self._state.wake.weight[: self.wake_size].astype(int)
 
     @property
     def wake_ages(self) -> np.ndarray:
         """Steps since its youngest member was shed, for each wake element."""
-        k = int(self._a["counts"][N_WAKE])
-        return self._a["wake"][AGE, :k].astype(int)
+        return self._state.wake.age[: self.wake_size].astype(int)
 
     @property
     def residual_vortex(self) -> tuple[float, float, float]:
         """``(x, z, circulation)`` of the merged far wake (zero until vortices merge)."""
-        r = self._a["residual"]
-        return float(r[0] / self.n_elements), float(r[1] / self.n_elements), float(r[2] / self.n_elements)
+        far, n = self._state.far, self.n_elements
+        return float(far.residual_x[0] / n), float(far.residual_z[0] / n), float(far.residual_gamma[0] / n)
 
     @property
     def total_circulation(self) -> float:
         """Bound + shed + wake + residual circulation: zero by Kelvin's theorem."""
-        a = self._a
-        k = int(a["counts"][N_WAKE])
-        return float((a["gamma"][0].sum() + a["wake"][GAMMA, :k].sum() + a["residual"][2]) / self.n_elements)
+        s = self._state
+        total = s.circulation[0].sum() + s.wake.gamma[: self.wake_size].sum() + s.far.residual_gamma[0]
+        return float(total / self.n_elements)
 
     @property
     def wake_size(self) -> int:
         """Number of discrete wake vortices (free and frozen)."""
-        return int(self._a["counts"][N_WAKE])
+        return int(self._state.wake.count[0])
 
     def plate_points(self, n_points: int = 2) -> np.ndarray:
         """``(n_points, 2)`` points of the plate from leading to trailing edge, in chords."""
         n = self.n_elements
         s = np.linspace(0.0, n, n_points)
         x, z = np.empty(n_points), np.empty(n_points)
-        y = self._a["y_hist"][0]
-        plate_points(self._cfg, self._cfg[CFG_ZREF] - y[0], y[2], s, x, z)
+        y = self._state.integrator.y[0]
+        plate_points(self.config, self.config.z_reference - y[0], y[2], s, x, z)
         return np.column_stack([x, z]) / n
 
     @property
@@ -415,36 +411,29 @@ class Simulation:
     def induced_velocity(self, x: np.ndarray, z: np.ndarray, free_stream: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (per U) induced at field points (chords) by all vortices and their images.
 
+        ``x`` and ``z`` are arrays of one shape; ``u`` and ``w`` come back in that shape.
         ``free_stream=True`` adds the free stream; the default is the disturbance velocity. Merged
         far-wake groups act with their dipole moments.
         """
+        if np.shape(x) != np.shape(z):
+            raise ValueError(f"Simulation.induced_velocity: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
         n = self.n_elements
         xs = np.ascontiguousarray(np.ravel(x), dtype=float) * n
         zs = np.ascontiguousarray(np.ravel(z), dtype=float) * n
         u, w = np.zeros_like(xs), np.zeros_like(xs)
-        a = self._a
-        k = int(a["counts"][N_WAKE])
+        s, work, k = self._state, self._work, self.wake_size
         bx, bz = np.empty(n + 1), np.empty(n + 1)
-        y = a["y_hist"][0]
-        s = np.append(self._work.s_bound, self._work.s_shed)
-        plate_points(self._cfg, self._cfg[CFG_ZREF] - y[0], y[2], s, bx, bz)
-        wake = a["wake"][:, :k]
-        xv = np.concatenate([bx, wake[X], a["residual"][:1]])
-        zv = np.concatenate([bz, wake[Z], a["residual"][1:2]])
-        gv = np.concatenate([a["gamma"][0], wake[GAMMA], a["residual"][2:3]])
-        ground = bool(self._cfg[CFG_GROUND])
-        induced_velocity(xs, zs, xv, zv, gv, gv.size, self._cfg[2], ground, u, w)
-        merged = wake[WEIGHT] > 1
-        if np.any(merged):
-            # u - i w = i D / (2 pi (z - z_e)^2), and the mirrored dipole for the image
-            zp = (xs + 1j * zs)[:, None]
-            ze = (wake[X, merged] + 1j * wake[Z, merged])[None, :]
-            d = (wake[DIPOLE_X, merged] + 1j * wake[DIPOLE_Z, merged])[None, :]
-            cw = (1j * d / (2 * np.pi * (zp - ze) ** 2)).sum(axis=1)
-            if ground:
-                cw -= (1j * np.conj(d) / (2 * np.pi * (zp - np.conj(ze)) ** 2)).sum(axis=1)
-            u += cw.real
-            w -= cw.imag
+        y = s.integrator.y[0]
+        stations = np.append(work.s_bound, work.s_shed)
+        plate_points(self.config, self.config.z_reference - y[0], y[2], stations, bx, bz)
+        far = s.far
+        xv = np.concatenate([bx, s.wake.x[:k], far.residual_x])
+        zv = np.concatenate([bz, s.wake.z[:k], far.residual_z])
+        gv = np.concatenate([s.circulation[0], s.wake.gamma[:k], far.residual_gamma])
+        ground = self.config.ground
+        induced_velocity(xs, zs, xv, zv, gv, gv.size, self.config.core_radius, ground, u, w)
+        wake = s.wake
+        dipole_velocity(xs, zs, wake.x[:k], wake.z[:k], wake.dipole_x[:k], wake.dipole_z[:k], ground, u, w)
         u, w = u.reshape(np.shape(x)), w.reshape(np.shape(x))
         if free_stream:
             u = u + 1.0
@@ -452,30 +441,52 @@ class Simulation:
 
     @property
     def history(self) -> History:
-        """Histories from level 0 (or only the present level with ``record_history=False``)."""
+        """Histories from level 0, or from the restored level after :meth:`restore` (only the
+        present level with ``record_history=False``)."""
         data = self._hist[:, : self._n_hist].copy()
         return History(**{name: data[i] for i, name in enumerate(HISTORY_FIELDS)})
 
     # -- snapshot and restore ---------------------------------------------------------------
     def snapshot(self) -> Snapshot:
         """A complete copy of the dynamic state; :meth:`restore` continues bit-identically."""
-        return Snapshot(arrays={k: self._a[k].copy() for k in _STATE}, history_length=self._n_hist)
+        level = self._hist[:, self._n_hist - 1].copy()
+        return Snapshot(copy_state(self._state), level, dict(self.settings), self.fingerprint)
 
     def restore(self, snapshot: Snapshot) -> None:
-        """Return to a state saved by :meth:`snapshot` of a simulation with the same settings."""
-        arrays = snapshot.arrays
-        if arrays["gamma"].shape != self._a["gamma"].shape or arrays["counts"][N_FREE_MAX] != self._a["counts"][N_FREE_MAX]:
-            raise ValueError("Simulation.restore: the snapshot comes from a simulation with other settings")
-        for key in _STATE:
-            self._a[key] = arrays[key].copy()
-        cap = self._a["wake"].shape[1]
-        if self._velocity.shape[1] < self.n_elements + 2 + min(int(self._a["counts"][N_FREE_MAX]), cap):
-            self._velocity = np.zeros((5, self.n_elements + 2 + cap))
-        if self.record_history:
-            self._n_hist = min(snapshot.history_length, self._n_hist)
-        else:
-            self._n_hist = 0
-            self._record(0.0)
+        """Return to a state saved by :meth:`snapshot` of a simulation with the same settings.
+
+        The history restarts at the snapshot's level (its ``s``, state and loads), and a failure
+        is cleared.
+
+        Raises
+        ------
+        TypeError
+            If ``snapshot`` is not a :class:`Snapshot`.
+        ValueError
+            If it comes from a simulation with other settings (named in the message).
+        """
+        if not isinstance(snapshot, Snapshot):
+            raise TypeError(f"Simulation.restore: expected a Snapshot, got {type(snapshot).__name__}")
+        if snapshot.fingerprint != self.fingerprint:
+            keys = sorted(set(snapshot.settings) | set(self.settings))
+            differ = [
+                f"{key} = {snapshot.settings.get(key)!r} in the snapshot, {self.settings.get(key)!r} here"
+                for key in keys
+                if snapshot.settings.get(key) != self.settings.get(key)
+            ]
+            raise ValueError(
+                "Simulation.restore: the snapshot comes from a simulation with other settings: "
+                + ("; ".join(differ) or "its fingerprint differs")
+            )
+        state = copy_state(snapshot.state)
+        capacity = state.wake.x.shape[0]
+        if capacity != self._state.wake.x.shape[0]:
+            self._work = make_work(self.config, capacity)
+        self._state = state
+        self._failure = None
+        self._n_hist = 0
+        self._hist[:, 0] = snapshot.level
+        self._n_hist = 1
 
 
 def harmonic_motion(

@@ -12,54 +12,71 @@ springs and viscous damping enter the restoring terms. The state is ``y = (h, h'
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from flutter_env.params import Plate
 
-__all__ = ["structural_coefficients", "structural_rhs", "control_influence", "mass_stiffness", "natural_frequencies", "mechanical_energy"]
+__all__ = ["Structure", "structural_coefficients", "structural_rhs", "control_influence", "mass_stiffness", "natural_frequencies", "mechanical_energy"]
 
-# indices into the coefficient array
-_N, _R2, _X0, _KH, _KT, _BH, _BT, _CH, _CT, _FN, _FM, _NONLIN = range(12)
+class Structure(NamedTuple):
+    """Dimensionless coefficients of the equations above, for :func:`structural_rhs`."""
+
+    n_elements: float  # N_el as a float
+    r2: float  # squared radius of gyration (semichords^2)
+    x0: float  # centre-of-mass offset (semichords)
+    plunge_stiffness: float  # 4 sigma^2 / (N V)^2
+    pitch_stiffness: float  # 4 r^2 / (N V)^2
+    plunge_cubic: float  # cubic coefficient with h in element lengths
+    pitch_cubic: float
+    plunge_damping: float  # 4 zeta_h sigma / (N V)
+    pitch_damping: float  # 4 zeta_theta r^2 / (N V)
+    force_factor: float  # 2 / (pi mu N): C_n -> plunge acceleration
+    moment_factor: float  # 8 / (pi mu N^2): C_m -> pitch acceleration
+    nonlinear: bool  # keep cos(theta), sin(theta)
 
 
-def structural_coefficients(plate: Plate, reduced_speed: float, n_elements: int, nonlinear: bool) -> np.ndarray:
-    """Pack the dimensionless coefficients of the equations of motion for :func:`structural_rhs`."""
+def structural_coefficients(plate: Plate, reduced_speed: float, n_elements: int, nonlinear: bool) -> Structure:
+    """The coefficients of the equations of motion of ``plate`` at ``reduced_speed``."""
     n, v = float(n_elements), reduced_speed
-    return np.array(
-        [
-            n,
-            plate.r2,
-            plate.x0,
-            4.0 * plate.sigma**2 / (n * n * v * v),
-            4.0 * plate.r2 / (n * n * v * v),
-            plate.plunge_cubic / (n / 2.0) ** 2,  # cubic term with h in semichords
-            plate.pitch_cubic,
-            4.0 * plate.plunge_damping * plate.sigma / (n * v),
-            4.0 * plate.pitch_damping * plate.r2 / (n * v),
-            2.0 / (math.pi * plate.mu * n),
-            8.0 / (math.pi * plate.mu * n * n),
-            1.0 if nonlinear else 0.0,
-        ]
+    return Structure(
+        n_elements=n,
+        r2=plate.r2,
+        x0=plate.x0,
+        plunge_stiffness=4.0 * plate.sigma**2 / (n * n * v * v),
+        pitch_stiffness=4.0 * plate.r2 / (n * n * v * v),
+        plunge_cubic=plate.plunge_cubic / (n / 2.0) ** 2,  # cubic term with h in semichords
+        pitch_cubic=plate.pitch_cubic,
+        plunge_damping=4.0 * plate.plunge_damping * plate.sigma / (n * v),
+        pitch_damping=4.0 * plate.pitch_damping * plate.r2 / (n * v),
+        force_factor=2.0 / (math.pi * plate.mu * n),
+        moment_factor=8.0 / (math.pi * plate.mu * n * n),
+        nonlinear=bool(nonlinear),
     )
 
 
 @njit(cache=True)
-def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: np.ndarray, out: np.ndarray) -> None:
+def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: Structure, out: np.ndarray) -> None:
     """``out = y'`` for the state ``y = (h, h', theta, theta')`` under loads ``C_n``, ``C_m``.
 
     ``control`` is a moment coefficient about the elastic axis added to ``C_m``.
     """
     h, hd, th, thd = y[0], y[1], y[2], y[3]
-    if k[_NONLIN] != 0.0:
+    if k.nonlinear:
         c, s = math.cos(th), math.sin(th)
     else:
         c, s = 1.0, 0.0
-    half_n = 0.5 * k[_N]
-    x0, r2 = k[_X0], k[_R2]
-    r1 = -k[_FN] * cn * c + half_n * x0 * s * thd * thd - k[_KH] * h * (1.0 + k[_BH] * h * h) - k[_CH] * hd
-    r2_ = k[_FM] * (cm + control) - k[_KT] * th * (1.0 + k[_BT] * th * th) - k[_CT] * thd
+    half_n = 0.5 * k.n_elements
+    x0, r2 = k.x0, k.r2
+    r1 = (
+        -k.force_factor * cn * c
+        + half_n * x0 * s * thd * thd
+        - k.plunge_stiffness * h * (1.0 + k.plunge_cubic * h * h)
+        - k.plunge_damping * hd
+    )
+    r2_ = k.moment_factor * (cm + control) - k.pitch_stiffness * th * (1.0 + k.pitch_cubic * th * th) - k.pitch_damping * thd
     det = r2 - x0 * x0 * c * c
     out[0] = hd
     out[1] = (r2 * r1 - half_n * x0 * c * r2_) / det
@@ -68,15 +85,15 @@ def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: np.nd
 
 
 @njit(cache=True)
-def control_influence(y: np.ndarray, k: np.ndarray, out: np.ndarray) -> None:
+def control_influence(y: np.ndarray, k: Structure, out: np.ndarray) -> None:
     """``out = d(y')/d(control)``: the state rate per unit control moment coefficient."""
-    c = math.cos(y[2]) if k[_NONLIN] != 0.0 else 1.0
-    x0 = k[_X0]
-    det = k[_R2] - x0 * x0 * c * c
+    c = math.cos(y[2]) if k.nonlinear else 1.0
+    x0 = k.x0
+    det = k.r2 - x0 * x0 * c * c
     out[0] = 0.0
-    out[1] = -0.5 * k[_N] * x0 * c * k[_FM] / det
+    out[1] = -0.5 * k.n_elements * x0 * c * k.moment_factor / det
     out[2] = 0.0
-    out[3] = k[_FM] / det
+    out[3] = k.moment_factor / det
 
 
 def mass_stiffness(plate: Plate) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ from agents.controllers import LQG, OpenLoop, PPOController, VelocityFeedback
 from agents.evaluate import DEFAULT_POLICY, DESIGN_POINT, _cell, episode_metrics
 from agents.linear_model import identify
 from flutter_env.analysis import zero_crossing
-from flutter_env.onset import critical_speed_from_damping
+from flutter_env.stability import critical_speed_from_damping
 
 
 @pytest.fixture(autouse=True)

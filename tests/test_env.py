@@ -12,7 +12,7 @@ import pytest
 import flutter_env  # noqa: F401
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.envs import PlateFlutterGroundEnv
-from flutter_env.onset import limit_cycle
+from flutter_env.stability import limit_cycle
 
 
 @pytest.fixture(autouse=True)

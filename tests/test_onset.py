@@ -14,7 +14,13 @@ from flutter_env.analysis import (
     oscillation_amplitudes,
     zero_crossing,
 )
-from flutter_env.onset import critical_speed_from_damping, critical_speed_from_lcos, growth_rate_at, limit_cycle
+from flutter_env.stability import (
+    SettleCriteria,
+    critical_speed_from_damping,
+    critical_speed_from_lcos,
+    growth_rate_at,
+    limit_cycle,
+)
 from flutter_env.theodorsen import flutter_solution
 
 THEODORSEN = flutter_solution(Plate()).V_c
@@ -79,7 +85,7 @@ def test_paper_speeds_decay_and_grow_once_the_lattice_is_fine_enough():
 
 @pytest.mark.slow
 def test_far_from_ground_decay_then_limit_cycle():
-    assert limit_cycle(2.02, theta0=0.05, max_length=2000.0).pitch_amplitude == 0.0
+    assert limit_cycle(2.02, theta0=0.05, criteria=SettleCriteria(max_length=2000.0)).pitch_amplitude == 0.0
     lco = limit_cycle(2.15, theta0=0.05)
     assert lco.steady and 0.15 < lco.pitch_amplitude < 0.4
     # the same limit cycle from a larger initial pitch (paper, Fig. 7)
@@ -105,7 +111,7 @@ def test_ground_lowers_the_critical_speed():
 
 
 def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_motion_far_away():
-    from flutter_env.plots import imposed_motion_comparison
+    from flutter_env.stability import imposed_motion_comparison
 
     near, far, cycle, (w_near, w_far) = imposed_motion_comparison(Plate(), 1.95, 0.5, n_elements=20, steps=10000)
     assert w_near.lift > 0 > w_near.moment

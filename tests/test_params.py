@@ -20,7 +20,6 @@ def test_defaults_are_table_1():
         (lambda: Plate(sigma=math.nan), "sigma"),
         (lambda: Plate(pitch_damping=-0.1), "pitch_damping"),
         (lambda: Flow(n_elements=1), "n_elements"),
-        (lambda: Flow(n_elements=20.0), "n_elements"),
         (lambda: Flow(reduced_speed=0.0), "reduced_speed"),
         (lambda: Flow(reduced_speed=math.inf), "reduced_speed"),
         (lambda: Flow(height=0.0), "height"),
@@ -35,6 +34,31 @@ def test_defaults_are_table_1():
 def test_impossible_values_name_the_field(factory, field):
     with pytest.raises(ValueError, match=field):
         factory()
+
+
+@pytest.mark.parametrize(
+    "factory, field",
+    [
+        (lambda: Flow(n_elements=20.0), "n_elements"),
+        (lambda: Flow(n_elements="20"), "n_elements"),
+        (lambda: Flow(reduced_speed="2"), "reduced_speed"),
+        (lambda: Flow(reduced_speed=2 + 0j), "reduced_speed"),
+        (lambda: Flow(initial=0.05), "initial"),
+        (lambda: Plate(mu=None), "mu"),
+        (lambda: SolverSettings(aerodynamics=1), "aerodynamics"),
+        (lambda: SolverSettings(max_iterations=True), "max_iterations"),
+    ],
+)
+def test_wrong_types_name_the_field(factory, field):
+    with pytest.raises((TypeError, ValueError), match=field):
+        factory()
+
+
+def test_numpy_scalars_become_plain_numbers():
+    import numpy as np
+
+    flow = Flow(reduced_speed=np.float32(1.5), n_elements=np.int64(10))
+    assert type(flow.reduced_speed) is float and type(flow.n_elements) is int
 
 
 def test_infinite_height_means_no_ground():

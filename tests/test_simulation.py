@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from flutter_env import Flow, InitialState, Simulation, SimulationError, SolverSettings, WakeSettings
-from flutter_env.aero.uvlm import Z
 
 
 def near_ground(**kwargs) -> Simulation:
@@ -57,9 +56,9 @@ def test_snapshot_is_a_copy():
     sim = near_ground()
     sim.run(50)
     snap = sim.snapshot()
-    before = snap.arrays["wake"].copy()
+    before = snap.state.wake.x.copy()
     sim.run(50)
-    np.testing.assert_array_equal(snap.arrays["wake"], before)
+    np.testing.assert_array_equal(snap.state.wake.x, before)
 
 
 def test_restore_rejects_other_settings():
@@ -119,7 +118,7 @@ def test_wake_pushed_through_the_ground_is_reported():
     sim = near_ground()
     sim.run(20)
     snap = sim.snapshot()
-    snap.arrays["wake"][Z, 3] = -0.1
+    snap.state.wake.z[3] = -0.1
     sim.restore(snap)
     with pytest.raises(SimulationError) as err:
         sim.step()

@@ -18,6 +18,7 @@ __all__ = [
     "vortex_velocity",
     "pair_velocity",
     "induced_velocity",
+    "dipole_velocity",
     "far_field_coefficients",
     "far_field_velocity",
 ]
@@ -112,6 +113,42 @@ def induced_velocity(
                     k = g / (_TWO_PI * r2) * math.exp(-r2 / core2)
                     u[i] -= k * dz
                     w[i] += k * dx
+
+
+@njit(cache=True)
+def dipole_velocity(
+    x: np.ndarray,
+    z: np.ndarray,
+    xe: np.ndarray,
+    ze: np.ndarray,
+    dipole_x: np.ndarray,
+    dipole_z: np.ndarray,
+    ground: bool,
+    u: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    """Add to (u, w) at the points (x, z) the velocity of dipoles ``D = dipole_x + i dipole_z`` at
+    (xe, ze) and, with ground, of their mirrored images.
+
+    A merged wake group of vortices ``Gamma_j`` at ``z_j`` has ``D = sum_j Gamma_j (z_j - z_e)``
+    about its position ``z_e``; its velocity beyond the group's own size is the vortex
+    ``sum_j Gamma_j`` at ``z_e`` (see :func:`induced_velocity`) plus
+    ``u - i w = i D / (2 pi (z - z_e)^2)``; the image, ``-Gamma`` at the mirror point, carries
+    ``-conj(D)``. This is the term of :func:`far_field_coefficients` evaluated directly, for
+    points anywhere (field plots) rather than near one expansion centre.
+    """
+    scale = 1j / _TWO_PI
+    for j in range(xe.shape[0]):
+        d = complex(dipole_x[j], dipole_z[j])
+        if d == 0.0:
+            continue
+        for i in range(x.shape[0]):
+            p = complex(x[i], z[i])
+            value = scale * d / (p - complex(xe[j], ze[j])) ** 2
+            if ground:
+                value -= scale * d.conjugate() / (p - complex(xe[j], -ze[j])) ** 2
+            u[i] += value.real
+            w[i] -= value.imag
 
 
 @njit(cache=True)

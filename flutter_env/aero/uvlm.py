@@ -30,70 +30,19 @@ from flutter_env.aero.kernels import (
     far_field_velocity,
     induced_velocity,
 )
+from flutter_env.state import Config, FarWake, Wake, Work
 
-# Rows of the wake array: position, circulation, dipole moment of a merged group, number of
-# shed vortices it holds, and the age (steps since shedding) of its youngest member.
-X, Z, GAMMA, DIPOLE_X, DIPOLE_Z, WEIGHT, AGE = range(7)
-WAKE_ROWS = 7
-# Indices into the integer counters and the float configuration array.
-N_WAKE, N_FREE_MAX, CAPACITY, N_MERGED, STEP, MAX_AGE = range(6)
-CFG_N, CFG_SE, CFG_CORE, CFG_GROUND, CFG_ZREF, CFG_AERO, CFG_COARSENING = range(7)
-
-SHED_OFFSET = 0.25  # shed vortex a quarter element behind the trailing edge
-FAR_FIELD_ORDER = 16
-
-
-def configuration(
-    n_elements: int,
-    a: float,
-    core: float,
-    height_chords: float | None,
-    aerodynamics: bool = True,
-    coarsening: float = 0.0,
-) -> np.ndarray:
-    """Float configuration shared by the kernels: N, s_ea, core, ground flag, nominal z_ea, air on,
-    far-wake coarsening ratio."""
-    s_ea = (1.0 + a) * n_elements / 2.0
-    ground = height_chords is not None
-    z_ref = height_chords * n_elements if ground else 0.0
-    return np.array(
-        [n_elements, s_ea, core, 1.0 if ground else 0.0, z_ref, 1.0 if aerodynamics else 0.0, coarsening]
-    )
+__all__ = ["plate_points", "solve_dense", "solve_plate", "advance_wake", "update_far_field"]
 
 
 @njit(cache=True)
-def plate_points(cfg: np.ndarray, z_ea: float, theta: float, s: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
-    """Positions of plate points given by their distances ``s`` from the leading edge."""
+def plate_points(config: Config, z_ea: float, theta: float, s: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
+    """Positions ``(x, z)`` of plate points given by their distances ``s`` from the leading edge."""
     c, sn = math.cos(theta), math.sin(theta)
     for i in range(s.shape[0]):
-        xi = s[i] - cfg[CFG_SE]
+        xi = s[i] - config.s_elastic_axis
         x[i] = xi * c
         z[i] = z_ea - xi * sn
-
-
-@njit(cache=True)
-def plate_velocity(
-    cfg: np.ndarray, theta: float, h_rate: float, theta_rate: float, s: np.ndarray, u: np.ndarray, w: np.ndarray
-) -> None:
-    """Velocity of plate points (h positive down, so the elastic axis moves at (0, -h_rate))."""
-    c, sn = math.cos(theta), math.sin(theta)
-    for i in range(s.shape[0]):
-        xi = s[i] - cfg[CFG_SE]
-        u[i] = -xi * sn * theta_rate
-        w[i] = -h_rate - xi * c * theta_rate
-
-
-class PlateWork:
-    """Preallocated scratch arrays of one plate solve (kept out of the hot loop)."""
-
-    def __init__(self, n: int) -> None:
-        self.s_bound = np.arange(n) + 0.25
-        self.s_cp = np.arange(n) + 0.75
-        self.s_shed = np.array([n + SHED_OFFSET])
-        self.matrix = np.zeros((n + 1, n + 1))
-        self.rhs = np.zeros(n + 1)
-        # rows: x, z of bound vortices + shed vortex; x, z of control points; u, w at both; scratch
-        self.points = np.zeros((10, n + 1))
 
 
 @njit(cache=True)
@@ -126,74 +75,67 @@ def solve_dense(matrix: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
 
 @njit(cache=True)
 def solve_plate(
-    cfg: np.ndarray,
+    config: Config,
     kinematics: np.ndarray,
-    wake: np.ndarray,
-    counts: np.ndarray,
+    wake: Wake,
+    far: FarWake,
     n_free: int,
-    residual: np.ndarray,
-    far: np.ndarray,
-    far_centre: np.ndarray,
     gamma_prev: np.ndarray,
     difference_order: int,
-    s_bound: np.ndarray,
-    s_cp: np.ndarray,
-    s_shed: np.ndarray,
-    matrix: np.ndarray,
-    rhs: np.ndarray,
-    pts: np.ndarray,
+    work: Work,
     gamma_out: np.ndarray,
 ) -> tuple[float, float]:
     """Solve the bound and shed circulations for plate kinematics and return ``(C_n, C_m)``.
 
-    ``kinematics`` holds ``(z_ea, theta, h_rate, theta_rate)``. The wake is ``wake[:, :n_wake]``,
-    of which the newest ``n_free`` act directly; older vortices and the ``residual`` vortex act
-    through the far-field coefficients ``far`` about ``far_centre``. ``gamma_prev[0]`` and ``gamma_prev[1]`` are the
+    ``kinematics`` holds ``(z_ea, theta, h_rate, theta_rate)``. Of the wake's elements the newest
+    ``n_free`` act directly; older ones and the residual vortex act through the far-field
+    coefficients. ``gamma_prev[0]`` and ``gamma_prev[1]`` (shape ``(2, N + 1)``) are the
     circulations one and two steps earlier; the time derivative of the potential jump is the
     second-order backward difference (``difference_order=2``), the first-order one (1, the only
     one possible on the first step) or absent (0, the just-started flow at level 0).
     ``gamma_out[0]`` receives the N bound circulations and the shed one, ``gamma_out[1]`` the
     previous level's.
     """
-    n = s_bound.shape[0]
-    core = cfg[CFG_CORE]
-    ground = cfg[CFG_GROUND] != 0.0
+    n = work.s_bound.shape[0]
+    core = config.core_radius
+    ground = config.ground
     z_ea, theta, h_rate, theta_rate = kinematics[0], kinematics[1], kinematics[2], kinematics[3]
-    n_wake = counts[N_WAKE]
+    n_wake = wake.count[0]
     first_free = n_wake - n_free
 
-    # rows 0-1: bound vortices then the shed vortex; rows 2-3: control points
-    xv, zv = pts[0], pts[1]
+    xv, zv = work.vortex_x, work.vortex_z
     xb, zb = xv[:n], zv[:n]
-    xc, zc = pts[2, :n], pts[3, :n]
-    ub, wb, uc, wc = pts[4, :n], pts[5, :n], pts[6, :n], pts[7, :n]
-    plate_points(cfg, z_ea, theta, s_bound, xb, zb)
-    plate_points(cfg, z_ea, theta, s_cp, xc, zc)
-    plate_points(cfg, z_ea, theta, s_shed, xv[n:], zv[n:])
+    xc, zc = work.control_x, work.control_z
+    ub, wb, uc, wc = work.bound_u, work.bound_w, work.control_u, work.control_w
+    plate_points(config, z_ea, theta, work.s_bound, xb, zb)
+    plate_points(config, z_ea, theta, work.s_control, xc, zc)
+    plate_points(config, z_ea, theta, work.s_shed, xv[n:], zv[n:])
 
     # wake-induced velocity at control points and bound vortices
     ub[:] = 0.0
     wb[:] = 0.0
     uc[:] = 0.0
     wc[:] = 0.0
-    free_x = wake[X, first_free:n_wake]
-    free_z = wake[Z, first_free:n_wake]
-    free_g = wake[GAMMA, first_free:n_wake]
+    free_x = wake.x[first_free:n_wake]
+    free_z = wake.z[first_free:n_wake]
+    free_g = wake.gamma[first_free:n_wake]
     induced_velocity(xc, zc, free_x, free_z, free_g, n_free, core, ground, uc, wc)
     induced_velocity(xb, zb, free_x, free_z, free_g, n_free, core, ground, ub, wb)
-    if first_free > 0 or counts[N_MERGED] > 0:
-        far_field_velocity(xc, zc, far_centre[0], far_centre[1], far, uc, wc)
-        far_field_velocity(xb, zb, far_centre[0], far_centre[1], far, ub, wb)
+    if first_free > 0 or far.n_merged[0] > 0:
+        far_field_velocity(xc, zc, far.centre[0], far.centre[1], far.coefficients, uc, wc)
+        far_field_velocity(xb, zb, far.centre[0], far.centre[1], far.coefficients, ub, wb)
 
+    # Neumann condition at the control points: no flow through the moving plate
     c, sn = math.cos(theta), math.sin(theta)
     nx, nz = sn, c
+    matrix, rhs = work.matrix, work.rhs
     for i in range(n):
-        xi = s_cp[i] - cfg[CFG_SE]
+        xi = work.s_control[i] - config.s_elastic_axis
         up = -xi * sn * theta_rate
         wp = -h_rate - xi * c * theta_rate
         rhs[i] = -((1.0 + uc[i] - up) * nx + (wc[i] - wp) * nz)
     # influence of unit bound and shed vortices (with images) on the control points' normal velocity
-    du, dw = pts[8, :n], pts[9, :n]
+    du, dw = work.unit_u, work.unit_w
     unit = np.ones(1)
     for j in range(n + 1):
         du[:] = 0.0
@@ -201,13 +143,14 @@ def solve_plate(
         induced_velocity(xc, zc, xv[j : j + 1], zv[j : j + 1], unit, 1, core, ground, du, dw)
         for i in range(n):
             matrix[i, j] = du[i] * nx + dw[i] * nz
+    # Kelvin: bound + shed circulation cancels that of the wake and the residual vortex
     matrix[n, :] = 1.0
     if not (np.all(np.isfinite(rhs[:n])) and math.isfinite(theta)):
         gamma_out[0, :] = np.nan  # a blown-up state: let the caller report it
         return np.nan, np.nan
-    total_wake = residual[2]
+    total_wake = far.residual_gamma[0]
     for k in range(n_wake):
-        total_wake += wake[GAMMA, k]
+        total_wake += wake.gamma[k]
     rhs[n] = -total_wake
     gamma_new = gamma_out[0]
     solve_dense(matrix, rhs, gamma_new)
@@ -218,10 +161,10 @@ def solve_plate(
 
     n_force = 0.0
     moment = 0.0
-    s_ea = cfg[CFG_SE]
+    s_ea = config.s_elastic_axis
     tail = (n - s_ea) ** 2
     for k in range(n):
-        xi = s_bound[k] - s_ea
+        xi = work.s_bound[k] - s_ea
         up = -xi * sn * theta_rate
         wp = -h_rate - xi * c * theta_rate
         q_t = (1.0 + ub[k] - up) * c - (wb[k] - wp) * sn
@@ -234,7 +177,7 @@ def solve_plate(
             else:
                 rate = gamma_new[k] - gamma_prev[0, k]
             # integral over the plate of the step potential jump (N - s_k), and its moment
-            n_force += rate * (n - s_bound[k])
+            n_force += rate * (n - work.s_bound[k])
             moment += rate * 0.5 * (tail - xi * xi)
     cn = 2.0 * n_force / n
     cm = -2.0 * moment / (n * n)
@@ -242,101 +185,104 @@ def solve_plate(
 
 
 @njit(cache=True)
-def advance_wake(
-    cfg: np.ndarray,
-    kinematics: np.ndarray,
-    gamma: np.ndarray,
-    wake: np.ndarray,
-    counts: np.ndarray,
-    residual: np.ndarray,
-    s_bound: np.ndarray,
-    s_shed: np.ndarray,
-    velocity: np.ndarray,
-) -> int:
+def advance_wake(config: Config, kinematics: np.ndarray, gamma: np.ndarray, wake: Wake, far: FarWake, work: Work) -> int:
     """Convect the wake one step (explicit Euler, Delta t = 1, with a wall-respecting vertical
     update near the ground) and shed the trailing-edge vortex.
 
     ``gamma[0]`` holds the present bound circulations and the shed one. The newest
-    ``counts[N_FREE_MAX]`` vortices (with the one being shed) move with the velocity induced by the
+    ``config.n_free_max`` vortices (with the one being shed) move with the velocity induced by the
     plate, the free wake and all their images plus the free stream. Older, frozen elements drift
     with the free stream; neighbours of equal weight merge (keeping circulation and dipole moment)
-    while the merged length stays below ``cfg[CFG_COARSENING]`` times their age, and elements older
-    than ``counts[MAX_AGE]`` join the residual vortex (Kelvin's theorem is kept). The caller keeps
-    one free column. Returns the number of free vortices after the step.
+    while the merged length stays below ``config.coarsening`` times their age, and elements older
+    than ``config.max_age`` join the residual vortex (Kelvin's theorem is kept). The caller keeps
+    one free slot. Returns the number of free vortices after the step.
     """
-    n = s_bound.shape[0]
-    core = cfg[CFG_CORE]
-    ground = cfg[CFG_GROUND] != 0.0
-    n_wake = counts[N_WAKE]
-    n_free_max = counts[N_FREE_MAX]
+    n = work.s_bound.shape[0]
+    core = config.core_radius
+    ground = config.ground
+    n_wake = wake.count[0]
+    n_free_max = config.n_free_max
     z_ea, theta = kinematics[0], kinematics[1]
 
     # sources: bound vortices, the shed vortex and the free wake, at the present time level
     n_free_now = min(n_wake, n_free_max)
     first_free = n_wake - n_free_now
     n_src = n + 1 + n_free_now
-    sx = velocity[0, :n_src]
-    sz = velocity[1, :n_src]
-    sg = velocity[2, :n_src]
-    plate_points(cfg, z_ea, theta, s_bound, sx[:n], sz[:n])
-    plate_points(cfg, z_ea, theta, s_shed, sx[n : n + 1], sz[n : n + 1])
+    sx = work.source_x[:n_src]
+    sz = work.source_z[:n_src]
+    sg = work.source_gamma[:n_src]
+    plate_points(config, z_ea, theta, work.s_bound, sx[:n], sz[:n])
+    plate_points(config, z_ea, theta, work.s_shed, sx[n : n + 1], sz[n : n + 1])
     sg[: n + 1] = gamma[0]
-    sx[n + 1 :] = wake[X, first_free:n_wake]
-    sz[n + 1 :] = wake[Z, first_free:n_wake]
-    sg[n + 1 :] = wake[GAMMA, first_free:n_wake]
+    sx[n + 1 :] = wake.x[first_free:n_wake]
+    sz[n + 1 :] = wake.z[first_free:n_wake]
+    sg[n + 1 :] = wake.gamma[first_free:n_wake]
     # velocity of the shed vortex and the free wake (targets n .. n_src-1)
-    tu = velocity[3, :n_src]
-    tw = velocity[4, :n_src]
+    tu = work.target_u[:n_src]
+    tw = work.target_w[:n_src]
     tu[:] = 0.0
     tw[:] = 0.0
     induced_velocity(sx[n:], sz[n:], sx, sz, sg, n_src, core, ground, tu[n:], tw[n:])
 
     for k in range(first_free):  # frozen: drift with the free stream
-        wake[X, k] += 1.0
+        wake.x[k] += 1.0
     for k in range(n_free_now):
         m = first_free + k
-        wake[X, m] = sx[n + 1 + k] + 1.0 + tu[n + 1 + k]
-        wake[Z, m] = _height_after(sz[n + 1 + k], tw[n + 1 + k], ground)
+        wake.x[m] = sx[n + 1 + k] + 1.0 + tu[n + 1 + k]
+        wake.z[m] = _height_after(sz[n + 1 + k], tw[n + 1 + k], ground)
     for k in range(n_wake):
-        wake[AGE, k] += 1.0
-    if counts[N_MERGED] > 0:
-        residual[0] += 1.0
-    wake[X, n_wake] = sx[n] + 1.0 + tu[n]
-    wake[Z, n_wake] = _height_after(sz[n], tw[n], ground)
-    wake[GAMMA, n_wake] = gamma[0, n]
-    wake[DIPOLE_X, n_wake] = 0.0
-    wake[DIPOLE_Z, n_wake] = 0.0
-    wake[WEIGHT, n_wake] = 1.0
-    wake[AGE, n_wake] = 1.0
+        wake.age[k] += 1.0
+    if far.n_merged[0] > 0:
+        far.residual_x[0] += 1.0
+    wake.x[n_wake] = sx[n] + 1.0 + tu[n]
+    wake.z[n_wake] = _height_after(sz[n], tw[n], ground)
+    wake.gamma[n_wake] = gamma[0, n]
+    wake.dipole_x[n_wake] = 0.0
+    wake.dipole_z[n_wake] = 0.0
+    wake.weight[n_wake] = 1.0
+    wake.age[n_wake] = 1.0
     n_wake += 1
 
     # elements past the wake length join the residual vortex, which starts where the oldest is
     n_old = 0
-    while n_old < n_wake - 1 and wake[AGE, n_old] > counts[MAX_AGE]:
-        if counts[N_MERGED] == 0:
-            residual[0] = wake[X, n_old]
-            residual[1] = wake[Z, n_old]
-        residual[2] += wake[GAMMA, n_old]
-        counts[N_MERGED] += 1
+    while n_old < n_wake - 1 and wake.age[n_old] > config.max_age:
+        if far.n_merged[0] == 0:
+            far.residual_x[0] = wake.x[n_old]
+            far.residual_z[0] = wake.z[n_old]
+        far.residual_gamma[0] += wake.gamma[n_old]
+        far.n_merged[0] += 1
         n_old += 1
     if n_old > 0:
-        wake[:, : n_wake - n_old] = wake[:, n_old:n_wake].copy()
+        _shift(wake, 0, n_old, n_wake)
         n_wake -= n_old
 
     # coarsen the frozen wake: merge equal neighbours whose merged length is small against their age
-    ratio = cfg[CFG_COARSENING]
+    ratio = config.coarsening
     n_frozen = n_wake - min(n_wake, n_free_max)
     i = 0
     while ratio > 0.0 and i < n_frozen - 1:
-        w = wake[WEIGHT, i]
-        if wake[WEIGHT, i + 1] == w and 2.0 * w <= ratio * wake[AGE, i + 1]:
+        w = wake.weight[i]
+        if wake.weight[i + 1] == w and 2.0 * w <= ratio * wake.age[i + 1]:
             _merge_into(wake, i, i + 1)
-            wake[:, i + 1 : n_wake - 1] = wake[:, i + 2 : n_wake].copy()
+            _shift(wake, i + 1, i + 2, n_wake)
             n_wake -= 1
             n_frozen -= 1
         i += 1
-    counts[N_WAKE] = n_wake
+    wake.count[0] = n_wake
     return min(n_wake, n_free_max)
+
+
+@njit(cache=True)
+def _shift(wake: Wake, to: int, start: int, stop: int) -> None:
+    """Move elements ``start:stop`` down to ``to`` (``to < start``), in every field."""
+    for k in range(stop - start):
+        wake.x[to + k] = wake.x[start + k]
+        wake.z[to + k] = wake.z[start + k]
+        wake.gamma[to + k] = wake.gamma[start + k]
+        wake.dipole_x[to + k] = wake.dipole_x[start + k]
+        wake.dipole_z[to + k] = wake.dipole_z[start + k]
+        wake.weight[to + k] = wake.weight[start + k]
+        wake.age[to + k] = wake.age[start + k]
 
 
 @njit(cache=True, inline="always")
@@ -354,45 +300,37 @@ def _height_after(z: float, w: float, ground: bool) -> float:
 
 
 @njit(cache=True)
-def _merge_into(wake: np.ndarray, i: int, j: int) -> None:
+def _merge_into(wake: Wake, i: int, j: int) -> None:
     """Merge element j into element i: circulations summed, placed at their |circulation|-weighted
     centre (the centroid for a same-signed group), with the dipole moment about it kept exactly."""
-    gi, gj = wake[GAMMA, i], wake[GAMMA, j]
+    gi, gj = wake.gamma[i], wake.gamma[j]
     ai, aj = abs(gi), abs(gj)
     if ai + aj == 0.0:
         ai = aj = 1.0
-    x = (ai * wake[X, i] + aj * wake[X, j]) / (ai + aj)
-    z = (ai * wake[Z, i] + aj * wake[Z, j]) / (ai + aj)
-    wake[DIPOLE_X, i] += wake[DIPOLE_X, j] + gi * (wake[X, i] - x) + gj * (wake[X, j] - x)
-    wake[DIPOLE_Z, i] += wake[DIPOLE_Z, j] + gi * (wake[Z, i] - z) + gj * (wake[Z, j] - z)
-    wake[X, i] = x
-    wake[Z, i] = z
-    wake[GAMMA, i] = gi + gj
-    wake[WEIGHT, i] += wake[WEIGHT, j]
-    wake[AGE, i] = wake[AGE, j]
+    x = (ai * wake.x[i] + aj * wake.x[j]) / (ai + aj)
+    z = (ai * wake.z[i] + aj * wake.z[j]) / (ai + aj)
+    wake.dipole_x[i] += wake.dipole_x[j] + gi * (wake.x[i] - x) + gj * (wake.x[j] - x)
+    wake.dipole_z[i] += wake.dipole_z[j] + gi * (wake.z[i] - z) + gj * (wake.z[j] - z)
+    wake.x[i] = x
+    wake.z[i] = z
+    wake.gamma[i] = gi + gj
+    wake.weight[i] += wake.weight[j]
+    wake.age[i] = wake.age[j]
 
 
 @njit(cache=True)
-def update_far_field(
-    cfg: np.ndarray,
-    wake: np.ndarray,
-    counts: np.ndarray,
-    n_free: int,
-    residual: np.ndarray,
-    far_centre: np.ndarray,
-    far: np.ndarray,
-) -> None:
-    """Expansion about ``far_centre`` of the frozen wake and the residual vortex."""
-    ground = cfg[CFG_GROUND] != 0.0
-    n_frozen = counts[N_WAKE] - n_free
+def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int) -> None:
+    """Expansion about ``far.centre`` of the frozen wake and the residual vortex."""
+    n_frozen = wake.count[0] - n_free
     far_field_coefficients(
-        wake[X], wake[Z], wake[GAMMA], wake[DIPOLE_X], wake[DIPOLE_Z], 0, n_frozen,
-        far_centre[0], far_centre[1], ground, far,
+        wake.x, wake.z, wake.gamma, wake.dipole_x, wake.dipole_z, 0, n_frozen,
+        far.centre[0], far.centre[1], config.ground, far.coefficients,
     )  # fmt: skip
-    if counts[N_MERGED] > 0:
-        extra = np.zeros_like(far)
+    if far.n_merged[0] > 0:
+        extra = np.zeros_like(far.coefficients)
         none = np.zeros(1)
         far_field_coefficients(
-            residual[0:1], residual[1:2], residual[2:3], none, none, 0, 1, far_centre[0], far_centre[1], ground, extra
-        )
-        far += extra
+            far.residual_x, far.residual_z, far.residual_gamma, none, none, 0, 1,
+            far.centre[0], far.centre[1], config.ground, extra,
+        )  # fmt: skip
+        far.coefficients[:] += extra

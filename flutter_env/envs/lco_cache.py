@@ -2,27 +2,71 @@
 
 The cache lives under ``$FLUTTER_ENV_CACHE`` or the user's cache directory
 (``platformdirs.user_cache_dir("flutter_env")``), one ``.npz`` file per parameter set, keyed by
-a hash of every setting that changes the trajectory and of the package version.
+a hash of every setting that changes the result, of the package version and of
+:data:`~flutter_env.state.PHYSICS_VERSION`. A parameter set without a limit cycle is
+remembered too (a small ``.none.json`` entry), so that it is not recomputed at every reset.
+
+Faults never change a result: a damaged, truncated, foreign or outdated file is reported in a
+warning naming it, moved aside (``*.bad``) and recomputed; an unwritable cache location is
+reported and the computed cycle used; concurrent writers use unique temporary files and an
+atomic rename, so a reader never sees half a file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
+import tempfile
+import warnings
+import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from flutter_env.analysis import period_in_samples
-from flutter_env.onset import settle
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import Simulation, SimulationError, Snapshot
+from flutter_env.simulation import Simulation, SimulationError
+from flutter_env.stability import SettleCriteria, settle
+from flutter_env.state import Snapshot, state_arrays, state_from_arrays
 
-__all__ = ["cache_directory", "developed_lco"]
+__all__ = ["cache_directory", "developed_lco", "DevelopedLCO", "NoLimitCycle", "LCO_CRITERIA", "CACHE_FORMAT"]
 
-CACHE_FORMAT = 1
+# Layout of the files; bump when it changes (old files are then moved aside and recomputed).
+CACHE_FORMAT = 2
+# A start must be a settled cycle: amplitude steady to 0.2 % over 10 oscillations, checked every
+# 400 semichords (about 16 cycles), for up to 20000 semichords; below 1e-4 rad it has decayed.
+LCO_CRITERIA = SettleCriteria(chunk=400.0, max_length=20000.0, tolerance=2e-3, rest_amplitude=1e-4)
+# The open-loop run starts from this pitch disturbance (rad); the cycle it settles on does not
+# depend on it for the supercritical onsets of the model.
+START_PITCH = 0.05
+
+
+class NoLimitCycle(ValueError):
+    """There is no developed limit cycle to start from at these parameters.
+
+    ``reason`` is ``"decays"`` (below the flutter speed), ``"ground"`` (the growing motion
+    reaches the ground first), ``"unsteady"`` (no steady cycle within the run) or
+    ``"failed"`` (the model failed on the way, e.g. the corrector did not converge).
+    """
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+    def __reduce__(self):  # picklable across worker processes
+        return type(self), (self.reason, str(self))
+
+
+class DevelopedLCO(NamedTuple):
+    """A developed limit cycle: the state at its end, its pitch amplitude (rad) and period (steps)."""
+
+    snapshot: Snapshot
+    pitch_amplitude: float
+    period: int
 
 
 def cache_directory() -> Path:
@@ -35,16 +79,16 @@ def cache_directory() -> Path:
     return Path(user_cache_dir("flutter_env"))
 
 
-def _key(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> str:
+def _key(sim: Simulation) -> str:
     from flutter_env import __version__
 
     settings = {
         "format": CACHE_FORMAT,
         "version": __version__,
-        "plate": dataclasses.asdict(plate),
-        "flow": dataclasses.asdict(flow),
-        "wake": dataclasses.asdict(wake),
-        "solver": dataclasses.asdict(solver),
+        "trajectory": sim.fingerprint,
+        "initial": dataclasses.asdict(sim.flow.initial),
+        "contact_clearance": sim.contact_clearance,
+        "criteria": dataclasses.asdict(LCO_CRITERIA),
     }
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24]
 
@@ -56,43 +100,137 @@ def developed_lco(
     n_elements: int,
     wake: WakeSettings,
     solver: SolverSettings,
-    chunk: int = 4000,
-    max_steps: int = 200_000,
-) -> tuple[Snapshot, float, int]:
-    """Run open loop from a small pitch disturbance until the LCO is steady; return the snapshot,
-    the pitch amplitude and the period in steps. Loads the result from the cache when it is there.
+    contact_clearance: float | None = None,
+) -> DevelopedLCO:
+    """Run open loop from a small pitch disturbance until the LCO is steady (:data:`LCO_CRITERIA`)
+    and return it; load it from the cache when it is there.
+
+    ``contact_clearance`` is the env's (default half an element): a motion that comes that close
+    to the ground before it settles has no usable cycle.
 
     Raises
     ------
-    ValueError
-        If the motion decays to rest (no LCO at these parameters), reaches the ground, or no
-        steady LCO forms.
+    NoLimitCycle
+        If the motion decays to rest, reaches the ground, fails or forms no steady cycle.
     """
-    flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=0.05))
-    path = cache_directory() / f"lco-{_key(plate, flow, wake, solver)}.npz"
+    flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH))
+    sim = Simulation(plate, flow, wake=wake, solver=solver, contact_clearance=contact_clearance)
+    directory = cache_directory()
+    key = _key(sim)
+    path = directory / f"lco-{key}.npz"
+    none_path = directory / f"lco-{key}.none.json"
+    known = _load_none(none_path)
+    if known is not None:
+        raise known
     if path.exists():
-        with np.load(path) as data:
-            arrays = {k[len("state_") :]: data[k] for k in data.files if k.startswith("state_")}
-            return Snapshot(arrays, 1), float(data["amplitude"]), int(data["period"])
-    sim = Simulation(plate, flow, wake=wake, solver=solver)
+        cached = _load(path, sim)
+        if cached is not None:
+            return cached
     try:
-        history, amplitude, steady, decayed = settle(sim, chunk, max_steps, tolerance=2e-3, rest_amplitude=1e-4)
+        result = _compute(sim, reduced_speed, height)
+    except NoLimitCycle as missing:
+        _write(none_path, lambda handle: handle.write(json.dumps(
+            {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}).encode()))  # fmt: skip
+        raise
+    _write(path, lambda handle: _save(handle, result))
+    return result
+
+
+def _compute(sim: Simulation, reduced_speed: float, height: float | None) -> DevelopedLCO:
+    where = f"V = {reduced_speed}, H = {height}"
+    try:
+        history, amplitude, steady, decayed = settle(sim, LCO_CRITERIA)
     except SimulationError as err:
-        raise ValueError(
-            f"the open-loop motion at V = {reduced_speed}, H = {height} fails before a limit cycle forms "
-            f"({err}); use start='disturbance' there"
+        reason = "ground" if err.cause == "ground" else "failed"
+        raise NoLimitCycle(
+            reason, f"the open-loop motion at {where} fails before a limit cycle forms ({err}); use start='disturbance' there"
         ) from err
     if decayed:
-        raise ValueError(
-            f"no limit cycle at V = {reduced_speed}, H = {height}: the motion decays; "
-            "use start='disturbance' below the flutter speed"
+        raise NoLimitCycle(
+            "decays", f"no limit cycle at {where}: the motion decays; use start='disturbance' below the flutter speed"
         )
     if not steady:
-        raise ValueError(f"no steady limit cycle within {max_steps} steps at V = {reduced_speed}")
+        raise NoLimitCycle(
+            "unsteady", f"no steady limit cycle within {LCO_CRITERIA.max_length:g} semichords at {where}"
+        )
+    chunk = int(round(LCO_CRITERIA.chunk * sim.n_elements / 2.0))
     period = int(round(period_in_samples(history.theta[-chunk:])))
-    snapshot = sim.snapshot()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, amplitude=amplitude, period=period, **{f"state_{k}": v for k, v in snapshot.arrays.items()})
-    os.replace(tmp, path)  # atomic: concurrent workers never read half a file
-    return snapshot, amplitude, period
+    return DevelopedLCO(sim.snapshot(), float(amplitude), period)
+
+
+def _save(handle, result: DevelopedLCO) -> None:
+    snap = result.snapshot
+    arrays = {f"state.{k}": v for k, v in state_arrays(snap.state).items()}
+    np.savez(
+        handle, format=CACHE_FORMAT, fingerprint=snap.fingerprint, settings=json.dumps(snap.settings),
+        level=snap.level, amplitude=result.pitch_amplitude, period=result.period, **arrays,
+    )  # fmt: skip
+
+
+def _load(path: Path, sim: Simulation) -> DevelopedLCO | None:
+    """The cached cycle, or ``None`` (after a warning, with the file moved aside) if it is unusable."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if int(data["format"]) != CACHE_FORMAT:
+                raise ValueError(f"format {int(data['format'])}, expected {CACHE_FORMAT}")
+            if str(data["fingerprint"]) != sim.fingerprint:
+                raise ValueError("it belongs to other settings")
+            arrays = {k[len("state.") :]: data[k] for k in data.files if k.startswith("state.")}
+            state = state_from_arrays(arrays, sim.config)
+            level = np.array(data["level"], dtype=float)
+            amplitude, period = float(data["amplitude"]), int(data["period"])
+            settings = json.loads(str(data["settings"]))
+        if level.shape != (8,) or not (np.all(np.isfinite(level)) and amplitude > 0 and period > 0):
+            raise ValueError("its level, amplitude or period is invalid")
+    except (OSError, EOFError, KeyError, ValueError, TypeError, zipfile.BadZipFile) as err:
+        _move_aside(path, err)
+        return None
+    return DevelopedLCO(Snapshot(state, level, settings, sim.fingerprint), amplitude, period)
+
+
+def _load_none(path: Path) -> NoLimitCycle | None:
+    if not path.exists():
+        return None
+    try:
+        entry = json.loads(path.read_text())
+        if entry["format"] != CACHE_FORMAT or entry["reason"] not in ("decays", "ground", "unsteady", "failed"):
+            raise ValueError("unknown format or reason")
+        return NoLimitCycle(entry["reason"], str(entry["message"]) + " (remembered in the LCO cache)")
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        _move_aside(path, err)
+        return None
+
+
+def _move_aside(path: Path, err: Exception) -> None:
+    bad = path.with_name(path.name + ".bad")
+    try:
+        os.replace(path, bad)
+        where = f"moved to {bad.name}"
+    except OSError:
+        where = "could not be moved"
+    warnings.warn(
+        f"LCO cache file {path} is unusable ({type(err).__name__}: {err}); {where}, recomputing",
+        RuntimeWarning,
+        stacklevel=4,
+    )
+
+
+def _write(path: Path, write) -> None:
+    """Write atomically through a unique temporary file; warn and go on if the location is unwritable."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+        os.replace(tmp, path)
+    except OSError as err:
+        warnings.warn(
+            f"could not write the LCO cache file {path} ({err}); continuing with the computed result "
+            "(set FLUTTER_ENV_CACHE to a writable folder to keep it)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +15,16 @@ from flutter_env.envs.lco_cache import developed_lco
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
 
-__all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES"]
+__all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES", "MAX_EPISODE_STEPS"]
+
+# Time limit of the registered ids: about 13 flutter cycles near the ground at N_el = 20
+# (150 steps a cycle), long enough to see a controller suppress the LCO and hold the plate.
+MAX_EPISODE_STEPS = 2000
+# One step costs about 0.13 ms at 20 elements, 0.7 ms at 100, 4 ms at 200 and 3.4 s at 1000 (the
+# dense solve grows as N^3): above SLOW_ELEMENTS training becomes impractical (a warning),
+# above MAX_ELEMENTS even an evaluation episode takes hours (an error).
+SLOW_ELEMENTS = 100
+MAX_ELEMENTS = 500
 
 # observation name -> scale (the observation is value / scale)
 OBSERVATION_SCALES = {
@@ -194,31 +204,39 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.plate = plate or Plate()
-        self.wake = wake or WakeSettings()
-        self.solver = solver or SolverSettings()
-        self.n_elements = n_elements
-        self.reward_weights = reward_weights or RewardWeights()
-        if not (math.isfinite(max_control_moment) and max_control_moment > 0):
+        self.n_elements = _check_n_elements(n_elements)
+        self.plate = _check_type("plate", Plate() if plate is None else plate, Plate)
+        self.wake = _check_type("wake", WakeSettings() if wake is None else wake, WakeSettings)
+        self.solver = _check_type("solver", SolverSettings() if solver is None else solver, SolverSettings)
+        self.reward_weights = _check_type(
+            "reward_weights", RewardWeights() if reward_weights is None else reward_weights, RewardWeights
+        )
+        if not (_is_real(max_control_moment) and math.isfinite(max_control_moment) and max_control_moment > 0):
             raise ValueError(f"max_control_moment must be positive and finite, got {max_control_moment!r}")
-        if not 0 < max_pitch < math.pi / 2:
+        if not (_is_real(max_pitch) and 0 < max_pitch < math.pi / 2):
             raise ValueError(f"max_pitch must lie in (0, pi/2) rad, got {max_pitch!r}")
+        if not isinstance(control, (bool, np.bool_)):
+            raise TypeError(f"control must be a bool (False: open loop), got {control!r}")
+        if isinstance(observations, str) or not isinstance(observations, (tuple, list)):
+            raise TypeError(f"observations must be a tuple of names such as ('theta', 'theta_rate'), got {observations!r}")
         unknown = [name for name in observations if name not in OBSERVATION_SCALES]
         if unknown or not observations:
             raise ValueError(f"observations: unknown names {unknown}; choose from {list(OBSERVATION_SCALES)}")
-        if not (isinstance(history_length, int) and history_length >= 1):
+        if len(set(observations)) != len(observations):
+            raise ValueError(f"observations: each name at most once, got {observations!r}")
+        if isinstance(history_length, bool) or not isinstance(history_length, (int, np.integer)) or history_length < 1:
             raise ValueError(f"history_length must be a positive integer, got {history_length!r}")
         self.max_control_moment = float(max_control_moment)
         self.control = bool(control)
         self.observations = tuple(observations)
-        self.history_length = history_length
+        self.history_length = int(history_length)
         self.max_pitch = float(max_pitch)
-        self.contact_clearance = resolve_contact_clearance(contact_clearance, n_elements)
+        self.contact_clearance = resolve_contact_clearance(contact_clearance, self.n_elements)
         self.speed_range = self._check_range("speed_range", speed_range, 0.0)
         self.height_range = self._check_range("height_range", height_range, 0.0)
         self.start = self._check_start(start)
         # validate the nominal operating point now, not at the first reset
-        self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=n_elements).reduced_speed
+        self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=self.n_elements).reduced_speed
         self.height = Flow(height=height).height
 
         self._scales = [OBSERVATION_SCALES[name] for name in self.observations]
@@ -228,14 +246,17 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         bound = np.full(size, OBSERVATION_BOUND, dtype=np.float32)
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
         self.sim: Simulation | None = None
-        self._frames = np.zeros((history_length, len(self.observations)))
+        self._frames = np.zeros((self.history_length, len(self.observations)))
         self._figure = None
+        self._termination: str | None = None
 
     # -- validation helpers ------------------------------------------------------------------
     @staticmethod
     def _check_range(name: str, value: tuple[float, float] | None, lower: float) -> tuple[float, float] | None:
         if value is None:
             return None
+        if isinstance(value, str) or len(value) != 2 or not all(_is_real(v) for v in value):
+            raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
         low, high = (float(v) for v in value)
         if not (math.isfinite(low) and math.isfinite(high) and lower < low <= high):
             raise ValueError(f"{name} must be (low, high) with {lower} < low <= high, got {value!r}")
@@ -243,7 +264,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @staticmethod
     def _check_start(start: str) -> str:
-        if start not in ("lco", "disturbance"):
+        if not isinstance(start, str) or start not in ("lco", "disturbance"):
             raise ValueError(f"start must be 'lco' or 'disturbance', got {start!r}")
         return start
 
@@ -257,23 +278,32 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         speed = options.get("reduced_speed", self._draw(self.speed_range, self.reduced_speed, 0.01))
         height = options.get("height", self._draw(self.height_range, self.height, 0.05))
         initial = options.get("initial_state")
-        start = self._check_start(options.get("start", "disturbance" if initial is not None else self.start))
         if initial is not None and not isinstance(initial, InitialState):
             raise ValueError(f"reset: initial_state must be an InitialState, got {type(initial).__name__}")
+        if initial is not None and options.get("start", "disturbance") != "disturbance":
+            raise ValueError("reset: initial_state sets a disturbance start; it cannot be combined with start='lco'")
+        start = self._check_start(options.get("start", "disturbance" if initial is not None else self.start))
+        if initial is not None and abs(initial.theta) >= self.max_pitch:
+            raise ValueError(
+                f"reset: initial_state.theta = {initial.theta!r} is beyond max_pitch = {self.max_pitch} rad "
+                "(the episode would end at once)"
+            )
         if start == "disturbance" and initial is None:
             theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
             initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
-        flow = Flow(reduced_speed=float(speed), height=height, n_elements=self.n_elements, initial=initial or InitialState())
+        flow = Flow(reduced_speed=speed, height=height, n_elements=self.n_elements, initial=initial or InitialState())
         self.sim = Simulation(
             self.plate, flow, wake=self.wake, solver=self.solver, record_history=False,
             contact_clearance=self.contact_clearance,
         )  # fmt: skip
         if start == "lco":
-            snapshot, _, period = developed_lco(
-                self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver
-            )
-            self.sim.restore(snapshot)
-            self.sim.run(int(self.np_random.integers(0, period)))  # a random phase of the cycle
+            lco = developed_lco(
+                self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver,
+                contact_clearance=self.contact_clearance,
+            )  # fmt: skip
+            self.sim.restore(lco.snapshot)
+            self.sim.run(int(self.np_random.integers(0, lco.period)))  # a random phase of the cycle
+        self._termination = None
         self._frames[:] = 0.0
         self._applied = 0.0
         self._measure()
@@ -285,9 +315,13 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.sim is None:
             raise RuntimeError("PlateFlutterGroundEnv: call reset() before step()")
-        value = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-        if not math.isfinite(value):
-            raise ValueError(f"PlateFlutterGroundEnv.step: the action must be finite, got {action!r}")
+        value = self._action_value(action)
+        if self._termination is not None:
+            gym.logger.warn(
+                "You are calling 'step()' even though this environment has already returned terminated = True "
+                f"({self._termination}). Call 'reset()' first; the plate stays where it ended and the reward is 0."
+            )
+            return self._observation(), 0.0, True, False, self._info(self._termination)
         value = min(1.0, max(-1.0, value)) if self.control else 0.0
         self._applied = value * self.max_control_moment
         cause = None
@@ -299,6 +333,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         h, theta = self._values[0], self._values[2]
         if cause is None and abs(theta) > self.max_pitch:
             cause = "pitch_limit"
+        self._termination = cause
         self._push_frame()
         w = self.reward_weights
         cost = (theta / w.theta_ref) ** 2 + w.plunge * (h / w.h_ref) ** 2 + w.effort * value**2
@@ -306,6 +341,19 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, cause is not None, False, self._info(cause)
+
+    @staticmethod
+    def _action_value(action: np.ndarray) -> float:
+        """The action as one float; a clear error for a wrong shape, a complex or a non-finite value."""
+        array = np.asarray(action)
+        if array.dtype.kind not in "fiub":
+            raise TypeError(f"PlateFlutterGroundEnv.step: the action must be real, got {action!r} ({array.dtype})")
+        if array.shape not in ((), (1,)):
+            raise ValueError(f"PlateFlutterGroundEnv.step: the action must have shape (1,) (or be a scalar), got {array.shape}")
+        value = float(array.reshape(-1)[0])
+        if not math.isfinite(value):
+            raise ValueError(f"PlateFlutterGroundEnv.step: the action must be finite, got {action!r}")
+        return value
 
     def _draw(self, bounds: tuple[float, float] | None, nominal: float | None, grid: float) -> float | None:
         if bounds is None:
@@ -372,3 +420,30 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         state = self.__dict__.copy()
         state["_figure"] = None  # figures do not travel to subprocesses
         return state
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_type(name: str, value: object, kind: type) -> object:
+    if not isinstance(value, kind):
+        raise TypeError(f"{name} must be a {kind.__name__}, got {type(value).__name__}")
+    return value
+
+
+def _check_n_elements(value: object) -> int:
+    """``n_elements`` checked before anything is derived from it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"n_elements must be an integer number of bound elements, got {value!r}")
+    if not 2 <= value <= MAX_ELEMENTS:
+        raise ValueError(
+            f"n_elements must lie in [2, {MAX_ELEMENTS}], got {value!r} (the default 20 is converged to about 0.5 %)"
+        )
+    if value > SLOW_ELEMENTS:
+        warnings.warn(
+            f"n_elements = {value}: one step costs about (N/20)^3 times the default's 0.13 ms; "
+            f"above {SLOW_ELEMENTS} elements training is impractical",
+            stacklevel=3,
+        )
+    return int(value)

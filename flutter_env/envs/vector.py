@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from flutter_env.envs.plate_flutter_ground import PlateFlutterGroundEnv
+from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS, PlateFlutterGroundEnv
 
 __all__ = ["PlateFlutterGroundVectorEnv"]
 
@@ -26,10 +26,12 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int = 2000, render_mode: str | None = None, **kwargs: Any):
-        if not (isinstance(num_envs, int) and num_envs >= 1):
+    def __init__(
+        self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS, render_mode: str | None = None, **kwargs: Any
+    ):
+        if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
+        if isinstance(max_episode_steps, bool) or not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
             raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
         self.envs = [PlateFlutterGroundEnv(render_mode=render_mode, **kwargs) for _ in range(num_envs)]
         self.num_envs = num_envs
@@ -43,7 +45,14 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._ended = np.zeros(num_envs, dtype=bool)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
-        seeds = seed if isinstance(seed, list) else [None if seed is None else seed + i for i in range(self.num_envs)]
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"reset: seed is a list of {len(seed)} seeds for {self.num_envs} plates")
+            seeds = list(seed)
+        elif seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        else:
+            raise TypeError(f"reset: seed must be an int, a list of {self.num_envs} ints or None, got {seed!r}")
         observations, infos = [], {}
         for i, (env, s) in enumerate(zip(self.envs, seeds)):
             obs, info = env.reset(seed=s, options=options)
@@ -54,7 +63,7 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         return np.stack(observations), infos
 
     def step(self, actions: np.ndarray):
-        actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+        actions = self._checked_actions(actions)
         observations = np.empty(self.observation_space.shape, dtype=np.float32)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
@@ -71,6 +80,19 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             infos = self._add_info(infos, info, i)
         self._ended = terminated | truncated
         return observations, rewards, terminated, truncated, infos
+
+    def _checked_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Actions as ``(num_envs, 1)`` float64, checked for every plate before any plate steps."""
+        array = np.asarray(actions)
+        if array.dtype.kind not in "fiub":
+            raise TypeError(f"step: actions must be real numbers, got dtype {array.dtype}")
+        if array.shape not in ((self.num_envs, 1), (self.num_envs,)):
+            raise ValueError(f"step: actions must have shape ({self.num_envs}, 1), got {array.shape}")
+        array = array.astype(np.float64).reshape(self.num_envs, 1)
+        bad = np.nonzero(~np.isfinite(array[:, 0]))[0]
+        if bad.size:
+            raise ValueError(f"step: the actions of plates {bad.tolist()} are not finite ({array[bad, 0].tolist()})")
+        return array
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:

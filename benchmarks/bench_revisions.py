@@ -1,0 +1,76 @@
+"""Speed of ``Simulation.step`` in two source trees, measured side by side (prints figures).
+
+    python benchmarks/bench_revisions.py OLD_TREE [NEW_TREE] [--rounds 7]
+
+Each tree is a checkout of this repository (``git worktree add /tmp/old main`` makes one;
+``NEW_TREE`` defaults to this one). Every round runs each tree once, in alternating order, in a
+fresh subprocess that imports that tree's ``flutter_env``, compiles, warms up 3000 steps and
+times blocks of 1000 steps in a developed near-ground LCO (V = 1.95, H = 0.5) and far from the
+ground (V = 2.15). The table gives the medians over rounds and the ratio new/old, so a shared,
+noisy machine affects both alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+_PROBE = r"""
+import json, time
+import numpy as np
+from flutter_env import Flow, InitialState, Simulation
+out = {}
+for name, flow in (("ground", Flow(reduced_speed=1.95, height=0.5)),
+                   ("far", Flow(reduced_speed=2.15, initial=InitialState(theta=0.2)))):
+    sim = Simulation(flow=flow, record_history=False)
+    sim.run(3000)
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        sim.run(1000)
+        times.append(time.perf_counter() - start)
+    out[name] = 1000 / float(np.median(times))
+print(json.dumps(out))
+"""
+
+
+def measure(tree: Path) -> dict[str, float]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    result = subprocess.run([sys.executable, "-c", _PROBE], env=env, cwd=tree, capture_output=True, text=True, check=True)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("old", type=Path, help="source tree of the reference revision")
+    parser.add_argument("new", type=Path, nargs="?", default=Path(__file__).resolve().parents[1])
+    parser.add_argument("--rounds", type=int, default=7)
+    args = parser.parse_args(argv)
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
+    for tree in (args.old, args.new):
+        if not (tree / "flutter_env" / "__init__.py").exists():
+            parser.error(f"{tree} holds no flutter_env package")
+    results: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
+    for k in range(args.rounds):
+        order = ("old", "new") if k % 2 == 0 else ("new", "old")
+        for which in order:
+            results[which].append(measure(getattr(args, which)))
+        print(f"round {k + 1}/{args.rounds} done", file=sys.stderr, flush=True)
+    print(f"Simulation.step, steps/s, median of {args.rounds} alternating rounds (each a median of 5 blocks)")
+    print(f"{'case':10s} {'old':>10s} {'new':>10s} {'new/old':>8s}")
+    for case in ("ground", "far"):
+        old = float(np.median([r[case] for r in results["old"]]))
+        new = float(np.median([r[case] for r in results["new"]]))
+        print(f"{case:10s} {old:10,.0f} {new:10,.0f} {new / old:8.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,349 @@
+"""Flutter stability of the time-domain model: growth rates, critical speeds, limit cycles, the
+onset sweep over heights, and loads over a limit cycle against the same motion imposed far from
+the ground.
+
+Each function runs the simulation; none of them tunes anything to a target. The drivers (the
+onset CLI, the figures) sit above this module.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flutter_env.analysis import (
+    CrossingFit,
+    WorkPerCycle,
+    critical_speed_eq12,
+    growth_rate,
+    last_cycle,
+    lco_amplitude,
+    matrix_pencil,
+    oscillation_amplitudes,
+    work_per_cycle,
+    zero_crossing,
+)
+from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
+from flutter_env.simulation import History, Simulation, SimulationError, recorded_motion
+from flutter_env.theodorsen import flutter_solution
+
+__all__ = [
+    "growth_rate_at",
+    "critical_speed_from_damping",
+    "LimitCycle",
+    "SettleCriteria",
+    "settle",
+    "limit_cycle",
+    "critical_speed_from_lcos",
+    "imposed_motion_comparison",
+    "SweepSettings",
+    "critical_speeds",
+    "onset_sweep",
+]
+
+
+def growth_rate_at(
+    reduced_speed: float,
+    height: float | None = None,
+    plate: Plate | None = None,
+    n_elements: int = 20,
+    wake: WakeSettings | None = None,
+    theta0: float = 0.01,
+    skip: float = 100.0,
+    window: float = 400.0,
+) -> float:
+    """Growth rate (per semichord of travel) of the least-damped mode after a small pitch disturbance.
+
+    The first ``skip`` semichords (the impulsive start) are discarded and the next ``window``
+    fitted by the matrix pencil method. ``theta0 = 0.01`` keeps the motion linear: the rate differs
+    from that at ``theta0 = 0.001`` by less than 1e-6. The window ends early once the pitch exceeds
+    ten times ``theta0`` (no longer small) or the run fails; with less than two flutter periods
+    left the rate is returned as ``inf`` (strongly unstable).
+    """
+    sim = Simulation(
+        plate, Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0)),
+        wake=wake,
+    )  # fmt: skip
+    per_semichord = n_elements / 2.0
+    first = int(round(skip * per_semichord))
+    total = first + int(round(window * per_semichord))
+    limit = 10.0 * abs(theta0)
+    try:
+        while sim.step_count < total:
+            sim.step()
+            if abs(sim.state[2]) > limit:
+                break
+    except SimulationError:
+        pass
+    theta = sim.history.theta[first:]
+    if theta.size * 2.0 / n_elements < 2 * 2 * math.pi / 0.4:  # two periods at k ~ 0.4
+        return math.inf
+    return growth_rate(theta, 2.0 / n_elements)
+
+
+def critical_speed_from_damping(speeds, height: float | None = None, **kwargs) -> tuple[CrossingFit, np.ndarray]:
+    """Zero crossing of the growth rate fitted over ``speeds``; returns the fit and the rates."""
+    rates = np.array([growth_rate_at(float(v), height, **kwargs) for v in speeds])
+    return zero_crossing(np.asarray(speeds, dtype=float), rates), rates
+
+
+@dataclass(frozen=True)
+class LimitCycle:
+    """A limit cycle: pitch (rad) and plunge (chords) amplitudes, frequency per semichord, whether
+    the amplitude test judged it steady, and whether the plate came within half an element of
+    the ground (then the run stops: the lattice cannot resolve the gap)."""
+
+    reduced_speed: float
+    pitch_amplitude: float
+    plunge_amplitude: float
+    frequency: float
+    steady: bool
+    steps: int
+    ground_strike: bool = False
+
+
+@dataclass(frozen=True)
+class SettleCriteria:
+    """When a run counts as settled on a limit cycle (or at rest).
+
+    Every ``chunk`` semichords of travel, the pitch amplitude of the last ``cycles`` oscillations
+    is compared with that of the ``cycles`` before (:func:`~flutter_env.analysis.lco_amplitude`):
+    steady when they differ by less than ``tolerance`` (relative); at rest when it is below
+    ``rest_amplitude`` (rad). A run that is neither after ``max_length`` semichords is unsteady.
+    """
+
+    chunk: float = 1000.0
+    max_length: float = 20000.0
+    tolerance: float = 1e-3
+    rest_amplitude: float = 5e-5
+    cycles: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("chunk", "max_length", "tolerance", "rest_amplitude"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SettleCriteria.{name} must be a positive number, got {value!r}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 2:
+            raise ValueError(f"SettleCriteria.cycles must be an integer >= 2, got {self.cycles!r}")
+
+
+def settle(sim: Simulation, criteria: SettleCriteria) -> tuple[History, float, bool, bool]:
+    """Run ``sim`` in chunks until its pitch LCO is steady, has decayed to rest, or the maximum
+    length has passed (see :class:`SettleCriteria`).
+
+    Returns the history, the amplitude, whether it is steady and whether it decayed. A
+    ``SimulationError`` (the plate reaching the ground, say) propagates to the caller.
+    """
+    per_semichord = sim.n_elements / 2.0
+    chunk_steps = int(round(criteria.chunk * per_semichord))
+    max_steps = math.ceil(criteria.max_length * per_semichord)
+    while True:
+        history = sim.run(chunk_steps)
+        amplitude, steady = lco_amplitude(history.theta, cycles=criteria.cycles, tolerance=criteria.tolerance)
+        decayed = amplitude < criteria.rest_amplitude
+        if steady or decayed or sim.step_count >= max_steps:
+            return history, amplitude, steady, decayed
+
+
+def limit_cycle(
+    reduced_speed: float,
+    height: float | None = None,
+    plate: Plate | None = None,
+    n_elements: int = 20,
+    wake: WakeSettings | None = None,
+    solver: SolverSettings | None = None,
+    theta0: float = 0.05,
+    criteria: SettleCriteria | None = None,
+) -> LimitCycle:
+    """Run from a pitch disturbance ``theta0`` until the pitch amplitude is steady and return the
+    limit cycle (:class:`SettleCriteria`; by default steady to 0.1 % over 10 oscillations, checked
+    every 1000 semichords up to 20000). A motion that decays to rest returns zero amplitudes.
+    """
+    criteria = criteria or SettleCriteria(rest_amplitude=1e-3 * abs(theta0))
+    flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0))
+    sim = Simulation(plate, flow, wake=wake, solver=solver)
+    try:
+        history, amplitude, steady, decayed = settle(sim, criteria)
+    except SimulationError as err:
+        if err.cause != "ground":
+            raise
+        history = sim.history
+        amplitude = float(np.max(np.abs(history.theta)))
+        return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
+                          sim.step_count, ground_strike=True)  # fmt: skip
+    if decayed:
+        return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
+    tail = history.s > history.s[-1] - 0.25 * criteria.chunk
+    plunge = oscillation_amplitudes(history.h[tail])
+    fit = matrix_pencil(history.theta[tail], 2.0 / n_elements, n_modes=1)
+    frequency = float(fit.omega[np.argmax(fit.amplitude)])
+    return LimitCycle(reduced_speed, amplitude, float(plunge[-10:].mean()), frequency, steady, sim.step_count)
+
+
+def critical_speed_from_lcos(first: LimitCycle, second: LimitCycle) -> float:
+    """Eq. (12) from two supercritical limit cycles."""
+    return critical_speed_eq12(
+        first.reduced_speed, first.pitch_amplitude, second.reduced_speed, second.pitch_amplitude
+    )
+
+
+# -- the onset sweep -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What the onset sweep runs, in semichords of travel and reduced speeds.
+
+    The damping crossing is bracketed on ``coarse_speeds`` speeds over ``speed_range`` (default:
+    0.75 to 1.15 times Theodorsen's V_c), then fitted on ``fine_speeds`` speeds within
+    ``fine_half_width`` of the bracketed crossing. LCOs run at ``V_c + lco_offsets`` from
+    ``theta0 = 0.05`` until steady (``limit_cycle``); a large disturbance (``theta0 = 0.25``) at
+    ``V_c - subcritical_offset`` tells a subcritical bifurcation (it keeps an LCO) from a
+    supercritical one (it decays).
+    """
+
+    n_elements: int = 20
+    speed_range: tuple[float, float] | None = None
+    coarse_speeds: int = 7
+    fine_speeds: int = 4
+    fine_half_width: float = 0.02
+    skip: float = 100.0
+    window: float = 400.0
+    lco_offsets: tuple[float, float] = (0.03, 0.06)
+    subcritical_offset: float = 0.02
+    lco_max_length: float = 20000.0
+
+
+def _rate_job(plate: Plate, height: float | None, v: float, settings: SweepSettings) -> float:
+    return growth_rate_at(v, height, plate, settings.n_elements, skip=settings.skip, window=settings.window)
+
+
+def _lco_job(plate: Plate, height: float | None, v: float, theta0: float, settings: SweepSettings) -> LimitCycle:
+    criteria = SettleCriteria(max_length=settings.lco_max_length, rest_amplitude=1e-3 * theta0)
+    return limit_cycle(v, height, plate, settings.n_elements, theta0=theta0, criteria=criteria)
+
+
+def _run_all(jobs: list, n_jobs: int, desc: str) -> list:
+    """Run delayed calls through joblib (the configured backend), in order, with a progress bar."""
+    from joblib import Parallel
+    from tqdm.auto import tqdm
+
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
+    return list(tqdm(results, total=len(jobs), desc=desc, unit="run", leave=False))
+
+
+def _bracket(speeds: np.ndarray, rates: np.ndarray) -> float | None:
+    """Linear interpolation at the first sign change of the growth rate from - to +."""
+    for i in range(len(speeds) - 1):
+        if rates[i] < 0 <= rates[i + 1]:
+            return float(speeds[i] - rates[i] * (speeds[i + 1] - speeds[i]) / (rates[i + 1] - rates[i]))
+    return None
+
+
+def critical_speeds(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> tuple:
+    """Damping crossings at each height.
+
+    Returns the coarse speeds, their growth rates (one row per height), and, keyed by the index
+    of each height where the damping changes sign, the fits, the fine speeds and their rates.
+    """
+    from joblib import delayed
+
+    low, high = _speed_range(plate, settings)
+    coarse = np.linspace(low, high, settings.coarse_speeds)
+    jobs = [delayed(_rate_job)(plate, h, float(v), settings) for h in heights for v in coarse]
+    coarse_rates = np.array(_run_all(jobs, n_jobs, "bracketing")).reshape(len(heights), -1)
+    guesses = [_bracket(coarse, r) for r in coarse_rates]
+    fine = {i: np.linspace(g - settings.fine_half_width, g + settings.fine_half_width, settings.fine_speeds)
+            for i, g in enumerate(guesses) if g is not None}  # fmt: skip
+    jobs = [delayed(_rate_job)(plate, heights[i], float(v), settings) for i, speeds in fine.items() for v in speeds]
+    flat = iter(_run_all(jobs, n_jobs, "damping fits"))
+    fine_rates = {i: np.array([next(flat) for _ in speeds]) for i, speeds in fine.items()}
+    fits = {i: zero_crossing(fine[i], fine_rates[i]) for i in fine}
+    return coarse, coarse_rates, fits, fine, fine_rates
+
+
+def _speed_range(plate: Plate, settings: SweepSettings) -> tuple[float, float]:
+    if settings.speed_range is not None:
+        return settings.speed_range
+    v_t = flutter_solution(plate).V_c
+    return 0.75 * v_t, 1.15 * v_t
+
+
+def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> dict:
+    """Critical speeds, LCOs and the bifurcation type at each height; a JSON-ready dict."""
+    from joblib import delayed
+
+    theodorsen = flutter_solution(plate)
+    low, high = _speed_range(plate, settings)
+    coarse, coarse_rates, fits, fine, fine_rates = critical_speeds(plate, heights, settings, n_jobs)
+
+    lco_jobs, keys = [], []
+    for i, fit in fits.items():
+        for offset in settings.lco_offsets:
+            lco_jobs.append(delayed(_lco_job)(plate, heights[i], fit.V_c + offset, 0.05, settings))
+            keys.append((i, "lco"))
+        lco_jobs.append(delayed(_lco_job)(plate, heights[i], fit.V_c - settings.subcritical_offset, 0.25, settings))
+        keys.append((i, "below"))
+    cycles: dict[int, dict[str, list[LimitCycle]]] = {i: {"lco": [], "below": []} for i in fits}
+    for (i, kind), cycle in zip(keys, _run_all(lco_jobs, n_jobs, "limit cycles")):
+        cycles[i][kind].append(cycle)
+
+    results = []
+    for i, h in enumerate(heights):
+        entry: dict = {"H": h, "coarse": [{"V": float(v), "rate": float(r)} for v, r in zip(coarse, coarse_rates[i])]}
+        if i not in fits:
+            entry.update(V_c_damping=None, V_c_damping_uncertainty=None, V_c_eq12=None, lco=[], bifurcation=None,
+                         note=f"no flutter between V = {low:.3f} and {high:.3f}")  # fmt: skip
+            results.append(entry)
+            continue
+        fit = fits[i]
+        lcos = cycles[i]["lco"]
+        below = cycles[i]["below"][0]
+        usable = all(c.steady and not c.ground_strike and c.pitch_amplitude > 0 for c in lcos)
+        entry.update(
+            V_c_damping=fit.V_c,
+            V_c_damping_uncertainty=fit.uncertainty,
+            growth_rates=[{"V": float(v), "rate": float(r)} for v, r in zip(fine[i], fine_rates[i])],
+            V_c_eq12=critical_speed_from_lcos(lcos[0], lcos[1]) if usable else None,
+            lco=[_lco_dict(c) for c in lcos],
+            below_onset=_lco_dict(below),
+            bifurcation="subcritical" if below.pitch_amplitude > 0 and below.steady else "supercritical",
+        )
+        results.append(entry)
+    return {
+        "plate": dataclasses.asdict(plate),
+        "settings": dataclasses.asdict(settings),
+        "theodorsen": {"V_c": theodorsen.V_c, "k": theodorsen.k, "omega_ratio": theodorsen.omega_ratio},
+        "results": results,
+    }
+
+
+def _lco_dict(c: LimitCycle) -> dict:
+    return {
+        "V": c.reduced_speed,
+        "pitch_amplitude": c.pitch_amplitude,
+        "plunge_amplitude": c.plunge_amplitude,
+        "frequency": c.frequency,
+        "steady": c.steady,
+        "ground_strike": c.ground_strike,
+    }
+
+
+def imposed_motion_comparison(
+    plate: Plate, v: float, height: float, n_elements: int = 20, steps: int = 12000
+) -> tuple[History, History, slice, list[WorkPerCycle]]:
+    """The near-ground LCO at ``v`` and the same motion imposed on the plate far from the ground.
+
+    Returns both histories, the slice of their last common cycle and the work per cycle of each
+    (the paper's Section V.C).
+    """
+    near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n_elements))
+    near_history = near.run(steps)
+    far = Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n_elements), motion=recorded_motion(near_history))
+    far_history = far.run(steps)
+    cycle = last_cycle(near_history.theta)
+    works = [work_per_cycle(x.h[cycle], x.theta[cycle], x.cn[cycle], x.cm[cycle]) for x in (near_history, far_history)]
+    return near_history, far_history, cycle, works

@@ -1,0 +1,349 @@
+"""The typed state of one simulation: configuration, dynamic state, work area, snapshots.
+
+Everything the compiled step reads or writes is in four containers, all NamedTuples of scalars
+and arrays (numba takes them as they are, and a measurement showed no cost over the positional
+arrays they replace):
+
+* :class:`Config` - what is fixed for a run (discretisation, ground, wake limits, corrector
+  settings, and the :class:`~flutter_env.structure.Structure` coefficients);
+* :class:`State` - what a step advances: the integrator histories (:class:`Integrator`), the
+  loads and circulations, the wake (:class:`Wake`) and the far wake (:class:`FarWake`);
+* :class:`Work` - scratch arrays of one step, preallocated so that the time loop allocates nothing;
+* :class:`Snapshot` - a deep copy of a ``State`` plus the fingerprint of every setting that shapes
+  the trajectory and of :data:`PHYSICS_VERSION`.
+
+All quantities are in the paper's units: length one element ``l = c / N_el``, time ``l / U``.
+Mutable counters are arrays of shape ``(1,)`` so that a kernel can advance them in place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings
+from flutter_env.structure import Structure, structural_coefficients
+
+__all__ = [
+    "PHYSICS_VERSION",
+    "FAR_FIELD_ORDER",
+    "SHED_OFFSET",
+    "Config",
+    "Integrator",
+    "Wake",
+    "FarWake",
+    "State",
+    "Work",
+    "Snapshot",
+    "trajectory_settings",
+    "fingerprint",
+    "make_config",
+    "make_state",
+    "make_work",
+    "grow_wake",
+    "copy_state",
+    "state_arrays",
+    "state_from_arrays",
+]
+
+# Bump whenever a change of the numerics changes a trajectory (tests/test_state.py ties this
+# number to a reference trajectory), so that cached limit cycles and snapshots of the old
+# numerics are refused instead of silently mixed with the new.
+PHYSICS_VERSION = 1
+
+# The far wake acts on the plate through a Taylor series of this many terms about mid-chord:
+# the frozen wake starts free_length chords behind, so terms fall off like (1/(2 free_length))^k
+# and 16 terms are exact to round-off for every free length the settings allow.
+FAR_FIELD_ORDER = 16
+# The shed vortex lies a quarter element behind the trailing edge, continuing the lumped-vortex
+# lattice (bound vortex at the quarter point of each element).
+SHED_OFFSET = 0.25
+# Initial wake capacity in vortices; it doubles whenever it fills (a default 4-chord free wake
+# at N_el = 20 holds 80, the coarsened far wake a few hundred).
+INITIAL_WAKE_CAPACITY = 256
+# Corrector convergence scales: a change is small against |value| + scale, with the scale a
+# milliradian of pitch and a thousandth of a semichord of plunge (rates scaled by the pitch
+# frequency), so that states passing through zero converge without an absolute tolerance.
+PITCH_SCALE = 1e-3
+PLUNGE_SCALE_SEMICHORDS = 1e-3
+# "no limit" for the free-wake length and the wake age of an uncut free wake
+UNBOUNDED = 1 << 62
+
+
+class Config(NamedTuple):
+    """What stays fixed over a run (paper units)."""
+
+    n_elements: int
+    s_elastic_axis: float  # elastic axis distance from the leading edge, in elements
+    core_radius: float  # Lamb-Oseen core radius, in elements
+    ground: bool
+    z_reference: float  # rest height of the elastic axis (H N_el; 0 without ground)
+    aerodynamics: bool  # False: the plate in vacuo
+    coarsening: float  # far-wake merge ratio (0: no merging)
+    n_free_max: int  # newest vortices that move freely
+    max_age: int  # steps after which a vortex joins the residual vortex
+    tolerance: float  # corrector tolerance
+    max_iterations: int  # corrector iterations allowed per step
+    scale: np.ndarray  # (4,) absolute scales of (h, h', theta, theta') in the convergence test
+    structure: Structure
+
+
+class Integrator(NamedTuple):
+    """Newest-first histories of the Hamming predictor-corrector, and the step counter."""
+
+    y: np.ndarray  # (4, 4) states (h, h', theta, theta') at levels n, n-1, n-2, n-3
+    rate: np.ndarray  # (3, 4) state rates without control at levels n, n-1, n-2
+    control_influence: np.ndarray  # (3, 4) d(rate)/d(control) at the same levels
+    predictor_error: np.ndarray  # (4,) predictor minus corrector of the last Hamming step
+    step: np.ndarray  # (1,) int64: steps taken
+
+
+class Wake(NamedTuple):
+    """Wake elements, oldest first: ``count[0]`` of ``capacity`` slots are in use.
+
+    An element is a single shed vortex or, far downstream, a merged group that keeps the
+    group's circulation and dipole moment.
+    """
+
+    x: np.ndarray  # (capacity,) position downstream of the elastic axis
+    z: np.ndarray  # (capacity,) height above the ground (or the rest height without ground)
+    gamma: np.ndarray  # (capacity,) circulation, clockwise positive, per U l
+    dipole_x: np.ndarray  # (capacity,) dipole moment of a merged group about its position
+    dipole_z: np.ndarray  # (capacity,)
+    weight: np.ndarray  # (capacity,) number of shed vortices the element holds
+    age: np.ndarray  # (capacity,) steps since its youngest member was shed
+    count: np.ndarray  # (1,) int64: elements in use
+
+
+class FarWake(NamedTuple):
+    """The frozen far wake as seen by the plate, and the residual vortex beyond the wake length."""
+
+    coefficients: np.ndarray  # (FAR_FIELD_ORDER,) complex Taylor coefficients of u - i w
+    centre: np.ndarray  # (2,) expansion centre (the mid-chord)
+    residual_x: np.ndarray  # (1,) position of the residual vortex
+    residual_z: np.ndarray  # (1,)
+    residual_gamma: np.ndarray  # (1,) its circulation (keeps the total zero)
+    n_merged: np.ndarray  # (1,) int64: shed vortices absorbed into the residual vortex
+
+
+class State(NamedTuple):
+    """Everything a step advances."""
+
+    integrator: Integrator
+    loads: np.ndarray  # (2,) C_n, C_m at the present level
+    circulation: np.ndarray  # (2, N + 1) bound + shed circulations, present and previous level
+    wake: Wake
+    far: FarWake
+
+
+class Work(NamedTuple):
+    """Scratch arrays of one step (no state; contents are meaningless between steps)."""
+
+    s_bound: np.ndarray  # (N,) bound-vortex stations from the leading edge
+    s_control: np.ndarray  # (N,) control-point stations
+    s_shed: np.ndarray  # (1,) station of the shed vortex
+    matrix: np.ndarray  # (N + 1, N + 1) influence matrix with Kelvin's row
+    rhs: np.ndarray  # (N + 1,)
+    vortex_x: np.ndarray  # (N + 1,) bound vortices then the shed vortex
+    vortex_z: np.ndarray  # (N + 1,)
+    control_x: np.ndarray  # (N,) control points
+    control_z: np.ndarray  # (N,)
+    bound_u: np.ndarray  # (N,) induced velocity at the bound vortices
+    bound_w: np.ndarray  # (N,)
+    control_u: np.ndarray  # (N,) induced velocity at the control points
+    control_w: np.ndarray  # (N,)
+    unit_u: np.ndarray  # (N,) velocity of one unit vortex at the control points
+    unit_w: np.ndarray  # (N,)
+    source_x: np.ndarray  # (N + 2 + capacity,) vortices that convect the wake
+    source_z: np.ndarray
+    source_gamma: np.ndarray
+    target_u: np.ndarray  # (N + 2 + capacity,) their induced velocity
+    target_w: np.ndarray
+
+
+def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> dict:
+    """The settings that shape a trajectory from a given state, flattened to ``"group.name"``.
+
+    The initial state is left out (a restored state replaces it), and so is the contact
+    clearance (it ends a run, it does not change it).
+    """
+    settings = {"physics_version": PHYSICS_VERSION}
+    groups = {"plate": plate, "flow": flow, "wake": wake, "solver": solver}
+    for group, value in groups.items():
+        for name, item in dataclasses.asdict(value).items():
+            if group == "flow" and name == "initial":
+                continue
+            settings[f"{group}.{name}"] = item
+    return settings
+
+
+def fingerprint(settings: dict) -> str:
+    """A short stable hash of :func:`trajectory_settings`."""
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24]
+
+
+class Snapshot(NamedTuple):
+    """A complete copy of a simulation's state, with what it takes to continue it.
+
+    ``level`` holds the present history record ``(s, h, h_rate, theta, theta_rate, cn, cm,
+    control)`` in user units, so that a restored history continues from the snapshot's ``s``.
+    """
+
+    state: State
+    level: np.ndarray  # (8,)
+    settings: dict
+    fingerprint: str
+
+
+def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> Config:
+    """The configuration of a run (paper units)."""
+    n = flow.n_elements
+    v = flow.reduced_speed
+    if wake.free_length is None:
+        n_free_max = max_age = UNBOUNDED
+    else:
+        n_free_max = max(1, int(round(wake.free_length * n)))
+        max_age = int(round(wake.length * n))
+    omega = 2.0 / (n * v)  # pitch frequency per step
+    h_scale = PLUNGE_SCALE_SEMICHORDS * n / 2.0
+    return Config(
+        n_elements=n,
+        s_elastic_axis=(1.0 + plate.a) * n / 2.0,
+        core_radius=float(wake.core_radius),
+        ground=flow.ground,
+        z_reference=flow.height * n if flow.ground else 0.0,
+        aerodynamics=bool(solver.aerodynamics),
+        coarsening=float(wake.coarsening),
+        n_free_max=n_free_max,
+        max_age=max_age,
+        tolerance=float(solver.tolerance),
+        max_iterations=int(solver.max_iterations),
+        scale=np.array([h_scale, h_scale * omega, PITCH_SCALE, PITCH_SCALE * omega]),
+        structure=structural_coefficients(plate, v, n, solver.geometric_nonlinearity),
+    )
+
+
+def _counter() -> np.ndarray:
+    return np.zeros(1, dtype=np.int64)
+
+
+def _wake(capacity: int) -> Wake:
+    return Wake(*(np.zeros(capacity) for _ in range(7)), count=_counter())
+
+
+def make_state(config: Config, y0: np.ndarray, capacity: int = INITIAL_WAKE_CAPACITY) -> State:
+    """A state at level 0 with the structural state ``y0`` (paper units) and no wake."""
+    integrator = Integrator(
+        y=np.zeros((4, 4)),
+        rate=np.zeros((3, 4)),
+        control_influence=np.zeros((3, 4)),
+        predictor_error=np.zeros(4),
+        step=_counter(),
+    )
+    integrator.y[0] = y0
+    far = FarWake(
+        coefficients=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
+        centre=np.zeros(2),
+        residual_x=np.zeros(1),
+        residual_z=np.zeros(1),
+        residual_gamma=np.zeros(1),
+        n_merged=_counter(),
+    )
+    n = config.n_elements
+    return State(integrator, np.zeros(2), np.zeros((2, n + 1)), _wake(capacity), far)
+
+
+def _source_length(config: Config, capacity: int) -> int:
+    return config.n_elements + 2 + min(config.n_free_max, capacity)
+
+
+def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
+    """Scratch arrays for a wake of ``capacity`` elements."""
+    n = config.n_elements
+    m = _source_length(config, capacity)
+    return Work(
+        s_bound=np.arange(n) + 0.25,
+        s_control=np.arange(n) + 0.75,
+        s_shed=np.array([n + SHED_OFFSET]),
+        matrix=np.zeros((n + 1, n + 1)),
+        rhs=np.zeros(n + 1),
+        vortex_x=np.zeros(n + 1),
+        vortex_z=np.zeros(n + 1),
+        **{name: np.zeros(n) for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w",
+                                          "unit_u", "unit_w")},  # fmt: skip
+        **{name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")},
+    )
+
+
+def grow_wake(config: Config, state: State, work: Work) -> tuple[State, Work]:
+    """Double the wake capacity (the elements in use are kept)."""
+    wake = state.wake
+    grown = Wake(*(np.concatenate([a, np.zeros_like(a)]) for a in wake[:-1]), count=wake.count)
+    capacity = grown.x.shape[0]
+    m = _source_length(config, capacity)
+    sources = {name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")}
+    return state._replace(wake=grown), work._replace(**sources)
+
+
+def _copy(value):
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return type(value)(*(_copy(item) for item in value))
+
+
+def copy_state(state: State) -> State:
+    """A deep copy (every array copied)."""
+    return _copy(state)
+
+
+def state_arrays(state: State) -> dict[str, np.ndarray]:
+    """The state's arrays keyed by their path, e.g. ``"wake.x"`` (for saving)."""
+    out = {}
+    for name, value in zip(State._fields, state):
+        if isinstance(value, np.ndarray):
+            out[name] = value
+        else:
+            for field, array in zip(value._fields, value):
+                out[f"{name}.{field}"] = array
+    return out
+
+
+def state_from_arrays(arrays: dict[str, np.ndarray], config: Config) -> State:
+    """Rebuild a state saved by :func:`state_arrays`; ``ValueError`` names what is missing or wrong.
+
+    Shapes and dtypes are checked against the configuration, so a file of another
+    discretisation or a damaged one is refused rather than restored.
+    """
+    template = make_state(config, np.zeros(4), capacity=1)
+    parts = {}
+    for name, value in zip(State._fields, template):
+        if isinstance(value, np.ndarray):
+            parts[name] = _checked(arrays, name, value, config)
+        else:
+            fields = {f: _checked(arrays, f"{name}.{f}", v, config) for f, v in zip(value._fields, value)}
+            parts[name] = type(value)(**fields)
+    wake = parts["wake"]
+    capacity = wake.x.shape[0]
+    if any(a.shape != (capacity,) for a in wake[:-1]) or not 0 <= wake.count[0] < capacity:
+        raise ValueError("the wake arrays disagree in length or with the element count")
+    return State(**parts)
+
+
+def _checked(arrays: dict, key: str, template: np.ndarray, config: Config) -> np.ndarray:
+    if key not in arrays:
+        raise ValueError(f"the saved state has no array {key!r}")
+    value = np.asarray(arrays[key])
+    resizable = key.startswith("wake.") and key != "wake.count"
+    if value.dtype != template.dtype or value.ndim != template.ndim or (not resizable and value.shape != template.shape):
+        raise ValueError(
+            f"the saved array {key!r} has dtype {value.dtype} and shape {value.shape}, "
+            f"expected {template.dtype} and {'(capacity,)' if resizable else template.shape}"
+        )
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"the saved array {key!r} holds non-finite values")
+    return np.array(value)  # an owned, writable copy
