@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 
 from agents.config import TrainConfig
+from flutter_env import cli
 
 
 def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
@@ -48,8 +49,10 @@ def train(config: TrainConfig, out: Path, tensorboard: bool = False, progress: b
     # wrapped like the training env, so that its normalisation statistics can be synchronised
     eval_env = VecNormalize(
         VecMonitor(DummyVecEnv([make_env(config, 1000, config.episode_steps)])),
-        norm_obs=config.normalize_observations, norm_reward=False, training=False,
-    )  # fmt: skip
+        norm_obs=config.normalize_observations,
+        norm_reward=False,
+        training=False,
+    )
     model = PPO(
         "MlpPolicy",
         venv,
@@ -69,10 +72,16 @@ def train(config: TrainConfig, out: Path, tensorboard: bool = False, progress: b
     )
     every = max(config.eval_every // config.n_envs, 1)
     callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=config.eval_episodes, eval_freq=every,
-                     best_model_save_path=None, log_path=str(out / "eval"), deterministic=True),
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=config.eval_episodes,
+            eval_freq=every,
+            best_model_save_path=None,
+            log_path=str(out / "eval"),
+            deterministic=True,
+        ),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
-    ]  # fmt: skip
+    ]
     model.learn(total_timesteps=config.total_timesteps, callback=callbacks, progress_bar=progress)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
@@ -83,9 +92,14 @@ def train(config: TrainConfig, out: Path, tensorboard: bool = False, progress: b
 def main(argv: list[str] | None = None) -> int:
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--total-timesteps", type=int, default=defaults.total_timesteps)
+    parser.add_argument("--total-timesteps", type=cli.positive_int, default=defaults.total_timesteps)
     parser.add_argument("--seed", type=int, default=defaults.seed)
-    parser.add_argument("--n-envs", type=int, default=os.cpu_count() or 1, help="parallel environments (default: all cores)")
+    parser.add_argument(
+        "--n-envs",
+        type=cli.positive_int,
+        default=os.cpu_count() or 1,
+        help="parallel environments (default: all cores)",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs to OUT/tensorboard")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -6,6 +6,7 @@ Every controller sees what the environment shows (the scaled observation of
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,14 +58,14 @@ class VelocityFeedback(Controller):
 
 
 class LQG(Controller):
-    """LQR on an identified linear model with a steady-state Kalman filter for its states.
+    """LQG: an LQR on an identified linear model with a steady-state Kalman filter for its states.
 
     The cost per step is ``y' Q y + r u^2`` with ``Q`` weighting the scaled pitch and plunge like
     the environment's reward; the filter treats the model's error as process noise of size
     ``process_noise`` and the observation as exact up to ``measurement_noise``.
     """
 
-    name = "lqr"
+    name = "lqg"
 
     def __init__(
         self,
@@ -106,25 +107,28 @@ class PPOController(Controller):
     name = "ppo"
 
     def __init__(self, directory: str | Path) -> None:
-        import pickle
-
         from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import VecNormalize
 
         directory = Path(directory)
         model_file = directory / "model.zip"
         if not model_file.exists():
             raise FileNotFoundError(f"PPOController: no trained policy at {model_file}; run train.py first")
         self.model = PPO.load(model_file, device="cpu")
+        self.normalize = None
         stats = directory / "vecnormalize.pkl"
-        self.obs_rms = None
         if stats.exists():
             with stats.open("rb") as handle:
-                normalize = pickle.load(handle)
-            self.obs_rms, self.clip, self.epsilon = normalize.obs_rms, normalize.clip_obs, normalize.epsilon
+                self.normalize = pickle.load(handle)
+            if not isinstance(self.normalize, VecNormalize):
+                raise TypeError(
+                    f"PPOController: {stats} holds a {type(self.normalize).__name__}, not SB3's VecNormalize"
+                )
+            self.normalize.training = False  # evaluation: the statistics stay as trained
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
-        if self.obs_rms is not None:
-            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon), -self.clip, self.clip)
-        action, _ = self.model.predict(obs.astype(np.float32), deterministic=True)
+        if self.normalize is not None:
+            obs = self.normalize.normalize_obs(obs)
+        action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
         return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)

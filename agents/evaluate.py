@@ -26,15 +26,18 @@ from joblib import Parallel, delayed
 
 from agents.controllers import LQG, Controller, OpenLoop, PPOController, VelocityFeedback
 from agents.linear_model import identify
-from flutter_env import InitialState
+from flutter_env import InitialState, cli
 from flutter_env.analysis import period_in_samples
 from flutter_env.envs import PlateFlutterGroundEnv
+from flutter_env.envs.lco_cache import NoLimitCycle
 
 __all__ = ["build_controllers", "episode_metrics", "evaluate_grid", "main", "DESIGN_POINT", "VELOCITY_GAINS"]
 
-DESIGN_POINT = (1.95, 0.5)  # (V, H) where the LQR's model is identified and the gains were tuned
+DESIGN_POINT = (1.95, 0.5)  # (V, H) where the LQG's model is identified and the gains were tuned
 VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_velocity_feedback()
 DEFAULT_POLICY = Path(__file__).parent / "policy"
+# An episode must span several flutter cycles (about 150 steps each) for amplitudes and periods
+MIN_STEPS = 600
 
 
 def build_controllers(policy: Path | None) -> dict[str, Controller]:
@@ -42,15 +45,22 @@ def build_controllers(policy: Path | None) -> dict[str, Controller]:
     controllers: dict[str, Controller] = {
         "open_loop": OpenLoop(),
         "velocity_feedback": VelocityFeedback(*VELOCITY_GAINS),
-        "lqr": LQG(identify(*DESIGN_POINT, length=1000)),
+        "lqg": LQG(identify(*DESIGN_POINT, length=1000)),
     }
     if policy is not None and (Path(policy) / "model.zip").exists():
         controllers["ppo"] = PPOController(policy)
     return controllers
 
 
-def run_episode(controller: Controller, v: float, h: float, seed: int, steps: int, start: str = "lco",
-                initial: InitialState | None = None) -> dict:  # fmt: skip
+def run_episode(
+    controller: Controller,
+    v: float,
+    h: float,
+    seed: int,
+    steps: int,
+    start: str = "lco",
+    initial: InitialState | None = None,
+) -> dict:
     """One controlled episode; the raw histories."""
     env = PlateFlutterGroundEnv(reduced_speed=v, height=h, start=start)
     options = {"initial_state": initial} if initial is not None else None
@@ -69,9 +79,13 @@ def run_episode(controller: Controller, v: float, h: float, seed: int, steps: in
             termination = info["termination"]
             break
     return {
-        "theta": np.array(theta), "h": np.array(plunge), "moment": np.array(moment),
-        "saturated": saturated, "termination": termination, "n_elements": env.n_elements,
-    }  # fmt: skip
+        "theta": np.array(theta),
+        "h": np.array(plunge),
+        "moment": np.array(moment),
+        "saturated": saturated,
+        "termination": termination,
+        "n_elements": env.n_elements,
+    }
 
 
 def _amplitude(x: np.ndarray) -> float:
@@ -108,11 +122,11 @@ def _cell(controllers: dict[str, Controller], v: float, h: float, seed: int, ste
     start, initial = "lco", None
     try:
         reference = run_episode(OpenLoop(), v, h, seed, steps)
-        if reference["termination"] is not None:
-            raise ValueError(f"the open-loop limit cycle ends the episode ({reference['termination']})")
-    except ValueError as err:
-        if "decays" in str(err):  # stable open loop: nothing to suppress
-            return [{"V": v, "H": h, "controller": name, "skipped": str(err)} for name in controllers]
+    except NoLimitCycle as missing:
+        if missing.reason == "decays":  # stable open loop: nothing to suppress
+            return [{"V": v, "H": h, "controller": name, "skipped": str(missing)} for name in controllers]
+        reference = None  # the growing motion fails before a cycle forms: start from a disturbance
+    if reference is None or reference["termination"] is not None:
         start, initial = "disturbance", InitialState(theta=0.05)
         reference = run_episode(OpenLoop(), v, h, seed, steps, start=start, initial=initial)
     if reference["termination"] is None:
@@ -123,9 +137,22 @@ def _cell(controllers: dict[str, Controller], v: float, h: float, seed: int, ste
     period = period_in_samples(reference["theta"]) * 2.0 / reference["n_elements"]
     rows = []
     for name, controller in controllers.items():
-        run = reference if name == "open_loop" else run_episode(controller, v, h, seed, steps, start=start, initial=initial)
-        rows.append({"controller": name, "V": v, "H": h, "start": start, "open_loop_pitch_amplitude": ref_pitch,
-                     "open_loop_period": period, **episode_metrics(run, ref_pitch, ref_plunge, period)})  # fmt: skip
+        run = (
+            reference
+            if name == "open_loop"
+            else run_episode(controller, v, h, seed, steps, start=start, initial=initial)
+        )
+        rows.append(
+            {
+                "controller": name,
+                "V": v,
+                "H": h,
+                "start": start,
+                "open_loop_pitch_amplitude": ref_pitch,
+                "open_loop_period": period,
+                **episode_metrics(run, ref_pitch, ref_plunge, period),
+            }
+        )
     return rows
 
 
@@ -142,8 +169,15 @@ def closed_loop_flutter_speed(controller: Controller, h: float, speeds: list[flo
     return None
 
 
-def evaluate_grid(controllers: dict[str, Controller], speeds: list[float], heights: list[float], steps: int,
-                  flutter_speeds: list[float], seed: int = 0, n_jobs: int = -1) -> dict:  # fmt: skip
+def evaluate_grid(
+    controllers: dict[str, Controller],
+    speeds: list[float],
+    heights: list[float],
+    steps: int,
+    flutter_speeds: list[float],
+    seed: int = 0,
+    n_jobs: int = -1,
+) -> dict:
     cells = Parallel(n_jobs=n_jobs)(delayed(_cell)(controllers, v, h, seed, steps) for h in heights for v in speeds)
     cases = [row for cell in cells for row in cell]
     jobs = [(name, h) for h in heights for name in controllers]
@@ -151,12 +185,19 @@ def evaluate_grid(controllers: dict[str, Controller], speeds: list[float], heigh
         delayed(closed_loop_flutter_speed)(controllers[name], h, flutter_speeds, steps) for name, h in jobs
     )
     flutter = [{"controller": name, "H": h, "flutter_speed": v} for (name, h), v in zip(jobs, found)]
-    return {"cases": cases, "flutter_speeds": flutter, "steps": steps, "seed": seed,
-            "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]},
-            "velocity_gains": {"pitch": VELOCITY_GAINS[0], "plunge": VELOCITY_GAINS[1]}}  # fmt: skip
+    return {
+        "cases": cases,
+        "flutter_speeds": flutter,
+        "steps": steps,
+        "seed": seed,
+        "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]},
+        "velocity_gains": {"pitch": VELOCITY_GAINS[0], "plunge": VELOCITY_GAINS[1]},
+    }
 
 
-def tune_velocity_feedback(pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=(-4.0, -2.0, -1.0, 0.0), steps: int = 2000):
+def tune_velocity_feedback(
+    pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=(-4.0, -2.0, -1.0, 0.0), steps: int = 2000
+):
     """Grid search of the velocity-feedback gains at the design point: smallest final pitch
     amplitude, ties broken by the lower RMS moment. Returns ``(pitch_gain, plunge_gain, table)``."""
     v, h = DESIGN_POINT
@@ -170,20 +211,26 @@ def tune_velocity_feedback(pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=
 
 
 def _print_table(result: dict) -> None:
-    print(f"{'controller':18s} {'V':>5s} {'H':>4s} {'start':>11s} {'pitch red.':>10s} {'plunge red.':>11s} {'cycles':>7s} "
-          f"{'rms M':>7s} {'peak M':>7s} {'sat.':>5s}  end")  # fmt: skip
+    print(
+        f"{'controller':18s} {'V':>5s} {'H':>4s} {'start':>11s} {'pitch red.':>10s} {'plunge red.':>11s} "
+        f"{'cycles':>7s} {'rms M':>7s} {'peak M':>7s} {'sat.':>5s}  end"
+    )
     for c in result["cases"]:
         if "skipped" in c:
             continue
         cycles = "-" if c["cycles_to_suppress"] is None else f"{c['cycles_to_suppress']:.1f}"
-        print(f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['start']:>11s} {c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} "
-              f"{cycles:>7s} {c['rms_moment']:7.4f} {c['peak_moment']:7.4f} {c['saturation']:5.2f}  {c['termination'] or ''}")  # fmt: skip
+        print(
+            f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['start']:>11s} "
+            f"{c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} {cycles:>7s} "
+            f"{c['rms_moment']:7.4f} {c['peak_moment']:7.4f} {c['saturation']:5.2f}  {c['termination'] or ''}"
+        )
     skipped = sorted({(c["V"], c["H"], c["skipped"].split(";")[0]) for c in result["cases"] if "skipped" in c})
     for v, h, reason in skipped:
         print(f"skipped (V = {v:g}, H = {h:g}): {reason}")
     print("closed-loop flutter speed (lowest V that no longer returns to rest):")
     for f in result["flutter_speeds"]:
-        print(f"  {f['controller']:18s} H = {f['H']:g}: {f['flutter_speed'] if f['flutter_speed'] is not None else '> grid'}")
+        found = "> grid" if f["flutter_speed"] is None else f["flutter_speed"]
+        print(f"  {f['controller']:18s} H = {f['H']:g}: {found}")
 
 
 def _plots(result: dict, controllers: dict[str, Controller], out: Path) -> None:
@@ -225,30 +272,54 @@ def _plots(result: dict, controllers: dict[str, Controller], out: Path) -> None:
         ax.set(title=f"{name}: pitch reduction", xlabel="V", ylabel="H")
         for (i, j), value in np.ndenumerate(grid):
             if math.isfinite(value):
-                ax.text(j, i, f"{value:.0%}", ha="center", va="center", fontsize=7, color="white" if value < 0.6 else "black")
+                ax.text(
+                    j,
+                    i,
+                    f"{value:.0%}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if value < 0.6 else "black",
+                )
     fig.colorbar(image, ax=list(axes))
     fig.savefig(out / "reduction_maps.png")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY, help="folder with model.zip (default: the committed policy)")
-    parser.add_argument("--speeds", type=float, nargs="+", default=[1.9, 1.95, 2.0, 2.1, 2.2])
-    parser.add_argument("--heights", type=float, nargs="+", default=[0.3, 0.5, 1.0])
-    parser.add_argument("--steps", type=int, default=3000, help="steps per episode (150 steps ~ one flutter cycle)")
-    parser.add_argument("--flutter-speeds", type=float, nargs="+", default=[round(1.9 + 0.05 * i, 2) for i in range(15)])
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--policy", type=Path, default=DEFAULT_POLICY, help="folder with model.zip (default: the committed policy)"
+    )
+    parser.add_argument("--speeds", type=cli.speed, nargs="+", default=[1.9, 1.95, 2.0, 2.1, 2.2])
+    parser.add_argument("--heights", type=cli.positive_float, nargs="+", default=[0.3, 0.5, 1.0])
+    parser.add_argument(
+        "--steps", type=cli.positive_int, default=3000, help="steps per episode (150 steps ~ one flutter cycle)"
+    )
+    parser.add_argument(
+        "--flutter-speeds", type=cli.speed, nargs="+", default=[round(1.9 + 0.05 * i, 2) for i in range(15)]
+    )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=-1)
+    parser.add_argument("--jobs", type=cli.n_jobs, default=-1)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plots", action="store_true", help="write figures to --out")
     parser.add_argument("--out", type=Path, default=Path("runs/evaluation"))
     args = parser.parse_args(argv)
-    if args.steps < 100:
-        parser.error("--steps must be at least 100")
+    if args.steps < MIN_STEPS:
+        parser.error(f"--steps must be at least {MIN_STEPS} (the metrics need several flutter cycles)")
+    if not (args.policy / "model.zip").exists():
+        parser.error(f"--policy {args.policy}: no model.zip there (train one with train.py)")
     controllers = build_controllers(args.policy)
-    result = evaluate_grid(controllers, args.speeds, args.heights, args.steps, sorted(args.flutter_speeds),
-                           seed=args.seed, n_jobs=args.jobs)  # fmt: skip
+    result = evaluate_grid(
+        controllers,
+        args.speeds,
+        args.heights,
+        args.steps,
+        sorted(args.flutter_speeds),
+        seed=args.seed,
+        n_jobs=args.jobs,
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "evaluation.json").write_text(json.dumps(result, indent=2))
     if args.plots:

@@ -23,7 +23,9 @@ from flutter_env.envs import PlateFlutterGroundEnv
 
 
 def overhead(env: PlateFlutterGroundEnv, blocks: int = 15, block: int = 200) -> tuple[float, float]:
-    sim = Simulation(flow=Flow(reduced_speed=env.sim.flow.reduced_speed, height=env.sim.flow.height), record_history=False)
+    sim = Simulation(
+        flow=Flow(reduced_speed=env.sim.flow.reduced_speed, height=env.sim.flow.height), record_history=False
+    )
     sim.restore(env.sim.snapshot())
     action = np.zeros(1, dtype=np.float32)
     env_times, sim_times = [], []

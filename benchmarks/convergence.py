@@ -30,11 +30,17 @@ def main() -> None:
     rows = Parallel(n_jobs=-1, verbose=5)(delayed(case)(*g) for g in grid)
     v_t = flutter_solution(Plate()).V_c
     print(f"Theodorsen V_c = {v_t:.4f}")
-    print(f"{'H':>5s} {'N_el':>5s} {'free c':>7s} {'V_c':>9s} {'+-':>8s} {'vs Theod.':>10s} {'LCO pitch':>10s} {'plunge':>8s}")
+    print(
+        f"{'H':>5s} {'N_el':>5s} {'free c':>7s} {'V_c':>9s} {'+-':>8s} {'vs Theod.':>10s} "
+        f"{'LCO pitch':>10s} {'plunge':>8s}"
+    )
     for h, n, free, v_c, err, pitch, plunge, steady in sorted(rows, key=lambda r: (r[0] is not None, r[2], r[1])):
         rel = f"{v_c / v_t - 1:+.2%}" if h is None else ""
         flag = "" if steady else " (not steady)"
-        print(f"{'inf' if h is None else h:>5} {n:5d} {free:7.1f} {v_c:9.4f} {err:8.1e} {rel:>10s} {pitch:10.4f} {plunge:8.4f}{flag}")
+        print(
+            f"{'inf' if h is None else h:>5} {n:5d} {free:7.1f} {v_c:9.4f} {err:8.1e} {rel:>10s} "
+            f"{pitch:10.4f} {plunge:8.4f}{flag}"
+        )
 
 
 if __name__ == "__main__":

@@ -8,7 +8,6 @@ J. Aircraft 47(2), 2010.
 import gymnasium
 
 from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS
-
 from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, Snapshot, harmonic_motion
 from flutter_env.theodorsen import flutter_solution

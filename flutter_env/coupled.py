@@ -130,7 +130,7 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
     modify(n, predicted, integrator.predictor_error, iterate)
     status = NOT_CONVERGED
     iterations = 0
-    for iterations in range(1, config.max_iterations + 1):
+    for iterations in range(1, config.max_iterations + 1):  # noqa: B007 (reported after the loop)
         kinematics_of(config, iterate, kin)
         cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
         structural_rhs(iterate, cn, cm, control, config.structure, rate)

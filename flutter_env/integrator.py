@@ -159,7 +159,7 @@ class HammingIntegrator:
         iterate = np.empty_like(predicted)
         modify(n, predicted, self.pc_prev, iterate)
         corrected = np.empty_like(iterate)
-        for iteration in range(1, self.max_iterations + 1):
+        for iteration in range(1, self.max_iterations + 1):  # noqa: B007 (returned after the loop)
             correct(n, self.y_hist, self.f_hist, self.rhs(t_new, iterate), dt, corrected)
             if converged(corrected, iterate, self.scale, self.tolerance):
                 break

@@ -230,7 +230,9 @@ class SolverSettings:
         _check_finite(self)
         _require(0 < self.tolerance < 1e-2, self, "tolerance", "must lie in (0, 1e-2)")
         _require(
-            isinstance(self.max_iterations, int) and not isinstance(self.max_iterations, bool) and self.max_iterations >= 1,
+            isinstance(self.max_iterations, int)
+            and not isinstance(self.max_iterations, bool)
+            and self.max_iterations >= 1,
             self,
             "max_iterations",
             "must be a positive integer",

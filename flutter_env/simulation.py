@@ -146,7 +146,9 @@ class Simulation:
             if not isinstance(value, kind):
                 raise TypeError(f"Simulation: {name} must be a {kind.__name__}, got {type(value).__name__}")
         if motion is not None and not callable(motion):
-            raise TypeError(f"Simulation: motion must be a callable s -> (h, h_rate, theta, theta_rate), got {motion!r}")
+            raise TypeError(
+                f"Simulation: motion must be a callable s -> (h, h_rate, theta, theta_rate), got {motion!r}"
+            )
         if not isinstance(record_history, bool):
             raise TypeError(f"Simulation: record_history must be a bool, got {record_history!r}")
         self.flow.check_against(self.plate)
@@ -408,7 +410,9 @@ class Simulation:
         h, _, theta, _ = self.state
         return clearance(self.plate, self.flow.height, h, theta)
 
-    def induced_velocity(self, x: np.ndarray, z: np.ndarray, free_stream: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def induced_velocity(
+        self, x: np.ndarray, z: np.ndarray, free_stream: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (per U) induced at field points (chords) by all vortices and their images.
 
         ``x`` and ``z`` are arrays of one shape; ``u`` and ``w`` come back in that shape.

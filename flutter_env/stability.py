@@ -64,9 +64,10 @@ def growth_rate_at(
     left the rate is returned as ``inf`` (strongly unstable).
     """
     sim = Simulation(
-        plate, Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0)),
+        plate,
+        Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=theta0)),
         wake=wake,
-    )  # fmt: skip
+    )
     per_semichord = n_elements / 2.0
     first = int(round(skip * per_semichord))
     total = first + int(round(window * per_semichord))
@@ -124,7 +125,11 @@ class SettleCriteria:
     def __post_init__(self) -> None:
         for name in ("chunk", "max_length", "tolerance", "rest_amplitude"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value > 0)
+            ):
                 raise ValueError(f"SettleCriteria.{name} must be a positive number, got {value!r}")
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 2:
             raise ValueError(f"SettleCriteria.cycles must be an integer >= 2, got {self.cycles!r}")
@@ -172,8 +177,9 @@ def limit_cycle(
             raise
         history = sim.history
         amplitude = float(np.max(np.abs(history.theta)))
-        return LimitCycle(reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False,
-                          sim.step_count, ground_strike=True)  # fmt: skip
+        return LimitCycle(
+            reduced_speed, amplitude, float(np.max(np.abs(history.h))), 0.0, False, sim.step_count, ground_strike=True
+        )
     if decayed:
         return LimitCycle(reduced_speed, 0.0, 0.0, 0.0, True, sim.step_count)
     tail = history.s > history.s[-1] - 0.25 * criteria.chunk
@@ -185,9 +191,7 @@ def limit_cycle(
 
 def critical_speed_from_lcos(first: LimitCycle, second: LimitCycle) -> float:
     """Eq. (12) from two supercritical limit cycles."""
-    return critical_speed_eq12(
-        first.reduced_speed, first.pitch_amplitude, second.reduced_speed, second.pitch_amplitude
-    )
+    return critical_speed_eq12(first.reduced_speed, first.pitch_amplitude, second.reduced_speed, second.pitch_amplitude)
 
 
 # -- the onset sweep -----------------------------------------------------------------------------
@@ -215,6 +219,26 @@ class SweepSettings:
     lco_offsets: tuple[float, float] = (0.03, 0.06)
     subcritical_offset: float = 0.02
     lco_max_length: float = 20000.0
+
+    def __post_init__(self) -> None:
+        Flow(n_elements=self.n_elements)  # the same rule as every simulation
+        if self.speed_range is not None:
+            low, high = self.speed_range
+            if not (0 < low < high and math.isfinite(high)):
+                raise ValueError(f"SweepSettings.speed_range = {self.speed_range!r}: need 0 < V_min < V_max")
+        for name in ("coarse_speeds", "fine_speeds"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+                raise ValueError(f"SweepSettings.{name} = {value!r}: need an integer of at least 2")
+        for name in ("fine_half_width", "window", "subcritical_offset", "lco_max_length"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SweepSettings.{name} = {value!r}: must be positive")
+        if not (math.isfinite(self.skip) and self.skip >= 0):
+            raise ValueError(f"SweepSettings.skip = {self.skip!r}: cannot be negative")
+        first, second = self.lco_offsets
+        if not (0 < first and 0 < second and first != second):
+            raise ValueError(f"SweepSettings.lco_offsets = {self.lco_offsets!r}: need two different positive offsets")
 
 
 def _rate_job(plate: Plate, height: float | None, v: float, settings: SweepSettings) -> float:
@@ -256,8 +280,11 @@ def critical_speeds(plate: Plate, heights: list[float | None], settings: SweepSe
     jobs = [delayed(_rate_job)(plate, h, float(v), settings) for h in heights for v in coarse]
     coarse_rates = np.array(_run_all(jobs, n_jobs, "bracketing")).reshape(len(heights), -1)
     guesses = [_bracket(coarse, r) for r in coarse_rates]
-    fine = {i: np.linspace(g - settings.fine_half_width, g + settings.fine_half_width, settings.fine_speeds)
-            for i, g in enumerate(guesses) if g is not None}  # fmt: skip
+    fine = {
+        i: np.linspace(g - settings.fine_half_width, g + settings.fine_half_width, settings.fine_speeds)
+        for i, g in enumerate(guesses)
+        if g is not None
+    }
     jobs = [delayed(_rate_job)(plate, heights[i], float(v), settings) for i, speeds in fine.items() for v in speeds]
     flat = iter(_run_all(jobs, n_jobs, "damping fits"))
     fine_rates = {i: np.array([next(flat) for _ in speeds]) for i, speeds in fine.items()}
@@ -295,8 +322,14 @@ def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettin
     for i, h in enumerate(heights):
         entry: dict = {"H": h, "coarse": [{"V": float(v), "rate": float(r)} for v, r in zip(coarse, coarse_rates[i])]}
         if i not in fits:
-            entry.update(V_c_damping=None, V_c_damping_uncertainty=None, V_c_eq12=None, lco=[], bifurcation=None,
-                         note=f"no flutter between V = {low:.3f} and {high:.3f}")  # fmt: skip
+            entry.update(
+                V_c_damping=None,
+                V_c_damping_uncertainty=None,
+                V_c_eq12=None,
+                lco=[],
+                bifurcation=None,
+                note=f"no flutter between V = {low:.3f} and {high:.3f}",
+            )
             results.append(entry)
             continue
         fit = fits[i]
@@ -342,7 +375,9 @@ def imposed_motion_comparison(
     """
     near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n_elements))
     near_history = near.run(steps)
-    far = Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n_elements), motion=recorded_motion(near_history))
+    far = Simulation(
+        plate, Flow(reduced_speed=v, height=None, n_elements=n_elements), motion=recorded_motion(near_history)
+    )
     far_history = far.run(steps)
     cycle = last_cycle(near_history.theta)
     works = [work_per_cycle(x.h[cycle], x.theta[cycle], x.cn[cycle], x.cm[cycle]) for x in (near_history, far_history)]

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -274,8 +273,10 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
         rhs=np.zeros(n + 1),
         vortex_x=np.zeros(n + 1),
         vortex_z=np.zeros(n + 1),
-        **{name: np.zeros(n) for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w",
-                                          "unit_u", "unit_w")},  # fmt: skip
+        **{
+            name: np.zeros(n)
+            for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w", "unit_u", "unit_w")
+        },
         **{name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")},
     )
 
@@ -339,7 +340,11 @@ def _checked(arrays: dict, key: str, template: np.ndarray, config: Config) -> np
         raise ValueError(f"the saved state has no array {key!r}")
     value = np.asarray(arrays[key])
     resizable = key.startswith("wake.") and key != "wake.count"
-    if value.dtype != template.dtype or value.ndim != template.ndim or (not resizable and value.shape != template.shape):
+    if (
+        value.dtype != template.dtype
+        or value.ndim != template.ndim
+        or (not resizable and value.shape != template.shape)
+    ):
         raise ValueError(
             f"the saved array {key!r} has dtype {value.dtype} and shape {value.shape}, "
             f"expected {template.dtype} and {'(capacity,)' if resizable else template.shape}"

@@ -19,7 +19,16 @@ from numba import njit
 
 from flutter_env.params import Plate
 
-__all__ = ["Structure", "structural_coefficients", "structural_rhs", "control_influence", "mass_stiffness", "natural_frequencies", "mechanical_energy"]
+__all__ = [
+    "Structure",
+    "structural_coefficients",
+    "structural_rhs",
+    "control_influence",
+    "mass_stiffness",
+    "natural_frequencies",
+    "mechanical_energy",
+]
+
 
 class Structure(NamedTuple):
     """Dimensionless coefficients of the equations above, for :func:`structural_rhs`."""
@@ -76,7 +85,11 @@ def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: Struc
         - k.plunge_stiffness * h * (1.0 + k.plunge_cubic * h * h)
         - k.plunge_damping * hd
     )
-    r2_ = k.moment_factor * (cm + control) - k.pitch_stiffness * th * (1.0 + k.pitch_cubic * th * th) - k.pitch_damping * thd
+    r2_ = (
+        k.moment_factor * (cm + control)
+        - k.pitch_stiffness * th * (1.0 + k.pitch_cubic * th * th)
+        - k.pitch_damping * thd
+    )
     det = r2 - x0 * x0 * c * c
     out[0] = hd
     out[1] = (r2 * r1 - half_n * x0 * c * r2_) / det

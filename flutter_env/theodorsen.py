@@ -98,6 +98,11 @@ class VgData:
     damping: np.ndarray  # required structural damping g, (n_k, 2); flutter where it crosses 0 upward
 
 
+# |g| below which a bracketed sign change is a zero of the damping (brentq's zeros reach 1e-12;
+# the poles it also brackets have |g| of order 1 or more)
+ZERO_DAMPING = 1e-8
+
+
 @dataclass(frozen=True)
 class FlutterSolution:
     """Theodorsen's flutter point: critical reduced speed, reduced frequency, frequency ratio."""
@@ -148,11 +153,16 @@ def flutter_solution(plate: Plate | None = None) -> FlutterSolution:
         # decreasing k is increasing speed: flutter where g turns positive as k falls
         crossings = np.nonzero((g[1:] <= 0) & (g[:-1] > 0) | (g[1:] > 0) & (g[:-1] <= 0))[0]
         for i in crossings:
+
             def g_of(k: float, b: int = branch) -> float:
                 return float(_branches(plate, k)[1][b])
 
             kc = brentq(g_of, data.k[i], data.k[i + 1], xtol=1e-13)
             ratio = float(_branches(plate, kc)[0][branch])
+            # g = Im/Re also changes sign through a pole where a root's real part passes zero
+            # (the speed 1/(k ratio) then diverges): that is no flutter point
+            if not abs(g_of(kc)) < ZERO_DAMPING or not ratio > 0:
+                continue
             candidate = FlutterSolution(V_c=1.0 / (kc * ratio), k=kc, omega_ratio=ratio)
             if best is None or candidate.V_c < best.V_c:
                 best = candidate

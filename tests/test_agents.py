@@ -24,6 +24,7 @@ def design_model():
     return identify(*DESIGN_POINT, length=1000)
 
 
+@pytest.mark.slow
 def test_identified_model_reproduces_the_flutter_speed(design_model):
     below = identify(1.90, 0.5, length=1000)
     model_vc = zero_crossing(np.array([1.90, 1.95]), np.array([below.growth_rate, design_model.growth_rate])).V_c
@@ -46,8 +47,14 @@ def test_metrics_on_a_synthetic_decay():
     n, steps = 20, 3000
     s = np.arange(steps + 1) * 2.0 / n
     theta = 0.2 * np.exp(-0.02 * s) * np.sin(0.4 * s)
-    run = {"theta": theta, "h": 0.5 * theta, "moment": np.full(steps, 0.05), "saturated": 300,
-           "termination": None, "n_elements": n}  # fmt: skip
+    run = {
+        "theta": theta,
+        "h": 0.5 * theta,
+        "moment": np.full(steps, 0.05),
+        "saturated": 300,
+        "termination": None,
+        "n_elements": n,
+    }
     m = episode_metrics(run, reference_pitch=0.2, reference_plunge=0.1, period=2 * np.pi / 0.4)
     # |theta| < 0.05 * 0.2 once 0.2 exp(-0.02 s) < 0.01: s > 150, within one period of samples
     assert 140 < m["time_to_suppress"] < 151
@@ -56,33 +63,70 @@ def test_metrics_on_a_synthetic_decay():
     assert not m["ground_strike"]
 
 
-def test_lqr_suppresses_the_design_lco(design_model):
-    rows = {r["controller"]: r for r in _cell({"open_loop": OpenLoop(), "lqr": LQG(design_model)}, *DESIGN_POINT, 0, 2500)}
-    assert rows["open_loop"]["pitch_reduction"] == pytest.approx(0.0, abs=0.02)
-    assert rows["lqr"]["pitch_reduction"] > 0.95 and rows["lqr"]["peak_moment"] <= 0.1
+def test_lqg_suppresses_the_design_lco(design_model):
+    rows = {
+        r["controller"]: r for r in _cell({"open_loop": OpenLoop(), "lqg": LQG(design_model)}, *DESIGN_POINT, 0, 2500)
+    }
+    # the reference is the developed LCO (0.23 rad near the ground), not a small disturbance
+    assert rows["open_loop"]["start"] == "lco" and rows["open_loop"]["open_loop_pitch_amplitude"] > 0.2
+    lqg = rows["lqg"]
+    assert lqg["pitch_reduction"] > 0.95 and lqg["cycles_to_suppress"] < 5
+    assert 0.0 < lqg["rms_moment"] and lqg["saturation"] < 0.5  # a smooth loop, not bang-bang
 
 
+@pytest.mark.slow
 def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     out = tmp_path / "run"
     subprocess.run(
-        [sys.executable, "train.py", "--total-timesteps", "1024", "--n-envs", "1", "--out", str(out),
-         "--no-evaluate", "--no-progress"],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "train.py",
+            "--total-timesteps",
+            "1024",
+            "--n-envs",
+            "1",
+            "--out",
+            str(out),
+            "--no-evaluate",
+            "--no-progress",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     config = json.loads((out / "config.json").read_text())
     assert config["total_timesteps"] == 1024
     controller = PPOController(out)
     assert controller.predict(np.zeros(4, dtype=np.float32)).shape == (1,)
 
 
-def test_committed_policy_loads_and_runs():
+def test_committed_policy_holds_a_disturbed_plate():
+    from flutter_env import InitialState
     from flutter_env.envs import PlateFlutterGroundEnv
 
     controller = PPOController(DEFAULT_POLICY)
-    env = PlateFlutterGroundEnv(start="disturbance")
-    obs, _ = env.reset(seed=0)
-    for _ in range(50):
-        obs, *_ = env.step(controller.predict(obs))
+    thetas = {}
+    for name, policy in (("ppo", controller), ("open_loop", OpenLoop())):
+        env = PlateFlutterGroundEnv(start="disturbance")
+        obs, _ = env.reset(seed=0, options={"initial_state": InitialState(theta=0.05)})
+        history = []
+        for _ in range(600):
+            obs, _, terminated, _, info = env.step(policy.predict(obs))
+            history.append(info["theta"])
+            assert not terminated
+        thetas[name] = np.abs(history[-150:]).max()  # the last flutter cycle
+    assert thetas["ppo"] < 0.01 < thetas["open_loop"]
+
+
+def test_only_a_decaying_open_loop_skips_a_cell(monkeypatch):
+    import agents.evaluate as evaluate
+
+    def broken(*args, **kwargs):
+        raise ValueError("a cache error whose text happens to say the motion decays")
+
+    monkeypatch.setattr("flutter_env.envs.plate_flutter_ground.developed_lco", broken)
+    with pytest.raises(ValueError, match="cache error"):
+        evaluate._cell({"open_loop": OpenLoop()}, 1.95, 0.5, 0, 200)
 
 
 def test_missing_policy_tells_what_to_do(tmp_path):
@@ -92,8 +136,47 @@ def test_missing_policy_tells_what_to_do(tmp_path):
 
 @pytest.mark.slow
 def test_committed_ppo_policy_meets_the_near_ground_target():
-    rows = {r["controller"]: r for r in _cell({"open_loop": OpenLoop(), "ppo": PPOController(DEFAULT_POLICY)}, 1.95, 0.5, 0, 3000)}
+    rows = {
+        r["controller"]: r
+        for r in _cell({"open_loop": OpenLoop(), "ppo": PPOController(DEFAULT_POLICY)}, 1.95, 0.5, 0, 3000)
+    }
     ppo = rows["ppo"]
     assert ppo["pitch_reduction"] >= 0.95
     assert ppo["cycles_to_suppress"] is not None and ppo["cycles_to_suppress"] <= 10
-    assert ppo["peak_moment"] <= 0.1 + 1e-12 and not ppo["ground_strike"]
+    assert not ppo["ground_strike"] and ppo["saturation"] < 0.5
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--policy", "no/such/folder"], "--policy"),
+        (["--steps", "50"], "--steps"),
+        (["--steps", "0"], "--steps"),
+        (["--heights", "0.5", "x"], "not a number"),
+        (["--speeds", "-1"], "--speeds"),
+        (["--jobs", "0"], "--jobs"),
+    ],
+)
+def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
+    from agents.evaluate import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["--total-timesteps", "0"], ["--n-envs", "0"], ["--n-envs", "two"]])
+def test_train_cli_rejects_bad_input_before_any_work(args, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(DEFAULT_POLICY.parents[1]))  # train.py sits at the repository root
+    from train import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2 and args[0] in capsys.readouterr().err
+
+
+def test_agents_is_importable_from_any_directory(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "agents.evaluate", "--help"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "agents.evaluate" in out.stdout

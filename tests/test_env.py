@@ -2,7 +2,6 @@
 
 import math
 import pickle
-import time
 import warnings
 
 import gymnasium as gym
@@ -30,7 +29,11 @@ def test_make_without_prior_import_and_time_limit():
 def test_gymnasium_env_checker_passes_without_warnings():
     from gymnasium.utils.env_checker import check_env
 
-    env = PlateFlutterGroundEnv(start="disturbance", observations=("h", "h_rate", "theta", "theta_rate", "cn", "cm", "clearance"), history_length=3)
+    env = PlateFlutterGroundEnv(
+        start="disturbance",
+        observations=("h", "h_rate", "theta", "theta_rate", "cn", "cm", "clearance"),
+        history_length=3,
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env, skip_render_check=True)
@@ -81,14 +84,11 @@ def test_open_loop_env_equals_the_bare_simulation():
     np.testing.assert_array_equal(obs, np.float32(np.array(sim.state) / np.array([0.1, 0.05, 0.25, 0.1])))
 
 
-def test_lco_start_is_the_open_loop_limit_cycle():
+def test_lco_start_is_the_open_loop_limit_cycle(tmp_path):
     env = PlateFlutterGroundEnv(control=False)
-    start = time.perf_counter()
     env.reset(seed=3)
-    first = time.perf_counter() - start
-    start = time.perf_counter()
+    assert len(list((tmp_path / "lco-cache").glob("lco-*.npz"))) == 1  # computed once, then cached
     env.reset(seed=4)
-    cached = time.perf_counter() - start
     thetas = []
     for _ in range(1200):
         _, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
@@ -97,7 +97,6 @@ def test_lco_start_is_the_open_loop_limit_cycle():
     amplitude = 0.5 * (max(thetas) - min(thetas))
     reference = limit_cycle(1.95, height=0.5).pitch_amplitude
     assert amplitude == pytest.approx(reference, rel=0.05)
-    assert cached < 0.2 * first
 
 
 def test_ground_strike_terminates_before_the_plate_goes_under():
@@ -185,14 +184,19 @@ def test_pickles_and_closes_twice():
     env.close()
 
 
-def test_rgb_array_render():
-    env = PlateFlutterGroundEnv(start="disturbance", render_mode="rgb_array")
-    env.reset(seed=0)
-    for _ in range(50):
-        env.step(np.zeros(1, dtype=np.float32))
-    frame = env.render()
+def test_rgb_array_render_draws_the_plate_where_it_is():
+    frames = []
+    for theta in (0.2, -0.2):
+        env = PlateFlutterGroundEnv(start="disturbance", render_mode="rgb_array")
+        env.reset(seed=0, options={"initial_state": InitialState(theta=theta)})
+        frames.append(env.render())
+    frame = frames[0]
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
-    assert frame.std() > 5  # something is drawn
+    # the plate is drawn black; pitched nose up, its leading edge (left) is above the trailing edge
+    rows = [np.nonzero((f.sum(axis=2) < 60).any(axis=1))[0] for f in frames]
+    assert rows[0].size and rows[1].size
+    left = [np.nonzero((f[:, : f.shape[1] // 5].sum(axis=2) < 60).any(axis=1))[0].mean() for f in frames]
+    assert left[0] < left[1]  # image rows count downward: nose up means a smaller row index
 
 
 def test_record_video(tmp_path):
@@ -214,29 +218,45 @@ def test_record_video(tmp_path):
     assert list((tmp_path / "videos").glob("*.mp4"))
 
 
-@pytest.mark.parametrize("mode", ["sync", "async"])
-def test_gymnasium_vector_envs(mode):
-    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, vectorization_mode=mode, start="disturbance", max_episode_steps=50)
-    obs, _ = envs.reset(seed=0)
-    assert obs.shape == (2, 4)
-    for _ in range(60):
-        obs, reward, terminated, truncated, _ = envs.step(envs.action_space.sample())
+def _vector_rollout(envs, steps: int) -> list[np.ndarray]:
+    actions = np.array([[0.4], [-0.7]], dtype=np.float32)
+    obs, _ = envs.reset(seed=3)
+    rows = [obs]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = envs.step(actions)
+        rows.append(np.concatenate([obs.ravel(), reward, terminated, truncated]))
     envs.close()
-    assert obs.shape == (2, 4) and reward.shape == (2,)
+    return rows
 
 
-def test_sb3_subprocess_vec_env():
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_gymnasium_vector_envs_equal_the_native_one(mode):
+    # 60 steps cross the 50-step time limit, so the autoreset is compared too
+    kwargs = dict(num_envs=2, start="disturbance", max_episode_steps=50)
+    wrapped = _vector_rollout(gym.make_vec("PlateFlutterGround-v0", vectorization_mode=mode, **kwargs), 60)
+    native = _vector_rollout(gym.make_vec("PlateFlutterGround-v0", **kwargs), 60)
+    for a, b in zip(wrapped, native):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sb3_subprocess_vec_env_equals_single_envs():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     # the "module:" prefix makes fresh worker processes import (and so register) flutter_env
-    venv = make_vec_env("flutter_env:PlateFlutterGround-v0", n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={"start": "disturbance"})
+    venv = make_vec_env(
+        "flutter_env:PlateFlutterGround-v0", n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={"start": "disturbance"}
+    )
     venv.seed(0)
-    venv.reset()
+    obs = venv.reset()
+    single = [PlateFlutterGroundEnv(start="disturbance") for _ in range(2)]
+    expected = [env.reset(seed=i)[0] for i, env in enumerate(single)]
+    actions = np.array([[0.2], [-0.3]], dtype=np.float32)
     for _ in range(30):
-        obs, rewards, dones, infos = venv.step(np.zeros((2, 1), dtype=np.float32))
+        np.testing.assert_array_equal(obs, np.stack(expected))
+        obs, rewards, dones, infos = venv.step(actions)
+        expected = [env.step(actions[i])[0] for i, env in enumerate(single)]
     venv.close()
-    assert obs.shape == (2, 4)
 
 
 def test_native_vector_env_matches_single_envs():
@@ -268,4 +288,101 @@ def test_native_vector_env_truncates_and_autoresets():
     assert truncated.all()
     _, rewards, terminated, truncated, _ = envs.step(zeros)  # the reset step
     assert not (terminated.any() or truncated.any()) and np.all(rewards == 0)
+    envs.close()
+
+
+def test_step_after_termination_warns_and_does_not_step():
+    env = PlateFlutterGroundEnv(height=None, reduced_speed=2.3, control=False, start="disturbance", max_pitch=0.06)
+    env.reset(seed=0, options={"initial_state": InitialState(theta=0.05)})
+    terminated = False
+    while not terminated:
+        obs, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+    level = env.sim.step_count
+    with pytest.warns(UserWarning, match="already returned terminated"):
+        again, reward, terminated, truncated, info2 = env.step(np.zeros(1, dtype=np.float32))
+    assert terminated and not truncated and reward == 0.0 and env.sim.step_count == level
+    np.testing.assert_array_equal(again, obs)
+    assert info2["termination"] == info["termination"] == "pitch_limit"
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(n_elements=0), ValueError, "n_elements"),
+        (dict(n_elements=-3), ValueError, "n_elements"),
+        (dict(n_elements="20"), TypeError, "n_elements"),
+        (dict(n_elements=20.0), TypeError, "n_elements"),
+        (dict(n_elements=1000), ValueError, "n_elements"),
+        (dict(observations="theta"), TypeError, "tuple of names"),
+        (dict(observations=("theta", "theta")), ValueError, "at most once"),
+        (dict(control="yes"), TypeError, "control"),
+        (dict(control=1), TypeError, "control"),
+        (dict(history_length=True), ValueError, "history_length"),
+        (dict(history_length=0), ValueError, "history_length"),
+        (dict(plate="table 1"), TypeError, "plate"),
+        (dict(speed_range=(2.0, 1.9)), ValueError, "speed_range"),
+        (dict(speed_range=1.9), ValueError, "speed_range"),
+        (dict(max_control_moment=True), ValueError, "max_control_moment"),
+        (dict(contact_clearance=-0.1), ValueError, "contact_clearance"),
+        (dict(start=None), ValueError, "start"),
+    ],
+)
+def test_bad_constructor_arguments_name_themselves(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        PlateFlutterGroundEnv(**kwargs)
+
+
+def test_many_elements_warn():
+    with pytest.warns(UserWarning, match="n_elements = 150"):
+        PlateFlutterGroundEnv(n_elements=150, start="disturbance")
+
+
+@pytest.mark.parametrize(
+    "action, error, match",
+    [
+        (np.zeros(2, dtype=np.float32), ValueError, "shape"),
+        (np.zeros((1, 1), dtype=np.float32), ValueError, "shape"),
+        (np.zeros(0, dtype=np.float32), ValueError, "shape"),
+        (np.array([0.1 + 0.2j]), TypeError, "real"),
+        (np.array(["0.1"]), TypeError, "real"),
+    ],
+)
+def test_bad_actions_are_refused(action, error, match):
+    env = PlateFlutterGroundEnv(start="disturbance")
+    env.reset(seed=0)
+    with pytest.raises(error, match=match):
+        env.step(action)
+    assert env.sim.step_count == 0
+
+
+def test_scalar_action_and_huge_float64_are_clipped():
+    env = PlateFlutterGroundEnv(start="disturbance")
+    env.reset(seed=0)
+    *_, info = env.step(0.5)
+    assert info["control_moment"] == 0.05
+    *_, info = env.step(np.array([1e40]))
+    assert info["control_moment"] == 0.1
+
+
+def test_initial_state_options_are_checked():
+    env = PlateFlutterGroundEnv()
+    with pytest.raises(ValueError, match="start='lco'"):
+        env.reset(seed=0, options={"initial_state": InitialState(theta=0.02), "start": "lco"})
+    with pytest.raises(ValueError, match="max_pitch"):
+        env.reset(seed=0, options={"initial_state": InitialState(theta=0.6)})
+
+
+def test_vector_env_checks_every_plate_before_stepping_any():
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=3, start="disturbance")
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"plates \[2\]"):
+        envs.step(np.array([[0.1], [0.2], [np.nan]], dtype=np.float32))
+    assert [env.sim.step_count for env in envs.envs] == [0, 0, 0]
+    for bad in (np.zeros((3, 2)), np.zeros(2), np.zeros((1, 3))):
+        with pytest.raises(ValueError, match="shape"):
+            envs.step(bad)
+    with pytest.raises(ValueError, match="2 seeds for 3 plates"):
+        envs.reset(seed=[1, 2])
+    _, _, _, _, info = envs.step(np.full((3, 1), 1e40))  # float64 beyond float32 range: clipped
+    np.testing.assert_array_equal(info["control_moment"], [0.1, 0.1, 0.1])
     envs.close()

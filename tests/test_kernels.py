@@ -100,9 +100,18 @@ def _group_errors(rng_seed: int, distance: float) -> dict[str, float]:
     for name, d in (("monopole", 0j), ("dipole", dipole)):
         coeffs = np.zeros(16, dtype=complex)
         far_field_coefficients(
-            np.array([xe]), np.array([ze]), np.array([gg.sum()]), np.array([d.real]), np.array([d.imag]),
-            0, 1, 4.0, 10.0, False, coeffs,
-        )  # fmt: skip
+            np.array([xe]),
+            np.array([ze]),
+            np.array([gg.sum()]),
+            np.array([d.real]),
+            np.array([d.imag]),
+            0,
+            1,
+            4.0,
+            10.0,
+            False,
+            coeffs,
+        )
         u, w = np.zeros(20), np.zeros(20)
         far_field_velocity(x, z, 4.0, 10.0, coeffs, u, w)
         errors[name] = np.max(np.hypot(u - ur, w - wr))

@@ -126,10 +126,29 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
     import sys
 
     out = subprocess.run(
-        [sys.executable, "-m", "flutter_env.onset", "--heights", "inf", "0.5", "--n-elements", "10",
-         "--window", "200", "--lco-max-length", "4000", "--jobs", "2", "--out", str(tmp_path), "--json"],
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "flutter_env.onset",
+            "--heights",
+            "inf",
+            "0.5",
+            "--n-elements",
+            "10",
+            "--window",
+            "200",
+            "--lco-max-length",
+            "4000",
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     data = json.loads(out.stdout)
     assert set(data["theodorsen"]) == {"V_c", "k", "omega_ratio"}
     far, near = data["results"]
@@ -143,13 +162,29 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
     assert (tmp_path / "onset.json").exists() and (tmp_path / "onset.csv").read_text().count("\n") == 3
 
 
-def test_onset_cli_rejects_bad_input():
-    import subprocess
-    import sys
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--heights", "-1"], "height"),
+        (["--heights", "-inf"], "height"),
+        (["--heights", "low"], "not a number"),
+        (["--mu", "0"], "mu"),
+        (["--n-elements", "1"], "n_elements"),
+        (["--speed-range", "2.2", "1.8"], "--speed-range"),
+        (["--window", "0"], "--window"),
+        (["--skip", "-5"], "--skip"),
+        (["--lco-max-length", "-1"], "--lco-max-length"),
+        (["--lco-offsets", "0.03", "0.03"], "lco_offsets"),
+        (["--jobs", "0"], "--jobs"),
+        (["--backend", "spark"], "--backend"),
+    ],
+)
+def test_onset_cli_rejects_bad_input_before_any_work(args, message, capsys):
+    from flutter_env.onset import main
 
-    for args in (["--heights", "-1"], ["--mu", "0"], ["--n-elements", "1"]):
-        out = subprocess.run([sys.executable, "-m", "flutter_env.onset", *args], capture_output=True, text=True)
-        assert out.returncode == 2 and "error" in out.stderr
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -158,10 +193,36 @@ def test_onset_plots_write_every_figure(tmp_path):
     import sys
 
     subprocess.run(
-        [sys.executable, "-m", "flutter_env.onset", "--heights", "inf", "0.5", "--n-elements", "10",
-         "--window", "200", "--lco-max-length", "4000", "--out", str(tmp_path), "--plots"],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
-    expected = {"damping", "histories", "phase_planes", "lco_amplitude", "height", "work_per_cycle",
-                "wake_shapes", "velocity_field", "x0"}  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "flutter_env.onset",
+            "--heights",
+            "inf",
+            "0.5",
+            "--n-elements",
+            "10",
+            "--window",
+            "200",
+            "--lco-max-length",
+            "4000",
+            "--out",
+            str(tmp_path),
+            "--plots",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    expected = {
+        "damping",
+        "histories",
+        "phase_planes",
+        "lco_amplitude",
+        "height",
+        "work_per_cycle",
+        "wake_shapes",
+        "velocity_field",
+        "x0",
+    }
     assert expected <= {p.stem for p in tmp_path.glob("*.png")}

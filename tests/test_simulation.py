@@ -108,7 +108,10 @@ def test_corrector_failure_is_reported():
 
 
 def test_blow_up_is_reported_not_returned():
-    sim = Simulation(flow=Flow(initial=InitialState(theta=0.0)), motion=lambda s: (0.0, 0.0, math.nan, 0.0) if s > 1 else (0.0, 0.0, 0.0, 0.0))
+    sim = Simulation(
+        flow=Flow(initial=InitialState(theta=0.0)),
+        motion=lambda s: (0.0, 0.0, math.nan, 0.0) if s > 1 else (0.0, 0.0, 0.0, 0.0),
+    )
     with pytest.raises(SimulationError) as err:
         sim.run(20)
     assert err.value.cause == "non_finite"

@@ -25,13 +25,19 @@ def notes_rhs(y, cn, cm, plate, v, n):
     c, s = math.cos(th), math.sin(th)
     d = r2 - x0**2 * c**2
     hdd = (
-        (n / 2) * x0 * r2 * s * thd**2 - (4 / n**2) * (s2 / v**2) * r2 * h + (2 / n) / v**2 * x0 * r2 * c * th
-        - (2 / n) / pm * r2 * cn * c - (4 / n) / pm * x0 * cm * c
-    ) / d  # fmt: skip
+        (n / 2) * x0 * r2 * s * thd**2
+        - (4 / n**2) * (s2 / v**2) * r2 * h
+        + (2 / n) / v**2 * x0 * r2 * c * th
+        - (2 / n) / pm * r2 * cn * c
+        - (4 / n) / pm * x0 * cm * c
+    ) / d
     thdd = (
-        -(x0**2) * c * s * thd**2 + (8 / n**3) * (s2 / v**2) * x0 * c * h - (4 / n**2) / v**2 * r2 * th
-        + (4 / n**2) / pm * x0 * cn * c**2 + (8 / n**2) / pm * cm
-    ) / d  # fmt: skip
+        -(x0**2) * c * s * thd**2
+        + (8 / n**3) * (s2 / v**2) * x0 * c * h
+        - (4 / n**2) / v**2 * r2 * th
+        + (4 / n**2) / pm * x0 * cn * c**2
+        + (8 / n**2) / pm * cm
+    ) / d
     return np.array([hd, hdd, thd, thdd])
 
 
@@ -61,9 +67,10 @@ def test_control_enters_beside_the_aerodynamic_moment(rng):
 def test_in_vacuo_motion_has_the_coupled_natural_frequencies():
     plate, v, n = Plate(), 2.0, 20
     sim = Simulation(
-        plate, Flow(reduced_speed=v, n_elements=n, initial=InitialState(h=0.01, theta=0.01)),
+        plate,
+        Flow(reduced_speed=v, n_elements=n, initial=InitialState(h=0.01, theta=0.01)),
         solver=SolverSettings(aerodynamics=False, geometric_nonlinearity=False),
-    )  # fmt: skip
+    )
     history = sim.run(6000)
     fit = matrix_pencil(history.theta, 2.0 / n, n_modes=2)
     expected = natural_frequencies(plate) / v  # per semichord of travel

@@ -54,15 +54,27 @@ def test_quasi_steady_limit_of_harmonic_loads():
 def test_cli_prints_json():
     out = subprocess.run(
         [sys.executable, "-m", "flutter_env.theodorsen", "--json", "--x0", "0.25"],
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     data = json.loads(out.stdout)
     assert set(data) == {"V_c", "k", "omega_ratio"}
     assert data["V_c"] == pytest.approx(flutter_solution(Plate(x0=0.25)).V_c)
 
 
 def test_cli_rejects_impossible_plate():
-    out = subprocess.run(
-        [sys.executable, "-m", "flutter_env.theodorsen", "--mu", "-1"], capture_output=True, text=True
-    )
+    out = subprocess.run([sys.executable, "-m", "flutter_env.theodorsen", "--mu", "-1"], capture_output=True, text=True)
     assert out.returncode != 0 and "mu" in out.stderr
+
+
+def test_mass_balanced_plate_has_no_flutter_point():
+    # with the centre of mass 0.2 semichords ahead of the elastic axis the only sign change of g
+    # is a pole (a root's real part through zero, 1/(k ratio) -> 1e7), not a flutter point
+    plate = Plate(x0=-0.2)
+    data = vg_analysis(plate, np.geomspace(0.02, 5.0, 800))
+    changes = np.nonzero(np.diff(np.sign(data.damping), axis=0))
+    assert changes[0].size >= 1  # the sign change is there ...
+    assert np.all(np.abs(data.damping[changes]) > 1.0)  # ... but across a pole, not a zero
+    with pytest.raises(ValueError, match="no flutter"):
+        flutter_solution(plate)

@@ -76,9 +76,11 @@ def harmonic_errors(kind: str, k: float, n_elements: int) -> tuple[float, float,
 @pytest.mark.parametrize("kind", ["pitch", "plunge"])
 @pytest.mark.parametrize("k", [0.1, 0.5, 1.0])
 def test_harmonic_loads_match_theodorsen(kind, k):
+    # at N_el = 40 the lift is within 0.8 % and 0.25 deg of Theodorsen for k <= 1 and the moment
+    # within 2.0 % and 1.8 deg (it converges at first order, see the next test)
     cl_amp, cl_phase, cm_amp, cm_phase = harmonic_errors(kind, k, 40)
-    assert abs(cl_amp) < 0.03 and abs(cl_phase) < 3.0
-    assert abs(cm_amp) < 0.03 and abs(cm_phase) < 3.0
+    assert abs(cl_amp) < 0.01 and abs(cl_phase) < 0.5
+    assert abs(cm_amp) < 0.025 and abs(cm_phase) < 2.0
 
 
 def test_harmonic_moment_error_converges():

@@ -185,7 +185,9 @@ def solve_plate(
 
 
 @njit(cache=True)
-def advance_wake(config: Config, kinematics: np.ndarray, gamma: np.ndarray, wake: Wake, far: FarWake, work: Work) -> int:
+def advance_wake(
+    config: Config, kinematics: np.ndarray, gamma: np.ndarray, wake: Wake, far: FarWake, work: Work
+) -> int:
     """Convect the wake one step (explicit Euler, Delta t = 1, with a wall-respecting vertical
     update near the ground) and shed the trailing-edge vortex.
 
@@ -323,14 +325,32 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int) -> N
     """Expansion about ``far.centre`` of the frozen wake and the residual vortex."""
     n_frozen = wake.count[0] - n_free
     far_field_coefficients(
-        wake.x, wake.z, wake.gamma, wake.dipole_x, wake.dipole_z, 0, n_frozen,
-        far.centre[0], far.centre[1], config.ground, far.coefficients,
-    )  # fmt: skip
+        wake.x,
+        wake.z,
+        wake.gamma,
+        wake.dipole_x,
+        wake.dipole_z,
+        0,
+        n_frozen,
+        far.centre[0],
+        far.centre[1],
+        config.ground,
+        far.coefficients,
+    )
     if far.n_merged[0] > 0:
         extra = np.zeros_like(far.coefficients)
         none = np.zeros(1)
         far_field_coefficients(
-            far.residual_x, far.residual_z, far.residual_gamma, none, none, 0, 1,
-            far.centre[0], far.centre[1], config.ground, extra,
-        )  # fmt: skip
+            far.residual_x,
+            far.residual_z,
+            far.residual_gamma,
+            none,
+            none,
+            0,
+            1,
+            far.centre[0],
+            far.centre[1],
+            config.ground,
+            extra,
+        )
         far.coefficients[:] += extra

@@ -113,7 +113,9 @@ def developed_lco(
     NoLimitCycle
         If the motion decays to rest, reaches the ground, fails or forms no steady cycle.
     """
-    flow = Flow(reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH))
+    flow = Flow(
+        reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH)
+    )
     sim = Simulation(plate, flow, wake=wake, solver=solver, contact_clearance=contact_clearance)
     directory = cache_directory()
     key = _key(sim)
@@ -129,8 +131,8 @@ def developed_lco(
     try:
         result = _compute(sim, reduced_speed, height)
     except NoLimitCycle as missing:
-        _write(none_path, lambda handle: handle.write(json.dumps(
-            {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}).encode()))  # fmt: skip
+        entry = {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}
+        _write(none_path, lambda handle: handle.write(json.dumps(entry).encode()))
         raise
     _write(path, lambda handle: _save(handle, result))
     return result
@@ -143,7 +145,8 @@ def _compute(sim: Simulation, reduced_speed: float, height: float | None) -> Dev
     except SimulationError as err:
         reason = "ground" if err.cause == "ground" else "failed"
         raise NoLimitCycle(
-            reason, f"the open-loop motion at {where} fails before a limit cycle forms ({err}); use start='disturbance' there"
+            reason,
+            f"the open-loop motion at {where} fails before a limit cycle forms ({err}); use start='disturbance' there",
         ) from err
     if decayed:
         raise NoLimitCycle(
@@ -162,9 +165,15 @@ def _save(handle, result: DevelopedLCO) -> None:
     snap = result.snapshot
     arrays = {f"state.{k}": v for k, v in state_arrays(snap.state).items()}
     np.savez(
-        handle, format=CACHE_FORMAT, fingerprint=snap.fingerprint, settings=json.dumps(snap.settings),
-        level=snap.level, amplitude=result.pitch_amplitude, period=result.period, **arrays,
-    )  # fmt: skip
+        handle,
+        format=CACHE_FORMAT,
+        fingerprint=snap.fingerprint,
+        settings=json.dumps(snap.settings),
+        level=snap.level,
+        amplitude=result.pitch_amplitude,
+        period=result.period,
+        **arrays,
+    )
 
 
 def _load(path: Path, sim: Simulation) -> DevelopedLCO | None:

@@ -121,7 +121,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ``start="lco"`` (default): a fully developed open-loop LCO of the drawn parameters (the whole
     aeroelastic state, wake included), computed once per parameter set, cached on disk (see
     :mod:`flutter_env.envs.lco_cache`), restored and advanced open loop by a random fraction of a
-    cycle. ``start="disturbance"``: the plate at rest but for a random pitch ``|theta_0|`` in
+    cycle. Where the open loop has no cycle (it decays, or reaches within ``contact_clearance`` of
+    the ground before it settles) ``reset`` raises :class:`~flutter_env.envs.lco_cache.NoLimitCycle`,
+    whose ``reason`` says which. ``start="disturbance"``: the plate at rest but for a random pitch ``|theta_0|`` in
     [0.01, 0.05] rad and plunge ``|h_0| <= 0.01`` chords (the paper's start), with a fresh wake.
     ``V`` and ``H`` are drawn uniformly from ``speed_range`` / ``height_range`` when given, on a grid of
     ``0.01`` in V and ``0.05`` in H (so LCO starts share cached cycles).
@@ -137,6 +139,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     3. `"non_finite"`, `"corrector"`, `"wake_ground"`: the model failed (a non-finite state, the
        corrector did not converge, a wake vortex was pushed through the ground).
     Truncated only by the time limit (``max_episode_steps=2000`` when made with ``gymnasium.make``).
+    A ``step`` after termination warns, leaves the plate where it ended and returns reward 0 with
+    ``terminated=True``; call ``reset``.
 
     ## Arguments
 
@@ -146,7 +150,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `plate`               | `Plate()` (Table 1)      | structural data                                      |
     | `reduced_speed`       | `1.95`                   | V when no `speed_range` is given                     |
     | `height`              | `0.5`                    | H in chords (`None`: no ground)                      |
-    | `n_elements`          | `20`                     | bound elements N_el                                  |
+    | `n_elements`          | `20`                     | bound elements N_el, 2 to 500 (a warning above 100)  |
     | `wake`                | `WakeSettings()`         | free-wake length and far-wake treatment              |
     | `solver`              | `SolverSettings()`       | corrector tolerance and iteration cap                |
     | `max_control_moment`  | `0.1`                    | moment coefficient of action 1                       |
@@ -161,11 +165,17 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `start`               | `"lco"`                  | `"lco"` or `"disturbance"`                           |
 
     ``reset(seed=..., options=...)`` options: ``reduced_speed``, ``height``, ``initial_state``
-    (an :class:`InitialState`; implies a disturbance start) and ``start``; any other key raises.
+    (an :class:`InitialState` with ``|theta| < max_pitch``; it implies, and cannot be combined
+    with anything but, ``start="disturbance"``) and ``start``; any other key raises.
+
+    Every argument is checked at construction, and the action at each ``step`` (shape ``(1,)`` or a
+    scalar, real, finite): a wrong one raises ``TypeError`` or ``ValueError`` naming it.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. Unchanged dynamics since; later releases of v0 added argument checks,
+      typed ``NoLimitCycle`` errors, the contact clearance in the LCO start and the warning on a
+      step after termination.
 
     ## Example
 
@@ -218,7 +228,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if not isinstance(control, (bool, np.bool_)):
             raise TypeError(f"control must be a bool (False: open loop), got {control!r}")
         if isinstance(observations, str) or not isinstance(observations, (tuple, list)):
-            raise TypeError(f"observations must be a tuple of names such as ('theta', 'theta_rate'), got {observations!r}")
+            raise TypeError(
+                f"observations must be a tuple of names such as ('theta', 'theta_rate'), got {observations!r}"
+            )
         unknown = [name for name in observations if name not in OBSERVATION_SCALES]
         if unknown or not observations:
             raise ValueError(f"observations: unknown names {unknown}; choose from {list(OBSERVATION_SCALES)}")
@@ -255,7 +267,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     def _check_range(name: str, value: tuple[float, float] | None, lower: float) -> tuple[float, float] | None:
         if value is None:
             return None
-        if isinstance(value, str) or len(value) != 2 or not all(_is_real(v) for v in value):
+        if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_real(v) for v in value):
             raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
         low, high = (float(v) for v in value)
         if not (math.isfinite(low) and math.isfinite(high) and lower < low <= high):
@@ -293,14 +305,23 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
         flow = Flow(reduced_speed=speed, height=height, n_elements=self.n_elements, initial=initial or InitialState())
         self.sim = Simulation(
-            self.plate, flow, wake=self.wake, solver=self.solver, record_history=False,
+            self.plate,
+            flow,
+            wake=self.wake,
+            solver=self.solver,
+            record_history=False,
             contact_clearance=self.contact_clearance,
-        )  # fmt: skip
+        )
         if start == "lco":
             lco = developed_lco(
-                self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver,
+                self.plate,
+                flow.reduced_speed,
+                flow.height,
+                self.n_elements,
+                self.wake,
+                self.solver,
                 contact_clearance=self.contact_clearance,
-            )  # fmt: skip
+            )
             self.sim.restore(lco.snapshot)
             self.sim.run(int(self.np_random.integers(0, lco.period)))  # a random phase of the cycle
         self._termination = None
@@ -349,7 +370,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if array.dtype.kind not in "fiub":
             raise TypeError(f"PlateFlutterGroundEnv.step: the action must be real, got {action!r} ({array.dtype})")
         if array.shape not in ((), (1,)):
-            raise ValueError(f"PlateFlutterGroundEnv.step: the action must have shape (1,) (or be a scalar), got {array.shape}")
+            raise ValueError(
+                f"PlateFlutterGroundEnv.step: the action must have shape (1,) (or be a scalar), got {array.shape}"
+            )
         value = float(array.reshape(-1)[0])
         if not math.isfinite(value):
             raise ValueError(f"PlateFlutterGroundEnv.step: the action must be finite, got {action!r}")

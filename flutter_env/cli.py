@@ -1,0 +1,80 @@
+"""Argument types for the command-line drivers: bad values are usage errors at parse time.
+
+Each function is an ``argparse`` ``type=``: it converts the text or raises
+``argparse.ArgumentTypeError`` with a message naming what is wrong, before any work starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+__all__ = ["positive_float", "non_negative_float", "positive_int", "height", "speed", "n_jobs", "ordered_pair"]
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = _number(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    value = _number(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a non-negative finite number")
+    return value
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
+    return value
+
+
+def speed(text: str) -> float:
+    """A reduced speed V > 0."""
+    return positive_float(text)
+
+
+def height(text: str) -> float | None:
+    """A height H > 0 in chords, or ``inf`` (no ground, returned as ``None``)."""
+    value = _number(text)
+    if math.isinf(value) and value > 0:
+        return None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"height {text!r} must be positive (or inf for no ground)")
+    return value
+
+
+def n_jobs(text: str) -> int:
+    """joblib's ``n_jobs``: a positive count, or -1 (all cores), -2 (all but one), ..."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value == 0:
+        raise argparse.ArgumentTypeError("0 jobs: give a positive count, or -1 for all cores")
+    return value
+
+
+def ordered_pair(parser: argparse.ArgumentParser, name: str, pair: list[float] | None) -> tuple[float, float] | None:
+    """``(low, high)`` from two parsed values; a usage error if ``low >= high``."""
+    if pair is None:
+        return None
+    low, high = pair
+    if not low < high:
+        parser.error(f"{name}: the first value must be below the second, got {low:g} {high:g}")
+    return low, high

@@ -1,0 +1,73 @@
+"""The import graph: one-way layers, no cycles (lazy imports inside functions count too)."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# the physics core: it knows nothing of the environment, the drivers or the agents
+PHYSICS = {
+    "flutter_env.params",
+    "flutter_env.state",
+    "flutter_env.aero.kernels",
+    "flutter_env.aero.uvlm",
+    "flutter_env.structure",
+    "flutter_env.integrator",
+    "flutter_env.coupled",
+    "flutter_env.simulation",
+    "flutter_env.analysis",
+    "flutter_env.theodorsen",
+    "flutter_env.stability",
+}
+ABOVE_PHYSICS = ("flutter_env.envs", "flutter_env.plots", "flutter_env.onset", "flutter_env.cli", "agents")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path, modules: set[str]) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+        found |= {name for name in names if name in modules}
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    files = [p for folder in ("flutter_env", "agents") for p in (ROOT / folder).rglob("*.py")]
+    modules = {module_name(p) for p in files}
+    edges = {module_name(p): imports_of(p, modules) for p in files}
+    # a package's __init__ is imported with any of its modules, but does not import them back
+    return {name: {t for t in targets if t != name} for name, targets in edges.items()}
+
+
+def test_physics_imports_nothing_above_it():
+    edges = graph()
+    for module in PHYSICS:
+        above = {t for t in edges[module] if t.startswith(ABOVE_PHYSICS)}
+        assert not above, f"{module} imports {sorted(above)}"
+
+
+def test_the_import_graph_has_no_cycle():
+    edges = graph()
+    # package __init__ modules re-export their children: leave them out of the cycle search
+    edges = {m: {t for t in ts if not (ROOT / t.replace(".", "/") / "__init__.py").exists()} for m, ts in edges.items()}
+    state: dict[str, int] = {}
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for target in sorted(edges.get(node, ())):
+            if state.get(target) == 1:
+                raise AssertionError("import cycle: " + " -> ".join([*path, node, target]))
+            if target not in state:
+                visit(target, [*path, node])
+        state[node] = 2
+
+    for module in sorted(edges):
+        if module not in state:
+            visit(module, [])

@@ -1,0 +1,158 @@
+"""The LCO cache: faults are recovered, never turned into another result; missing cycles are remembered."""
+
+import threading
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from flutter_env import SolverSettings, WakeSettings
+from flutter_env.envs import PlateFlutterGroundEnv, lco_cache
+from flutter_env.envs.lco_cache import NoLimitCycle, developed_lco
+
+# a coarse plate: each recomputation takes a fraction of a second
+POINT = dict(plate=None, reduced_speed=1.95, height=0.5, n_elements=10, wake=WakeSettings(), solver=SolverSettings())
+
+
+def lco(**changes):
+    from flutter_env import Plate
+
+    args = {**POINT, "plate": Plate(), **changes}
+    return developed_lco(**args)
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "lco-cache"
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(folder))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The cycle computed from scratch (no cache involved)."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.mktemp("reference")))
+    try:
+        return lco()
+    finally:
+        mp.undo()
+
+
+def same_cycle(a, b) -> None:
+    assert a.period == b.period and a.pitch_amplitude == b.pitch_amplitude
+    np.testing.assert_array_equal(a.snapshot.state.wake.x, b.snapshot.state.wake.x)
+    np.testing.assert_array_equal(a.snapshot.state.integrator.y, b.snapshot.state.integrator.y)
+    np.testing.assert_array_equal(a.snapshot.level, b.snapshot.level)
+
+
+def test_a_cached_cycle_is_the_computed_one(cache, reference):
+    first = lco()
+    (path,) = cache.glob("lco-*.npz")
+    second = lco()
+    same_cycle(first, reference)
+    same_cycle(second, reference)
+    assert not list(cache.glob("*.tmp"))
+
+
+def _truncate(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _garbage(path):
+    path.write_bytes(b"not a zip file at all")
+
+
+def _foreign(path):
+    np.savez(path.open("wb"), something=np.arange(3))
+
+
+def _old_format(path):
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["format"] = np.array(1)
+    np.savez(path.open("wb"), **arrays)
+
+
+def _wrong_dtype(path):
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["state.wake.count"] = arrays["state.wake.count"].astype(float)
+    np.savez(path.open("wb"), **arrays)
+
+
+@pytest.mark.parametrize("damage", [_truncate, _garbage, _foreign, _old_format, _wrong_dtype])
+def test_a_damaged_file_is_reported_moved_aside_and_recomputed(cache, reference, damage):
+    lco()
+    (path,) = cache.glob("lco-*.npz")
+    damage(path)
+    with pytest.warns(RuntimeWarning, match=path.name) as record:
+        result = lco()
+    assert len([w for w in record if "unusable" in str(w.message)]) == 1
+    same_cycle(result, reference)
+    assert (cache / (path.name + ".bad")).exists()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # reported once: the rewritten file loads cleanly
+        same_cycle(lco(), reference)
+
+
+def test_an_unwritable_cache_location_warns_and_keeps_the_result(tmp_path, monkeypatch, reference):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(blocker / "lco-cache"))
+    with pytest.warns(RuntimeWarning, match="could not write"):
+        result = lco()
+    same_cycle(result, reference)
+
+
+def test_concurrent_writers_do_not_collide(tmp_path):
+    path = tmp_path / "lco-key.npz"
+    errors = []
+
+    def writer(delay: float, value: int) -> None:
+        def write(handle):
+            time.sleep(delay)
+            np.savez(handle, value=value)
+
+        try:
+            lco_cache._write(path, write)
+        except Exception as err:  # pragma: no cover - the failure this test looks for
+            errors.append(err)
+
+    threads = [threading.Thread(target=writer, args=(d, v)) for d, v in ((0.3, 1), (0.0, 2))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    with np.load(path) as data:
+        assert int(data["value"]) in (1, 2)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_missing_cycle_is_remembered(cache, monkeypatch):
+    with pytest.raises(NoLimitCycle) as first:
+        lco(reduced_speed=1.7)
+    assert first.value.reason == "decays" and list(cache.glob("*.none.json"))
+
+    def no_second_run(*args, **kwargs):
+        raise AssertionError("recomputed a parameter set known to have no limit cycle")
+
+    monkeypatch.setattr(lco_cache, "settle", no_second_run)
+    with pytest.raises(NoLimitCycle, match="remembered") as second:
+        lco(reduced_speed=1.7)
+    assert second.value.reason == "decays"
+
+
+def test_the_cycle_respects_the_contact_clearance(cache):
+    # the H = 0.5 cycle comes within about 0.28 c of the ground: a 0.3 c clearance has no cycle
+    with pytest.raises(NoLimitCycle) as err:
+        PlateFlutterGroundEnv(contact_clearance=0.3).reset(seed=0)
+    assert err.value.reason == "ground" and "disturbance" in str(err.value)
+    env = PlateFlutterGroundEnv(contact_clearance=0.1)
+    env.reset(seed=0)
+    for _ in range(300):
+        *_, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated and info["clearance"] > 0.1
