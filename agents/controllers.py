@@ -111,6 +111,7 @@ class PPOController(Controller):
         from stable_baselines3.common.vec_env import VecNormalize
 
         directory = Path(directory)
+        self.directory = directory
         model_file = directory / "model.zip"
         if not model_file.exists():
             raise FileNotFoundError(f"PPOController: no trained policy at {model_file}; run train.py first")
@@ -125,6 +126,13 @@ class PPOController(Controller):
                     f"PPOController: {stats} holds a {type(self.normalize).__name__}, not SB3's VecNormalize"
                 )
             self.normalize.training = False  # evaluation: the statistics stay as trained
+
+    def __getstate__(self) -> dict:
+        # SB3's unpickled VecNormalize cannot be pickled again: travel as the folder, load on arrival
+        return {"directory": self.directory}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["directory"])
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)

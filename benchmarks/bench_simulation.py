@@ -5,7 +5,7 @@
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
 V = 1.95) or far from the ground (V = 2.15), medians of repeated timed blocks measured side by
-side in one run, with the ratio to the default settings.
+side in one run, with the ratio to the default settings (turbulence on against off, too).
 Accuracy: the critical speed from the small-amplitude damping and the LCO pitch amplitude at
 V = V_c + 0.05, for each far-wake treatment against the uncut free wake (same protocol).
 """
@@ -19,6 +19,7 @@ import numpy as np
 
 from flutter_env import Flow, InitialState, Simulation, WakeSettings
 from flutter_env.analysis import lco_amplitude
+from flutter_env.params import Turbulence
 from flutter_env.stability import critical_speed_from_damping
 
 
@@ -35,23 +36,26 @@ def steps_per_second(flow: Flow, wake: WakeSettings, warmup: int = 3000, block: 
 
 def speed_table() -> None:
     print("== Simulation.step speed (median of 7 blocks of 1000 steps, after 3000 steps) ==")
+    turbulence = Turbulence(0.02, scale_length=4.0)
     cases = [
-        ("default (N=20, free 4 c, coarsened)", 20, WakeSettings()),
-        ("N=10", 10, WakeSettings()),
-        ("N=40", 40, WakeSettings()),
-        ("free wake 2 chords", 20, WakeSettings(free_length=2.0)),
-        ("free wake 8 chords", 20, WakeSettings(free_length=8.0)),
-        ("no coarsening, 40-chord wake", 20, WakeSettings(length=40.0, coarsening=0.0)),
-        ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None)),
+        ("default (N=20, free 4 c, coarsened)", 20, WakeSettings(), None),
+        ("von Karman turbulence, 2 %, L = 4 c", 20, WakeSettings(), turbulence),
+        ("N=10", 10, WakeSettings(), None),
+        ("N=40", 40, WakeSettings(), None),
+        ("free wake 2 chords", 20, WakeSettings(free_length=2.0), None),
+        ("free wake 8 chords", 20, WakeSettings(free_length=8.0), None),
+        ("no coarsening, 40-chord wake", 20, WakeSettings(length=40.0, coarsening=0.0), None),
+        ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), None),
     ]
-    print(f"{'case':40s} {'ground H=0.5':>14s} {'no ground':>12s}   ratio to default (ground)")
+    print(f"{'case':40s} {'ground H=0.5':>14s} {'no ground':>12s}   ratio to default (ground, no ground)")
     base = None
-    for label, n, wake in cases:
+    for label, n, wake, gust in cases:
         blocks = dict(block=200, repeats=3) if wake.free_length is None else {}
-        ground = steps_per_second(Flow(reduced_speed=1.95, height=0.5, n_elements=n), wake, **blocks)
-        far = steps_per_second(Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2)), wake, **blocks)
-        base = base or ground
-        print(f"{label:40s} {ground:14,.0f} {far:12,.0f}   {ground / base:6.2f}")
+        ground = steps_per_second(Flow(reduced_speed=1.95, height=0.5, n_elements=n, gust=gust), wake, **blocks)
+        far_flow = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
+        far = steps_per_second(far_flow, wake, **blocks)
+        base = base or (ground, far)
+        print(f"{label:40s} {ground:14,.0f} {far:12,.0f}   {ground / base[0]:6.2f} {far / base[1]:6.2f}")
 
 
 def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, steps: int = 8000) -> float:

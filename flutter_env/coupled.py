@@ -64,7 +64,8 @@ def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> 
     kinematics_of(config, y, kin)
     if not config.aerodynamics:
         return 0
-    n_free = advance_wake(config, kin, state.circulation, state.wake, state.far, work)
+    present = float(state.integrator.step[0])
+    n_free = advance_wake(config, kin, state.circulation, state.wake, state.far, work, present)
     xi_mid = 0.5 * config.n_elements - config.s_elastic_axis
     state.far.centre[0] = xi_mid * math.cos(y[2])
     state.far.centre[1] = kin[0] - xi_mid * math.sin(y[2])
@@ -76,10 +77,12 @@ def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> 
 def _loads(
     config: Config, state: State, work: Work, kin: np.ndarray, n_free: int, gamma_prev: np.ndarray, order: int
 ) -> tuple[float, float]:
-    """UVLM loads ``(C_n, C_m)`` of the plate kinematics, or none with the air switched off."""
+    """UVLM loads ``(C_n, C_m)`` of the plate kinematics at the next level (level 0 before the
+    first step, ``order=0``), or none with the air switched off."""
     if not config.aerodynamics:
         return 0.0, 0.0
-    return solve_plate(config, kin, state.wake, state.far, n_free, gamma_prev, order, work, state.circulation)
+    time = float(state.integrator.step[0] + 1) if order > 0 else 0.0
+    return solve_plate(config, kin, state.wake, state.far, n_free, gamma_prev, order, work, state.circulation, time)
 
 
 @njit(cache=True)

@@ -13,14 +13,26 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields
 
-__all__ = ["Plate", "InitialState", "Flow", "WakeSettings", "SolverSettings", "clearance"]
+__all__ = [
+    "Plate",
+    "InitialState",
+    "Flow",
+    "WakeSettings",
+    "SolverSettings",
+    "SharpEdgedGust",
+    "OneMinusCosineGust",
+    "SinusoidalGust",
+    "Turbulence",
+    "Gust",
+    "clearance",
+]
 
 
 def _check_finite(obj: object) -> None:
     """Every numeric field a finite real number (bools and None are checked by their owners)."""
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
-        if isinstance(value, bool) or dataclasses.is_dataclass(value):
+        if isinstance(value, bool) or dataclasses.is_dataclass(value) or f.type in ("str", str):
             continue
         if value is None and "None" in str(f.type):  # an optional setting left unset
             continue
@@ -104,6 +116,114 @@ class InitialState:
         _check_finite(self)
 
 
+# Gust angles w_g/U beyond this leave the small-disturbance regime the frozen-gust model assumes
+# (and the attached-flow plate with it): 0.2 rad is about 11 degrees.
+MAX_GUST_ANGLE = 0.2
+
+
+def _check_gust(gust: object) -> None:
+    _check_finite(gust)
+    for name in ("angle", "intensity"):
+        if hasattr(gust, name) and not abs(getattr(gust, name)) <= MAX_GUST_ANGLE:
+            raise ValueError(
+                f"{type(gust).__name__}.{name} = {getattr(gust, name)!r}: the gust angle w_g/U must lie within "
+                f"+-{MAX_GUST_ANGLE} rad (small disturbances)"
+            )
+
+
+@dataclass(frozen=True)
+class SharpEdgedGust:
+    """A vertical gust ``w_g = angle * U`` behind a sharp front (Kussner's problem).
+
+    ``start`` is the reduced time ``s`` (semichords of travel) at which the front reaches the
+    plate's leading edge; ``length`` chords of gust are tabulated behind the front (longer
+    runs see its last value).
+    """
+
+    angle: float
+    start: float = 0.0
+    length: float = 400.0
+
+    def __post_init__(self) -> None:
+        _check_gust(self)
+        _require(self.start >= 0, self, "start", "the front reaches the plate at s >= 0")
+        _require(self.length > 0, self, "length", "must be positive")
+
+
+@dataclass(frozen=True)
+class OneMinusCosineGust:
+    """The certification gust ``w_g = angle U (1 - cos(pi x / H_g)) / 2`` over ``0 <= x <= 2 H_g``
+    behind its front (``gradient_length`` ``H_g`` in chords; the gust is ``2 H_g`` long)."""
+
+    angle: float
+    gradient_length: float = 2.0
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_gust(self)
+        _require(self.gradient_length > 0, self, "gradient_length", "must be positive (chords)")
+        _require(self.start >= 0, self, "start", "the front reaches the plate at s >= 0")
+
+
+@dataclass(frozen=True)
+class SinusoidalGust:
+    """``w_g = angle U sin(k s + phase)`` at the mid-chord (Sears' problem), convected with the stream.
+
+    ``reduced_frequency`` is ``k = omega b / U``; the gust's wavelength is ``pi / k`` chords.
+    """
+
+    angle: float
+    reduced_frequency: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_gust(self)
+        _require(self.reduced_frequency > 0, self, "reduced_frequency", "must be positive")
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """Continuous vertical turbulence: a frozen random field with the Dryden or von Karman
+    spectrum, generated from ``seed`` (same seed, same field, bit for bit).
+
+    Parameters
+    ----------
+    intensity : float
+        RMS vertical velocity over the free stream, ``sigma_w / U`` (an RMS gust angle).
+    scale_length : float
+        Integral scale ``L_w`` in chords.
+    spectrum : str
+        ``"dryden"`` or ``"von_karman"``.
+    seed : int
+        Seed of the random phases.
+    length : float
+        Chords of turbulence generated; the field repeats with this period.
+    """
+
+    intensity: float
+    scale_length: float = 10.0
+    spectrum: str = "von_karman"
+    seed: int = 0
+    length: float = 256.0
+
+    def __post_init__(self) -> None:
+        if self.spectrum not in ("dryden", "von_karman"):
+            raise ValueError(f"Turbulence.spectrum = {self.spectrum!r}: choose 'dryden' or 'von_karman'")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
+            raise ValueError(f"Turbulence.seed = {self.seed!r}: must be a non-negative integer")
+        object.__setattr__(self, "spectrum", str(self.spectrum))
+        _check_gust(self)
+        _require(self.intensity >= 0, self, "intensity", "an RMS cannot be negative")
+        _require(self.scale_length > 0, self, "scale_length", "must be positive (chords)")
+        _require(
+            self.length >= 8 * self.scale_length, self, "length", "generate at least 8 scale lengths of turbulence"
+        )
+
+
+Gust = SharpEdgedGust | OneMinusCosineGust | SinusoidalGust | Turbulence
+GUST_TYPES = (SharpEdgedGust, OneMinusCosineGust, SinusoidalGust, Turbulence)
+
+
 @dataclass(frozen=True)
 class Flow:
     """Operating point and discretisation.
@@ -118,16 +238,24 @@ class Flow:
         Number of equal bound elements ``N_el`` (the time step is one element length of travel).
     initial : InitialState
         Initial structural state.
+    gust : SharpEdgedGust, OneMinusCosineGust, SinusoidalGust, Turbulence or None
+        A vertical gust convected with the stream (frozen); near the ground it is the field that
+        respects the ground's impermeability (see :mod:`flutter_env.aero.gusts`).
     """
 
     reduced_speed: float = 2.1
     height: float | None = None
     n_elements: int = 20
     initial: InitialState = field(default_factory=InitialState)
+    gust: Gust | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.initial, InitialState):
             raise TypeError(f"Flow.initial must be an InitialState, got {type(self.initial).__name__}")
+        if self.gust is not None and not isinstance(self.gust, GUST_TYPES):
+            raise TypeError(
+                f"Flow.gust must be one of {[t.__name__ for t in GUST_TYPES]} or None, got {type(self.gust).__name__}"
+            )
         if isinstance(self.height, numbers.Real) and math.isinf(self.height) and self.height > 0:
             object.__setattr__(self, "height", None)
         _check_finite(self)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flutter_env import coupled
+from flutter_env.aero.gusts import add_gust
 from flutter_env.aero.kernels import dipole_velocity, induced_velocity
 from flutter_env.aero.uvlm import plate_points
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, clearance
@@ -442,6 +443,22 @@ class Simulation:
         if free_stream:
             u = u + 1.0
         return u, w
+
+    def gust_velocity(self, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gust velocity ``(u, w)`` per U at field points (chords, the simulation's frame) now.
+
+        The same tabulated field the step reads (zero in still air); near the ground it respects
+        the ground, so ``w = 0`` at ``z = 0``.
+        """
+        if np.shape(x) != np.shape(z):
+            raise ValueError(f"Simulation.gust_velocity: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
+        n = self.n_elements
+        xs = np.ascontiguousarray(np.ravel(x), dtype=float) * n
+        zs = np.ascontiguousarray(np.ravel(z), dtype=float) * n
+        u, w = np.zeros_like(xs), np.zeros_like(xs)
+        if self.config.gust.on:
+            add_gust(self.config.gust, xs, zs, float(self.step_count), u, w)
+        return u.reshape(np.shape(x)), w.reshape(np.shape(x))
 
     @property
     def history(self) -> History:

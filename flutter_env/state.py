@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flutter_env.aero.gusts import GustField, gust_field
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings
 from flutter_env.structure import Structure, structural_coefficients
 
@@ -90,6 +91,7 @@ class Config(NamedTuple):
     max_iterations: int  # corrector iterations allowed per step
     scale: np.ndarray  # (4,) absolute scales of (h, h', theta, theta') in the convergence test
     structure: Structure
+    gust: GustField  # the tabulated gust (off in still air)
 
 
 class Integrator(NamedTuple):
@@ -177,6 +179,8 @@ def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: So
         for name, item in dataclasses.asdict(value).items():
             if group == "flow" and name == "initial":
                 continue
+            if group == "flow" and name == "gust" and item is not None:
+                item = {"kind": type(flow.gust).__name__, **item}
             settings[f"{group}.{name}"] = item
     return settings
 
@@ -224,6 +228,7 @@ def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSett
         max_iterations=int(solver.max_iterations),
         scale=np.array([h_scale, h_scale * omega, PITCH_SCALE, PITCH_SCALE * omega]),
         structure=structural_coefficients(plate, v, n, solver.geometric_nonlinearity),
+        gust=gust_field(flow.gust, n, (1.0 + plate.a) * n / 2.0, flow.height),
     )
 
 

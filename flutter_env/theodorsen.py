@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import quad
 from scipy.optimize import brentq
-from scipy.special import hankel2
+from scipy.special import hankel2, jv
 
 from flutter_env.params import Plate
 
@@ -38,6 +40,39 @@ def theodorsen_function(k: np.ndarray | float) -> np.ndarray | complex:
     h0 = hankel2(0, k)
     c = h1 / (h1 + 1j * h0)
     return c if c.ndim else complex(c)
+
+
+def sears_function(k: np.ndarray | float) -> np.ndarray | complex:
+    """Sears' function ``S(k) = [J0(k) - i J1(k)] C(k) + i J1(k)``: the lift of a flat plate in a
+    sinusoidal vertical gust, ``C_l = 2 pi (w_g / U) S(k)``, with the gust's phase referred to the
+    mid-chord (``w_g = w0 e^{i k s}`` there)."""
+    k = np.asarray(k, dtype=float)
+    c = np.asarray(theodorsen_function(k))
+    s = (jv(0, k) - 1j * jv(1, k)) * c + 1j * jv(1, k)
+    return s if s.ndim else complex(s)
+
+
+def kussner_function(s: np.ndarray | float) -> np.ndarray | float:
+    """Kussner's function ``psi(s)``, exactly: the lift of a flat plate entering a sharp-edged gust
+    whose front reaches the leading edge at ``s = 0``, ``C_l = 2 pi (w_g / U) psi(s)``.
+
+    The indicial response of the causal transfer function ``S(k) e^{-i k}`` (Sears' function with
+    the phase moved from the mid-chord to the leading edge):
+    ``psi(s) = (2/pi) int_0^inf Re(S(k) e^{-ik}) sin(k s) / k dk``, evaluated with QUADPACK's
+    Fourier-integral rule (QAWF) on ``[1e-8, inf)``.
+    """
+    values = np.atleast_1d(np.asarray(s, dtype=float))
+    out = np.zeros_like(values)
+
+    def real_part(k: float) -> float:
+        return float(np.real(sears_function(k) * np.exp(-1j * k))) / k
+
+    for i, si in enumerate(values):
+        if si > 0:
+            value, _ = quad(real_part, KUSSNER_LOWER, np.inf, weight="sin", wvar=si, limlst=200)
+            # the part below KUSSNER_LOWER: Re(...)/k ~ 1/k there, so it adds s * KUSSNER_LOWER
+            out[i] = 2.0 / math.pi * (value + si * KUSSNER_LOWER)
+    return out if np.ndim(s) else float(out[0])
 
 
 def harmonic_loads(k: float, a: float, plunge: complex = 0.0, pitch: complex = 0.0) -> tuple[complex, complex]:
@@ -98,6 +133,8 @@ class VgData:
     damping: np.ndarray  # required structural damping g, (n_k, 2); flutter where it crosses 0 upward
 
 
+# Kussner's integral starts here: below, S(k) e^{-ik} = 1 + O(k log k) and the integrand is s
+KUSSNER_LOWER = 1e-8
 # |g| below which a bracketed sign change is a zero of the damping (brentq's zeros reach 1e-12;
 # the poles it also brackets have |g| of order 1 or more)
 ZERO_DAMPING = 1e-8

@@ -129,6 +129,15 @@ def test_only_a_decaying_open_loop_skips_a_cell(monkeypatch):
         evaluate._cell({"open_loop": OpenLoop()}, 1.95, 0.5, 0, 200)
 
 
+def test_ppo_controller_travels_to_worker_processes():
+    import pickle
+
+    controller = PPOController(DEFAULT_POLICY)
+    clone = pickle.loads(pickle.dumps(controller))
+    obs = np.array([0.3, -0.2, 0.5, 0.1], dtype=np.float32)
+    np.testing.assert_array_equal(clone.predict(obs), controller.predict(obs))
+
+
 def test_missing_policy_tells_what_to_do(tmp_path):
     with pytest.raises(FileNotFoundError, match="train.py"):
         PPOController(tmp_path)

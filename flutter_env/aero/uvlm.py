@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
+from flutter_env.aero.gusts import add_gust
 from flutter_env.aero.kernels import (
     far_field_coefficients,
     far_field_velocity,
@@ -84,6 +85,7 @@ def solve_plate(
     difference_order: int,
     work: Work,
     gamma_out: np.ndarray,
+    time: float,
 ) -> tuple[float, float]:
     """Solve the bound and shed circulations for plate kinematics and return ``(C_n, C_m)``.
 
@@ -94,7 +96,7 @@ def solve_plate(
     second-order backward difference (``difference_order=2``), the first-order one (1, the only
     one possible on the first step) or absent (0, the just-started flow at level 0).
     ``gamma_out[0]`` receives the N bound circulations and the shed one, ``gamma_out[1]`` the
-    previous level's.
+    previous level's. ``time`` (steps) is the level's time, at which the gust is read.
     """
     n = work.s_bound.shape[0]
     core = config.core_radius
@@ -124,6 +126,9 @@ def solve_plate(
     if first_free > 0 or far.n_merged[0] > 0:
         far_field_velocity(xc, zc, far.centre[0], far.centre[1], far.coefficients, uc, wc)
         far_field_velocity(xb, zb, far.centre[0], far.centre[1], far.coefficients, ub, wb)
+    if config.gust.on:  # the gust enters the no-flow condition and the Kutta-Joukowski loads alike
+        add_gust(config.gust, xc, zc, time, uc, wc)
+        add_gust(config.gust, xb, zb, time, ub, wb)
 
     # Neumann condition at the control points: no flow through the moving plate
     c, sn = math.cos(theta), math.sin(theta)
@@ -186,7 +191,7 @@ def solve_plate(
 
 @njit(cache=True)
 def advance_wake(
-    config: Config, kinematics: np.ndarray, gamma: np.ndarray, wake: Wake, far: FarWake, work: Work
+    config: Config, kinematics: np.ndarray, gamma: np.ndarray, wake: Wake, far: FarWake, work: Work, time: float
 ) -> int:
     """Convect the wake one step (explicit Euler, Delta t = 1, with a wall-respecting vertical
     update near the ground) and shed the trailing-edge vortex.
@@ -196,8 +201,9 @@ def advance_wake(
     plate, the free wake and all their images plus the free stream. Older, frozen elements drift
     with the free stream; neighbours of equal weight merge (keeping circulation and dipole moment)
     while the merged length stays below ``config.coarsening`` times their age, and elements older
-    than ``config.max_age`` join the residual vortex (Kelvin's theorem is kept). The caller keeps
-    one free slot. Returns the number of free vortices after the step.
+    than ``config.max_age`` join the residual vortex (Kelvin's theorem is kept). Free vortices
+    also move with the gust, read at the present level's ``time``. The caller keeps one free
+    slot. Returns the number of free vortices after the step.
     """
     n = work.s_bound.shape[0]
     core = config.core_radius
@@ -225,6 +231,8 @@ def advance_wake(
     tu[:] = 0.0
     tw[:] = 0.0
     induced_velocity(sx[n:], sz[n:], sx, sz, sg, n_src, core, ground, tu[n:], tw[n:])
+    if config.gust.on:
+        add_gust(config.gust, sx[n:], sz[n:], time, tu[n:], tw[n:])
 
     for k in range(first_free):  # frozen: drift with the free stream
         wake.x[k] += 1.0
