@@ -20,7 +20,7 @@ from flutter_env.simulation import History, Simulation, recorded_motion
 from flutter_env.stability import SweepSettings, critical_speeds, imposed_motion_comparison, limit_cycle
 from flutter_env.theodorsen import flutter_solution
 
-__all__ = ["onset_figures"]
+__all__ = ["onset_figures", "figure", "save"]
 
 # What the figures simulate, following the paper's figures. Speeds are offsets from each height's
 # damping-crossing V_c; lengths are semichords of travel.
@@ -36,19 +36,23 @@ WAKE_STEPS = 12000  # steps run before the wake snapshots: a developed cycle and
 X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # Fig. 12: centre-of-mass positions (semichords)
 
 
-def _figure(width: float = 8.0, height: float = 4.5, rows: int = 1, cols: int = 1):
+def figure(width: float = 8.0, height: float = 4.5, rows: int = 1, cols: int = 1, sharex: bool = False):
+    """An off-screen figure (no pyplot state) and its ``(rows, cols)`` axes."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height), dpi=110)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex)
     return fig, axes
 
 
-def _save(fig, path: Path) -> None:
+def save(fig, path: Path) -> None:
+    """Write ``path`` (PNG, or the suffix given) and a vector PDF beside it."""
+    path = Path(path)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path.with_suffix(path.suffix or ".png"))
+    fig.savefig(path.with_suffix(".pdf"))
 
 
 def _label(h: float | None) -> str:
@@ -102,7 +106,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     found = [r for r in result["results"] if r["V_c_damping"] is not None]
 
     # damping against speed, with the fitted crossings
-    fig, ax = _figure()
+    fig, ax = figure()
     for r in result["results"]:
         pts = r["coarse"] + r.get("growth_rates", [])
         pts = sorted((p["V"], p["rate"]) for p in pts if math.isfinite(p["rate"]))
@@ -111,14 +115,14 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     ax[0, 0].axvline(result["theodorsen"]["V_c"], color="gray", ls="--", label="Theodorsen V_c")
     ax[0, 0].set(xlabel="reduced speed V", ylabel="growth rate per semichord", title="Small-amplitude damping")
     ax[0, 0].legend()
-    _save(fig, out / "damping.png")
+    save(fig, out / "damping.png")
     paths.append(out / "damping.png")
 
     # response histories below and above onset (Figs. 5, 6, 9, 10)
     cases = [(r["H"], r["V_c_damping"] + HISTORY_OFFSETS[0], r["V_c_damping"] + HISTORY_OFFSETS[1]) for r in found]
     steps = int(HISTORY_LENGTH * n / 2)
     runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v, h, 0.05, steps, n) for h, lo, hi in cases for v in (lo, hi))
-    fig, axes = _figure(10, 2.6 * len(cases), len(cases), 2)
+    fig, axes = figure(10, 2.6 * len(cases), len(cases), 2)
     for i, (h, lo, hi) in enumerate(cases):
         for j, (v, hist) in enumerate(((lo, runs[2 * i]), (hi, runs[2 * i + 1]))):
             a = axes[i, j]
@@ -126,7 +130,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             a.plot(hist.s, hist.h, label="h (chords)", lw=0.8)
             a.set(title=f"{_label(h)}, V = {v:.3f}", xlabel="s (semichords)")
             a.legend(loc="upper right", fontsize=7)
-    _save(fig, out / "histories.png")
+    save(fig, out / "histories.png")
     paths.append(out / "histories.png")
 
     # phase planes from several initial pitches reaching the same LCO (Fig. 7)
@@ -135,18 +139,18 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     thetas0 = PHASE_PLANE_PITCHES
     steps = int(PHASE_PLANE_LENGTH * n / 2)
     runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v7, first["H"], t0, steps, n) for t0 in thetas0)
-    fig, axes = _figure(10, 2.6, 1, 4)
+    fig, axes = figure(10, 2.6, 1, 4)
     for a, t0, hist in zip(axes[0], thetas0, runs):
         a.plot(hist.theta, hist.theta_rate, lw=0.4)
         a.set(title=f"theta0 = {t0}", xlabel="theta", ylabel="d theta / ds")
     fig.suptitle(f"Phase planes, {_label(first['H'])}, V = {v7:.3f}")
-    _save(fig, out / "phase_planes.png")
+    save(fig, out / "phase_planes.png")
     paths.append(out / "phase_planes.png")
 
     # LCO amplitude against speed (Fig. 8) with the supercritical parabola through V_c
     grid = [(r["H"], r["V_c_damping"] + d) for r in found for d in AMPLITUDE_OFFSETS]
     cycles = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(v, h, plate, n) for h, v in grid)
-    fig, ax = _figure()
+    fig, ax = figure()
     for r in found:
         pts = [
             (c.reduced_speed, c.pitch_amplitude)
@@ -166,14 +170,14 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         title="Limit-cycle amplitude (dashed: a^2 ~ V - V_c)",
     )
     ax[0, 0].legend()
-    _save(fig, out / "lco_amplitude.png")
+    save(fig, out / "lco_amplitude.png")
     paths.append(out / "lco_amplitude.png")
 
     # V_c and the LCO pitch amplitude at V = 2.1 against height (Fig. 11)
     grounded = [r for r in found if r["H"] is not None]
     if grounded:
         at21 = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(HEIGHT_STUDY_SPEED, r["H"], plate, n) for r in grounded)
-        fig, axes = _figure(10, 3.5, 1, 2)
+        fig, axes = figure(10, 3.5, 1, 2)
         hs = [r["H"] for r in grounded]
         axes[0, 0].plot(hs, [r["V_c_damping"] for r in grounded], "o-", label="time domain")
         far = [r for r in found if r["H"] is None]
@@ -186,7 +190,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             if c.ground_strike:
                 axes[0, 1].annotate("ground strike", (hh, c.pitch_amplitude), fontsize=7)
         axes[0, 1].set(xlabel="H (chords)", ylabel="pitch amplitude (rad)", title=f"LCO at V = {HEIGHT_STUDY_SPEED:g}")
-        _save(fig, out / "height.png")
+        save(fig, out / "height.png")
         paths.append(out / "height.png")
 
     # loads over one cycle near the ground and imposed far from it; work per cycle (Figs. 13, 14)
@@ -194,7 +198,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     if near_h is not None:
         v_w = next(r["V_c_damping"] for r in grounded if r["H"] == near_h) + LCO_OFFSET
         near, far, cycle, works = imposed_motion_comparison(plate, v_w, near_h, n)
-        fig, axes = _figure(10, 6, 2, 2)
+        fig, axes = figure(10, 6, 2, 2)
         for col, (hist, w, name) in enumerate(
             ((near, works[0], f"near ground (H = {near_h:g})"), (far, works[1], "far, same motion"))
         ):
@@ -210,12 +214,12 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             axes[1, col].plot(hist.theta[cycle], hist.cm[cycle], label=f"C_m vs theta: W = {w.moment:+.4f}")
             axes[1, col].set(title=f"net work {w.net:+.4f}", xlabel="h (chords) / theta (rad)")
             axes[1, col].legend(fontsize=7)
-        _save(fig, out / "work_per_cycle.png")
+        save(fig, out / "work_per_cycle.png")
         paths.append(out / "work_per_cycle.png")
 
         # wake shapes over one cycle (Fig. 15) and disturbance velocity (Fig. 17)
         shots = _wake_snapshots(plate, v_w, near_h, n, WAKE_STEPS)
-        fig, axes = _figure(10, 1.4 * len(shots), len(shots), 2)
+        fig, axes = figure(10, 1.4 * len(shots), len(shots), 2)
         for k, pair in enumerate(shots):
             for col, (plate_xy, wake, gamma, _) in enumerate(pair):
                 a = axes[k, col]
@@ -228,10 +232,10 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                 a.set_xticks([])
         axes[0, 0].set_title(f"near the ground (H = {near_h:g}, V = {v_w:.3f}), eighths of a cycle")
         axes[0, 1].set_title("same motion, far from the ground")
-        _save(fig, out / "wake_shapes.png")
+        save(fig, out / "wake_shapes.png")
         paths.append(out / "wake_shapes.png")
 
-        fig, axes = _figure(10, 6, 2, 2)
+        fig, axes = figure(10, 6, 2, 2)
         for row, k in enumerate((len(shots) // 4, 3 * len(shots) // 4)):
             for col, (plate_xy, _, _, (x, z, u, w)) in enumerate(shots[k]):
                 axes[row, col].quiver(x, z, u, w, scale=3.0, width=0.002)
@@ -242,13 +246,13 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                 axes[row, col].set_title(
                     ("near ground" if col == 0 else "far") + f", {'1/4' if row == 0 else '3/4'} cycle"
                 )
-        _save(fig, out / "velocity_field.png")
+        save(fig, out / "velocity_field.png")
         paths.append(out / "velocity_field.png")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
     x0s = X0_VALUES
     heights = [r["H"] for r in found][:2]
-    fig, ax = _figure()
+    fig, ax = figure()
     settings = SweepSettings(n_elements=n)
     plates = [Plate(**{**_plate_dict(plate), "x0": x}) for x in x0s]
     speeds = [critical_speeds(p, heights, settings, n_jobs=n_jobs) for p in plates]
@@ -266,7 +270,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         title="Critical speed against the centre of mass",
     )
     ax[0, 0].legend()
-    _save(fig, out / "x0.png")
+    save(fig, out / "x0.png")
     paths.append(out / "x0.png")
     return paths
 

@@ -170,8 +170,9 @@ class Work(NamedTuple):
 def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> dict:
     """The settings that shape a trajectory from a given state, flattened to ``"group.name"``.
 
-    The initial state is left out (a restored state replaces it), and so is the contact
-    clearance (it ends a run, it does not change it).
+    The initial state is left out (a restored state replaces it), the contact clearance (it
+    ends a run, it does not change it) and the gust (an input like the control moment: a
+    still-air limit cycle is a valid start for a gusty run).
     """
     settings = {"physics_version": PHYSICS_VERSION}
     groups = {"plate": plate, "flow": flow, "wake": wake, "solver": solver}
@@ -179,8 +180,8 @@ def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: So
         for name, item in dataclasses.asdict(value).items():
             if group == "flow" and name == "initial":
                 continue
-            if group == "flow" and name == "gust" and item is not None:
-                item = {"kind": type(flow.gust).__name__, **item}
+            if group == "flow" and name == "gust":
+                continue  # an input, like the control moment: any state of these settings can meet it
             settings[f"{group}.{name}"] = item
     return settings
 

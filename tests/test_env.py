@@ -386,3 +386,59 @@ def test_vector_env_checks_every_plate_before_stepping_any():
     _, _, _, _, info = envs.step(np.full((3, 1), 1e40))  # float64 beyond float32 range: clipped
     np.testing.assert_array_equal(info["control_moment"], [0.1, 0.1, 0.1])
     envs.close()
+
+
+def _gust_rollout(seed: int, **kwargs) -> np.ndarray:
+    env = PlateFlutterGroundEnv(**kwargs)
+    env.reset(seed=seed)
+    rows = []
+    for _ in range(150):
+        _, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+        rows.append((info["gust_w"], info["gust_u"], info["theta"]))
+        assert not terminated
+    return np.array(rows)
+
+
+def test_random_turbulence_is_drawn_from_the_env_rng():
+    from flutter_env.params import Turbulence
+
+    kwargs = dict(gust=Turbulence(0.02, 4.0), random_gust=True, start="disturbance")
+    a, b, c = _gust_rollout(5, **kwargs), _gust_rollout(5, **kwargs), _gust_rollout(6, **kwargs)
+    np.testing.assert_array_equal(a, b)  # same seed, same gusts and the same trajectory
+    assert not np.allclose(a[:, 0], c[:, 0])  # another seed, another gust field
+    assert np.std(a[:, 0]) > 1e-3 and np.any(a[:, 1] != 0)  # near the ground: w attenuated, u present
+
+
+def test_a_gust_reset_option_moves_the_plate():
+    from flutter_env.params import OneMinusCosineGust
+
+    env = PlateFlutterGroundEnv(height=None, reduced_speed=1.8, start="disturbance")
+    still, gusty = [], []
+    for rows, options in ((still, {}), (gusty, {"gust": OneMinusCosineGust(0.05, 1.0, start=2.0)})):
+        env.reset(seed=0, options={"initial_state": InitialState(theta=0.0), **options})
+        for _ in range(300):
+            _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+            rows.append((info["gust_w"], info["theta"]))
+    still, gusty = np.array(still), np.array(gusty)
+    assert np.all(still == 0.0)  # at rest in still air
+    assert np.max(gusty[:, 0]) == pytest.approx(0.05, rel=1e-3)  # free air: the full gust at the axis
+    assert np.max(np.abs(gusty[:, 1])) > 1e-3  # and the gust moves the plate
+    with pytest.raises(ValueError, match="gust"):
+        env.reset(seed=0, options={"gust": 0.05})
+    with pytest.raises(ValueError, match="random_gust"):
+        PlateFlutterGroundEnv(random_gust=True)
+
+
+def test_lco_start_with_a_gust_arrives_after_the_episode_start():
+    from flutter_env.params import SharpEdgedGust
+
+    env = PlateFlutterGroundEnv(control=False, gust=SharpEdgedGust(0.01, start=3.0))
+    _, info = env.reset(seed=2)
+    # the restored cycle's clock is far past s = 3, the gust's is not: near the ground the front,
+    # 1.5 chords ahead, is felt only through its image (w = -0.1 angle here)
+    assert abs(info["gust_w"]) < 0.15 * 0.01
+    seen = []
+    for _ in range(200):
+        *_, info = env.step(np.zeros(1, dtype=np.float32))
+        seen.append(info["gust_w"])
+    assert max(seen) > 0.3 * 0.01 and seen[-1] < 0.5 * max(seen)  # it arrives, and the ground blocks it

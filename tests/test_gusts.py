@@ -133,15 +133,33 @@ def test_ground_gust_is_divergence_free_and_reaches_free_air_far_above():
     assert max(rates) > 0.1 * gradient  # the derivatives themselves are not negligible
 
 
+def test_sharp_edged_gust_over_the_ground_matches_its_closed_form():
+    # w = w0 [H(eta) - 1/2 - arctan(eta / z) / pi]: the step minus its Poisson-kernel average
+    from flutter_env.aero.gusts import gust_at
+
+    angle, n, s_ea = 0.01, 20, 6.0
+    field = gust_field(SharpEdgedGust(angle), n, s_ea, 0.5)
+    front = -s_ea  # the front reaches the leading edge at t = 0
+    t = 100.0
+    for z in (2.0, 10.0, 25.0):
+        for eta in (-30.0, -5.0, -0.6, 0.6, 5.0, 30.0):
+            x = front - eta + t
+            expected = angle * ((eta > 0) - 0.5 - math.atan(eta / z) / math.pi)
+            assert gust_at(field, x, z, t)[1] == pytest.approx(expected, abs=2e-3 * angle)
+
+
 def test_periodic_and_finite_ground_fields_agree():
     # the Fourier route (periodic gusts) and the Poisson-kernel route (finite gusts) are one field
     from flutter_env.aero.gusts import _finite_ground_field, _periodic_ground_field
 
     d, z = 0.25, np.array([0.0, 2.0, 10.0])
     eta = np.arange(4096) * d
-    samples = np.sin(2 * math.pi * eta / (256 * d)) * np.exp(-(((eta - eta.mean()) / 120.0) ** 2))
-    w_p, u_p = _periodic_ground_field(samples, d, z)
-    w_f, u_f = _finite_ground_field(samples, d, z, 0)
+
+    def shape(e):
+        return np.sin(2 * math.pi * e / (256 * d)) * np.exp(-(((e - eta.mean()) / 120.0) ** 2))
+
+    w_p, u_p = _periodic_ground_field(shape(eta), d, z)
+    w_f, u_f = _finite_ground_field(shape(eta), shape(eta + 0.5 * d), d, z)
     middle = slice(1000, 3000)
     # above the ground (the plate never sits on it) they agree to 0.2 % of the gust's amplitude
     np.testing.assert_allclose(w_f[1:, middle], w_p[1:, middle], atol=2e-3)

@@ -124,16 +124,26 @@ def _free_air(gust: Gust, n_elements: int) -> tuple[np.ndarray, float, float, bo
         spectrum[1 : count // 2] = 0.5 * count * amplitude * np.exp(1j * phases)
         w = np.fft.irfft(spectrum, n=count)
         return np.append(w, w[0]), 0.0, period / count, True
-    if isinstance(gust, SharpEdgedGust):
-        length = gust.length * n
-        eta = np.arange(math.ceil(length / TABLE_SPACING) + 1) * TABLE_SPACING
-        return np.full(eta.size, gust.angle), 0.0, TABLE_SPACING, False
-    if isinstance(gust, OneMinusCosineGust):
-        length = 2.0 * gust.gradient_length * n
-        eta = np.arange(math.ceil(length / TABLE_SPACING) + 1) * TABLE_SPACING
-        shape = 0.5 * gust.angle * (1.0 - np.cos(math.pi * np.minimum(eta, length) / (gust.gradient_length * n)))
-        return shape, 0.0, TABLE_SPACING, False
+    if isinstance(gust, (SharpEdgedGust, OneMinusCosineGust)):
+        eta = np.arange(math.ceil(_length(gust, n) / TABLE_SPACING) + 1) * TABLE_SPACING
+        return _shape(gust, n, eta), 0.0, TABLE_SPACING, False
     raise TypeError(f"unknown gust {gust!r}")
+
+
+def _length(gust: SharpEdgedGust | OneMinusCosineGust, n_elements: int) -> float:
+    """Length of a finite gust behind its front, in element lengths."""
+    if isinstance(gust, SharpEdgedGust):
+        return gust.length * n_elements
+    return 2.0 * gust.gradient_length * n_elements
+
+
+def _shape(gust: SharpEdgedGust | OneMinusCosineGust, n_elements: int, eta: np.ndarray) -> np.ndarray:
+    """Free-air ``w_g / U`` of a finite gust at ``eta`` elements behind its front (0 ahead)."""
+    inside = (eta >= 0.0) & (eta <= _length(gust, n_elements))
+    if isinstance(gust, SharpEdgedGust):
+        return np.where(inside, gust.angle, 0.0)
+    ramp = 0.5 * gust.angle * (1.0 - np.cos(math.pi * eta / (gust.gradient_length * n_elements)))
+    return np.where(inside, ramp, 0.0)
 
 
 def _front(gust: Gust, n_elements: int, s_elastic_axis: float) -> float:
@@ -164,8 +174,10 @@ def gust_field(gust: Gust | None, n_elements: int, s_elastic_axis: float, height
         return GustField(True, True, front, eta0, d_eta, HEIGHT_SPACING, _period(w, d_eta, True), w_table, u_table)
     pad = int(math.ceil(AHEAD * n_elements / d_eta))
     # tabulate as far behind the gust's end as ahead of its front: the image's field trails it
-    behind = np.concatenate([w, np.full(pad, w[-1])])
-    w_table, u_table = _finite_ground_field(behind, d_eta, z, pad)
+    nodes = (np.arange(w.size + 2 * pad) - pad) * d_eta
+    w_table, u_table = _finite_ground_field(
+        _shape(gust, n_elements, nodes), _shape(gust, n_elements, nodes + 0.5 * d_eta), d_eta, z
+    )
     start = eta0 - pad * d_eta
     return GustField(True, False, front, start, d_eta, HEIGHT_SPACING, 0.0, w_table, u_table)
 
@@ -182,32 +194,45 @@ def _periodic_ground_field(samples: np.ndarray, d_eta: float, z: np.ndarray) -> 
     return w, u
 
 
-def _finite_ground_field(samples: np.ndarray, d_eta: float, z: np.ndarray, pad: int) -> tuple[np.ndarray, np.ndarray]:
-    """Near-ground ``(w, u)`` of a gust of finite length, tabulated from ``pad`` samples ahead of
-    its front to its end.
+def _finite_ground_field(
+    nodes: np.ndarray, cells: np.ndarray, d_eta: float, z: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Near-ground ``(w, u)`` of a gust of finite length at table nodes ``eta_i = eta_0 + i d_eta``
+    (``nodes``: the free-air gust there), from the cells ``[eta_i, eta_i + d_eta]`` (``cells``:
+    the free-air gust at their midpoints).
 
     In physical space the Fourier factors are the Poisson kernels of the half-plane: the image
     removes ``P_z * w_g`` from the vertical velocity, ``P_z(x) = z / (pi (x^2 + z^2))``, and adds
-    the conjugate kernel's ``Q_z * w_g`` horizontally, ``Q_z(x) = x / (pi (x^2 + z^2))``. Each
-    sample stands for a cell of width ``d_eta`` over which both kernels are integrated exactly,
-    and the convolution is linear (no periodic images), so a gust with a mean is exact too.
+    the conjugate kernel's ``Q_z * w_g`` horizontally, ``Q_z(x) = x / (pi (x^2 + z^2))``. Both
+    kernels are integrated exactly over each cell, and the convolution is linear (no periodic
+    images), so a gust with a mean is exact too, and a front on a node stays sharp.
     """
-    size = samples.size + pad
-    offsets = np.arange(-size + 1, size) * d_eta  # eta_table - eta_sample
-    upper, lower = offsets + 0.5 * d_eta, offsets - 0.5 * d_eta
+    size = nodes.size
+    offsets = np.arange(-size + 1, size) * d_eta  # eta_node - eta_cell_start
+    upper, lower = offsets, offsets - d_eta
     w = np.empty((z.size, size))
     u = np.empty((z.size, size))
-    padded = np.concatenate([np.zeros(pad), samples])
     for j, zj in enumerate(z):
-        horizontal = np.log((upper**2 + zj**2) / (lower**2 + zj**2)) / (2.0 * math.pi)
+        horizontal = (
+            np.log((upper**2 + zj**2) / (lower**2 + zj**2)) / (2.0 * math.pi) if zj > 0 else _log_cells(upper, lower)
+        )
         # along eta = -X the conjugate kernel changes sign with the axis, and so does u's formula
-        u[j] = _convolve(padded, horizontal)
+        u[j] = _convolve(cells, horizontal)
         if j == 0:
             w[j] = 0.0  # the ground: P_z tends to a delta, and the image cancels w_g exactly
         else:
             vertical = (np.arctan(upper / zj) - np.arctan(lower / zj)) / math.pi
-            w[j] = padded - _convolve(padded, vertical)
+            w[j] = nodes - _convolve(cells, vertical)
     return w, u
+
+
+def _log_cells(upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """The conjugate kernel's cell integrals on the ground, ``ln|upper/lower| / pi``; the two cells
+    that touch the node (a zero end) carry the principal value's finite part, zero."""
+    with np.errstate(divide="ignore"):
+        value = np.log(np.abs(upper) / np.abs(lower)) / math.pi
+    value[~np.isfinite(value)] = 0.0
+    return value
 
 
 def _convolve(samples: np.ndarray, kernel: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -12,7 +13,19 @@ import numpy as np
 from gymnasium import spaces
 
 from flutter_env.envs.lco_cache import developed_lco
-from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
+from flutter_env.params import (
+    GUST_TYPES,
+    Flow,
+    Gust,
+    InitialState,
+    OneMinusCosineGust,
+    Plate,
+    SharpEdgedGust,
+    SinusoidalGust,
+    SolverSettings,
+    Turbulence,
+    WakeSettings,
+)
 from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
 
 __all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES", "MAX_EPISODE_STEPS"]
@@ -37,7 +50,10 @@ OBSERVATION_SCALES = {
     "clearance": 1.0,  # chords
 }
 OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
-_OPTIONS = {"reduced_speed", "height", "initial_state", "start"}
+_OPTIONS = {"reduced_speed", "height", "initial_state", "start", "gust"}
+# A random discrete gust (random_gust=True) arrives at a uniformly drawn reduced time within this
+# many semichords of the episode start: well inside the default 2000-step (200-semichord) episode.
+RANDOM_GUST_WINDOW = 100.0
 _VALUE_INDEX = {name: i for i, name in enumerate(OBSERVATION_SCALES)}  # order of PlateFlutterGroundEnv._values
 
 
@@ -128,6 +144,19 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ``V`` and ``H`` are drawn uniformly from ``speed_range`` / ``height_range`` when given, on a grid of
     ``0.01`` in V and ``0.05`` in H (so LCO starts share cached cycles).
 
+    ## Disturbances
+
+    ``gust`` adds a vertical gust convected with the stream (frozen; see
+    :mod:`flutter_env.aero.gusts`): ``SharpEdgedGust``, ``OneMinusCosineGust``, ``SinusoidalGust``
+    or ``Turbulence`` (Dryden or von Karman) from :mod:`flutter_env.params`, angles ``w_g/U`` in
+    rad, lengths in chords. Near the ground it is the field that respects the ground (long
+    vertical gusts are blocked and turn horizontal). Its timing counts from the episode start
+    (after the LCO phase advance), so ``start=5`` reaches the leading edge 5 semichords into the
+    episode. With ``random_gust=True`` each reset draws from the env's RNG (same seed, same gust):
+    a new turbulence seed, a sinusoid's phase, or a discrete gust's sign and arrival within the
+    first 100 semichords. The ``gust`` reset option replaces the gust for one episode.
+    ``info["gust_u"]``, ``info["gust_w"]`` give the gust velocity (per U) at the elastic axis.
+
     ## Episode End
 
     Terminated (``info["termination"]`` names the cause) when
@@ -163,8 +192,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `speed_range`         | `None`                   | `(V_min, V_max)` drawn at each reset                 |
     | `height_range`        | `None`                   | `(H_min, H_max)` drawn at each reset                 |
     | `start`               | `"lco"`                  | `"lco"` or `"disturbance"`                           |
+    | `gust`                | `None`                   | a gust or turbulence (see Disturbances)              |
+    | `random_gust`         | `False`                  | draw the gust's seed, phase or timing at each reset  |
 
-    ``reset(seed=..., options=...)`` options: ``reduced_speed``, ``height``, ``initial_state``
+    ``reset(seed=..., options=...)`` options: ``reduced_speed``, ``height``, ``gust``, ``initial_state``
     (an :class:`InitialState` with ``|theta| < max_pitch``; it implies, and cannot be combined
     with anything but, ``start="disturbance"``) and ``start``; any other key raises.
 
@@ -174,8 +205,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: initial version. Unchanged dynamics since; later releases of v0 added argument checks,
-      typed ``NoLimitCycle`` errors, the contact clearance in the LCO start and the warning on a
-      step after termination.
+      typed ``NoLimitCycle`` errors, the contact clearance in the LCO start, the warning on a
+      step after termination, and the optional ``gust`` (off by default: still air as before).
 
     ## Example
 
@@ -210,6 +241,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         speed_range: tuple[float, float] | None = None,
         height_range: tuple[float, float] | None = None,
         start: str = "lco",
+        gust: Gust | None = None,
+        random_gust: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -247,6 +280,12 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.speed_range = self._check_range("speed_range", speed_range, 0.0)
         self.height_range = self._check_range("height_range", height_range, 0.0)
         self.start = self._check_start(start)
+        self.gust = self._check_gust(gust)
+        if not isinstance(random_gust, (bool, np.bool_)):
+            raise TypeError(f"random_gust must be a bool, got {random_gust!r}")
+        if random_gust and gust is None:
+            raise ValueError("random_gust=True needs a gust to draw from (e.g. gust=Turbulence(0.02))")
+        self.random_gust = bool(random_gust)
         # validate the nominal operating point now, not at the first reset
         self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=self.n_elements).reduced_speed
         self.height = Flow(height=height).height
@@ -273,6 +312,34 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (math.isfinite(low) and math.isfinite(high) and lower < low <= high):
             raise ValueError(f"{name} must be (low, high) with {lower} < low <= high, got {value!r}")
         return low, high
+
+    @staticmethod
+    def _check_gust(gust: object) -> Gust | None:
+        if gust is not None and not isinstance(gust, GUST_TYPES):
+            names = [t.__name__ for t in GUST_TYPES]
+            raise ValueError(f"gust must be one of {names} or None, got {gust!r}")
+        return gust
+
+    def _episode_gust(self, gust: Gust | None, offset: float) -> Gust | None:
+        """The episode's gust: drawn from the env's RNG with ``random_gust``, and timed from the
+        episode start (``offset`` semichords into the restored state's clock)."""
+        if gust is None:
+            return None
+        rng = self.np_random
+        if self.random_gust:
+            if isinstance(gust, Turbulence):
+                gust = dataclasses.replace(gust, seed=int(rng.integers(0, 2**31 - 1)))
+            elif isinstance(gust, SinusoidalGust):
+                gust = dataclasses.replace(gust, phase=float(rng.uniform(0.0, 2.0 * math.pi)))
+            else:
+                sign = float(rng.choice([-1.0, 1.0]))
+                arrival = float(rng.uniform(0.0, RANDOM_GUST_WINDOW))
+                gust = dataclasses.replace(gust, angle=sign * gust.angle, start=gust.start + arrival)
+        if isinstance(gust, (SharpEdgedGust, OneMinusCosineGust)):
+            return dataclasses.replace(gust, start=gust.start + offset)
+        if isinstance(gust, SinusoidalGust):  # the same phase at the episode start
+            return dataclasses.replace(gust, phase=gust.phase - gust.reduced_frequency * offset)
+        return gust
 
     @staticmethod
     def _check_start(start: str) -> str:
@@ -303,15 +370,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if start == "disturbance" and initial is None:
             theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
             initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
+        gust = self._check_gust(options.get("gust", self.gust))
         flow = Flow(reduced_speed=speed, height=height, n_elements=self.n_elements, initial=initial or InitialState())
-        self.sim = Simulation(
-            self.plate,
-            flow,
-            wake=self.wake,
-            solver=self.solver,
-            record_history=False,
-            contact_clearance=self.contact_clearance,
-        )
+        lco, phase, offset = None, 0, 0.0
         if start == "lco":
             lco = developed_lco(
                 self.plate,
@@ -322,8 +383,20 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
                 self.solver,
                 contact_clearance=self.contact_clearance,
             )
+            phase = int(self.np_random.integers(0, lco.period))  # a random phase of the cycle
+            offset = (int(lco.snapshot.state.integrator.step[0]) + phase) * 2.0 / self.n_elements
+        flow = dataclasses.replace(flow, gust=self._episode_gust(gust, offset))
+        self.sim = Simulation(
+            self.plate,
+            flow,
+            wake=self.wake,
+            solver=self.solver,
+            record_history=False,
+            contact_clearance=self.contact_clearance,
+        )
+        if lco is not None:
             self.sim.restore(lco.snapshot)
-            self.sim.run(int(self.np_random.integers(0, lco.period)))  # a random phase of the cycle
+            self.sim.run(phase)
         self._termination = None
         self._frames[:] = 0.0
         self._applied = 0.0
@@ -389,6 +462,12 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         sim = self.sim
         h, h_rate, theta, theta_rate = sim.state
         self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, sim.clearance)
+        if sim.config.gust.on:  # the gust at the elastic axis, per U
+            height = 0.0 if sim.flow.height is None else sim.flow.height
+            u, w = sim.gust_velocity(np.zeros(1), np.array([height - h]))
+            self._gust = (float(u[0]), float(w[0]))
+        else:
+            self._gust = (0.0, 0.0)
 
     def _push_frame(self) -> None:
         frame = self._frames
@@ -418,6 +497,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             "height": self.sim.flow.height,
             "theta": theta,
             "h": h,
+            "gust_u": self._gust[0],
+            "gust_w": self._gust[1],
         }
 
     # -- rendering ----------------------------------------------------------------------------

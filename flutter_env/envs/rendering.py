@@ -11,6 +11,12 @@ from flutter_env.simulation import Simulation
 __all__ = ["draw_frame"]
 
 VIEW = (-1.0, 8.0)  # chords shown behind the elastic axis
+# Gust arrows: an arrow one chord long stands for this velocity over U (a 0.05 rad gust is half a
+# chord), on rows at these fractions of the height below and above the elastic axis (free air:
+# these heights in chords).
+GUST_ARROW_SCALE = 0.1
+GUST_ROWS = (-0.5, 0.8)
+GUST_ROWS_FREE = (-0.6, 0.6)
 
 
 def draw_frame(figure, sim: Simulation, interactive: bool = False):
@@ -39,6 +45,15 @@ def draw_frame(figure, sim: Simulation, interactive: bool = False):
     ax.plot(plate[:, 0], plate[:, 1], color="black", lw=3)
     ground = sim.flow.height is not None
     z_ref = sim.flow.height if ground else 0.0
+    if sim.config.gust.on:  # the gust on two rows of arrows, under and over the plate
+        x, z = np.meshgrid(np.linspace(VIEW[0] + 0.25, VIEW[1] - 0.25, 18), z_ref + np.array(GUST_ROWS) * z_ref)
+        if not ground:
+            z = np.broadcast_to(np.array(GUST_ROWS_FREE)[:, None], x.shape)
+        u, w = sim.gust_velocity(x, z)
+        ax.quiver(x, z, u, w, color="tab:green", angles="xy", scale_units="xy", scale=GUST_ARROW_SCALE, width=0.003)
+        ax.text(
+            VIEW[0] + 0.1, z.max() + 0.1, f"gust (arrow of 1 c = {GUST_ARROW_SCALE:g} U)", color="tab:green", fontsize=7
+        )
     if ground:
         ax.axhline(0.0, color="saddlebrown", lw=2)
         ax.fill_between(VIEW, -0.3, 0.0, color="burlywood", alpha=0.5)
