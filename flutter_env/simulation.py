@@ -444,12 +444,16 @@ class Simulation:
             u = u + 1.0
         return u, w
 
-    def gust_velocity(self, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gust velocity ``(u, w)`` per U at field points (chords, the simulation's frame) now.
+    def gust_velocity(self, x: np.ndarray, z: np.ndarray, s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Gust velocity ``(u, w)`` per U at field points (chords, the simulation's frame) at
+        reduced time ``s`` (default: now).
 
         The same tabulated field the step reads (zero in still air); near the ground it respects
         the ground, so ``w = 0`` at ``z = 0``.
         """
+        time = float(self.step_count) if s is None else float(s) * self.n_elements / 2.0
+        if not math.isfinite(time):
+            raise ValueError(f"Simulation.gust_velocity: s must be finite, got {s!r}")
         if np.shape(x) != np.shape(z):
             raise ValueError(f"Simulation.gust_velocity: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
         n = self.n_elements
@@ -457,7 +461,7 @@ class Simulation:
         zs = np.ascontiguousarray(np.ravel(z), dtype=float) * n
         u, w = np.zeros_like(xs), np.zeros_like(xs)
         if self.config.gust.on:
-            add_gust(self.config.gust, xs, zs, float(self.step_count), u, w)
+            add_gust(self.config.gust, xs, zs, time, u, w)
         return u.reshape(np.shape(x)), w.reshape(np.shape(x))
 
     @property

@@ -27,15 +27,21 @@ def kussner_errors(n_elements: int) -> tuple[np.ndarray, np.ndarray]:
     return s, history.cn[1:] / (2 * math.pi * 0.01) / kussner_function(s) - 1
 
 
-def test_kussner_lift_converges_to_the_exact_function():
+def test_kussner_lift_matches_the_exact_function():
     s20, e20 = kussner_errors(20)
-    s40, e40 = kussner_errors(40)
-    # at N_el = 20: within 1.3 % once the front is a tenth of a chord past the trailing edge
-    # (s >= 2.2); at s = 2 itself, where psi has a kink, 4.4 %
-    assert np.max(np.abs(e20[s20 >= 2.2])) < 0.015
+    # at N_el = 20: within 1.3 % for every s >= 2 but the one step at s = 2.00, when the front
+    # crosses the last control point beside the Kutta edge (4.4 %, a one-sample spike); 0.5 %
+    # from s = 4
+    after = s20 > 2.0 + 1e-9
+    assert np.max(np.abs(e20[after])) < 0.013
     assert np.max(np.abs(e20[s20 >= 2.0])) < 0.05
     assert np.max(np.abs(e20[s20 >= 4.0])) < 0.005
-    # first order in N_el
+
+
+@pytest.mark.slow
+def test_kussner_error_is_first_order_in_n_el():
+    s20, e20 = kussner_errors(20)
+    s40, e40 = kussner_errors(40)
     for low in (2.0, 2.2, 4.0):
         assert np.max(np.abs(e40[s40 >= low])) < 0.6 * np.max(np.abs(e20[s20 >= low]))
 
@@ -68,9 +74,13 @@ def sears_errors(k: float, n_elements: int) -> tuple[float, float]:
 def test_sears_lift_amplitude_and_phase(k):
     amplitude, phase = sears_errors(k, 20)
     assert abs(amplitude) < 0.03 and abs(phase) < 3.0
-    if k >= 0.5:  # where the error is not already at the fit's noise: first order in N_el
-        fine = sears_errors(k, 40)
-        assert abs(fine[0]) < 0.6 * abs(amplitude) and abs(fine[1]) < 0.6 * abs(phase)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [0.5, 1.0])  # where the error is not already at the fit's noise
+def test_sears_error_is_first_order_in_n_el(k):
+    coarse, fine = sears_errors(k, 20), sears_errors(k, 40)
+    assert abs(fine[0]) < 0.6 * abs(coarse[0]) and abs(fine[1]) < 0.6 * abs(coarse[1])
 
 
 def test_weak_gust_response_superposes_linearly():
@@ -233,6 +243,15 @@ def test_kelvin_holds_in_turbulence():
     for _ in range(400):
         sim.step()
         assert abs(sim.total_circulation) < 1e-13 * np.abs(sim.bound_circulation).sum()
+
+
+def test_gust_velocity_can_be_queried_at_any_time():
+    sim = held(OneMinusCosineGust(0.01, 1.0), 20)
+    leading_edge = np.array([-0.3])  # the Table 1 plate's elastic axis is 0.3 c behind it
+    # the gust is 2 chords (4 semichords) long: at its middle, s = 2, the full angle
+    assert sim.gust_velocity(leading_edge, np.zeros(1), s=2.0)[1][0] == pytest.approx(0.01)
+    assert sim.gust_velocity(leading_edge, np.zeros(1), s=5.0)[1][0] == 0.0  # it has passed
+    assert sim.gust_velocity(leading_edge, np.zeros(1))[1][0] == 0.0  # now (s = 0): at the front
 
 
 def test_gusts_reject_impossible_parameters():
