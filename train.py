@@ -1,6 +1,6 @@
 """Train PPO to suppress the near-ground flutter of the plate, then evaluate it.
 
-    python train.py                                  # defaults: about 20 minutes on 2 cores
+    python train.py                                  # until the target is met (see README for times)
     python train.py --total-timesteps 20000 --out runs/quick --no-evaluate
 
 Writes ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and ``config.json`` to
@@ -32,18 +32,35 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
     return build
 
 
-def train(config: TrainConfig, out: Path, tensorboard: bool = False, progress: bool = True) -> Path:
-    """Train and save; return the output folder."""
+def train(
+    config: TrainConfig, out: Path, tensorboard: bool = False, progress: bool = True, stop_at_target: bool = True
+) -> tuple[Path, float | None, int | None]:
+    """Train and save; return the output folder and the wall time (s) and steps at which the
+    policy first met the target (``agents.target``; ``None`` if it did not). With
+    ``stop_at_target`` training ends there."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
+    from agents.target import TargetCallback
+
     torch.set_num_threads(1)  # the cores belong to the environments; the MLP is small
     out.mkdir(parents=True, exist_ok=True)
     config.save(out / "config.json")
-    env_fns = [make_env(config, i, config.episode_steps) for i in range(config.n_envs)]
-    venv = SubprocVecEnv(env_fns) if config.n_envs > 1 else DummyVecEnv(env_fns)
+    if config.vec == "batched":  # every plate's physics in one process, on config.num_threads threads
+        from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+
+        plates = PlateFlutterGroundVectorEnv(
+            num_envs=config.n_envs,
+            num_threads=config.num_threads,
+            max_episode_steps=config.episode_steps,
+            **config.env_arguments(),
+        )
+        venv = SB3VecEnv(plates)
+    else:
+        env_fns = [make_env(config, i, config.episode_steps) for i in range(config.n_envs)]
+        venv = SubprocVecEnv(env_fns) if config.n_envs > 1 else DummyVecEnv(env_fns)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
     # wrapped like the training env, so that its normalisation statistics can be synchronised
@@ -81,25 +98,30 @@ def train(config: TrainConfig, out: Path, tensorboard: bool = False, progress: b
             deterministic=True,
         ),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
+        target := TargetCallback(config.target_every, normalize=venv, stop=stop_at_target),
     ]
     model.learn(total_timesteps=config.total_timesteps, callback=callbacks, progress_bar=progress)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
-    return out
+    return out, target.met_at, target.met_steps
 
 
 def main(argv: list[str] | None = None) -> int:
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--total-timesteps", type=cli.positive_int, default=defaults.total_timesteps)
-    parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument(
-        "--n-envs",
+        "--total-timesteps",
         type=cli.positive_int,
-        default=os.cpu_count() or 1,
-        help="parallel environments (default: all cores)",
+        help=f"train this long (default: up to {defaults.total_timesteps:,}, stopping once the target is met)",
     )
+    parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--vec", choices=("batched", "subproc"), default=defaults.vec,
+                        help="batched: one process, the physics on --threads threads (default); subproc: SB3's "
+                        "SubprocVecEnv, a process per environment")  # fmt: skip
+    parser.add_argument("--n-envs", type=cli.positive_int, help="environments (default: 16 batched, the cores subproc)")
+    parser.add_argument("--threads", type=cli.positive_int, default=min(defaults.num_threads, os.cpu_count() or 1),
+                        help="physics threads of the batched env (default: 2, at most the cores)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs to OUT/tensorboard")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -110,9 +132,26 @@ def main(argv: list[str] | None = None) -> int:
             import tensorboard  # noqa: F401
         except ImportError:
             parser.error("--tensorboard needs the tensorboard package: pip install tensorboard")
-    config = dataclasses.replace(defaults, total_timesteps=args.total_timesteps, seed=args.seed, n_envs=args.n_envs)
-    out = train(config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress)
-    print(f"trained policy written to {out}")
+    if args.threads > (os.cpu_count() or 1):
+        parser.error(f"--threads {args.threads}: this machine has {os.cpu_count()} cores")
+    n_envs = args.n_envs or (defaults.n_envs if args.vec == "batched" else os.cpu_count() or 1)
+    config = dataclasses.replace(
+        defaults,
+        total_timesteps=args.total_timesteps or defaults.total_timesteps,
+        seed=args.seed,
+        n_envs=n_envs,
+        vec=args.vec,
+        num_threads=args.threads,
+        n_steps=max(defaults.n_steps * defaults.n_envs // n_envs, 16),  # the same 2048 samples per update
+    )
+    out, met_at, met_steps = train(
+        config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress,
+        stop_at_target=args.total_timesteps is None,
+    )  # fmt: skip
+    if met_at is None:
+        print(f"trained policy written to {out}; the target was not met")
+    else:
+        print(f"trained policy written to {out}; target met after {met_at:.0f} s ({met_steps:,} steps)")
     if not args.no_evaluate:
         from agents.evaluate import main as evaluate
 

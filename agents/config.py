@@ -22,14 +22,16 @@ class TrainConfig:
 
     total_timesteps: int = 1_000_000
     seed: int = 0
-    n_envs: int = 2
+    n_envs: int = 16  # plates of the batched env: enough to keep 2 threads busy (benchmarks/bench_vector.py)
+    num_threads: int = 2  # physics threads of the batched env (the cores of the machine it was tuned on)
+    vec: str = "batched"  # "batched" (one process, SB3VecEnv) or "subproc" (SB3 SubprocVecEnv)
     episode_steps: int = 1000  # about six flutter cycles near the ground
     speed_range: tuple[float, float] = (1.94, 2.04)
     height_range: tuple[float, float] = (0.45, 0.6)
     max_control_moment: float = 0.1
     # PPO (Stable-Baselines3 names)
     learning_rate: float = 3e-4
-    n_steps: int = 1024
+    n_steps: int = 128  # per plate: 2048 samples per update, as 1024 x 2 before
     batch_size: int = 256
     n_epochs: int = 10
     gamma: float = 0.995
@@ -40,11 +42,16 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (64, 64)
     normalize_observations: bool = True
     eval_every: int = 50_000
+    target_every: int = 20_000  # steps between target checks (agents.target), which stop training when met
     eval_episodes: int = 4
     env_kwargs: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("total_timesteps", "n_envs", "episode_steps", "n_steps", "batch_size", "n_epochs", "eval_every"):
+        names = ("total_timesteps", "n_envs", "num_threads", "episode_steps", "n_steps", "batch_size", "n_epochs",
+                 "eval_every", "target_every")  # fmt: skip
+        if self.vec not in ("batched", "subproc"):
+            raise ValueError(f"TrainConfig.vec must be 'batched' or 'subproc', got {self.vec!r}")
+        for name in names:
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         if not 0 < self.gamma <= 1:

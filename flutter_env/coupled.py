@@ -69,7 +69,7 @@ def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> 
     xi_mid = 0.5 * config.n_elements - config.s_elastic_axis
     state.far.centre[0] = xi_mid * math.cos(y[2])
     state.far.centre[1] = kin[0] - xi_mid * math.sin(y[2])
-    update_far_field(config, state.wake, state.far, n_free)
+    update_far_field(config, state.wake, state.far, n_free, work)
     return n_free
 
 
@@ -95,10 +95,10 @@ def _wake_status(config: Config, state: State) -> int:
 
 
 @njit(cache=True)
-def _finish(config: Config, state: State, y_new: np.ndarray, cn: float, cm: float) -> None:
+def _finish(config: Config, state: State, work: Work, y_new: np.ndarray, cn: float, cm: float) -> None:
     """Store the new level: its state, its rate without control and the control influence."""
-    rate = np.empty(4)
-    influence = np.empty(4)
+    rate = work.rate
+    influence = work.influence
     structural_rhs(y_new, cn, cm, 0.0, config.structure, rate)
     control_influence(y_new, config.structure, influence)
     integrator = state.integrator
@@ -119,16 +119,20 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
     """
     integrator = state.integrator
     n = integrator.step[0]
-    kin = np.empty(4)
+    kin = work.kinematics
     n_free = _prepare_wake(config, state, work, kin)
-    gamma_prev = state.circulation.copy()
+    gamma_prev = work.gamma_prev
+    gamma_prev[:] = state.circulation
     order = 2 if n >= 1 else 1
 
-    f_eff = integrator.rate + integrator.control_influence * control
-    predicted = np.empty(4)
-    iterate = np.empty(4)
-    corrected = np.empty(4)
-    rate = np.empty(4)
+    f_eff = work.forcing
+    for level in range(f_eff.shape[0]):
+        for k in range(4):
+            f_eff[level, k] = integrator.rate[level, k] + integrator.control_influence[level, k] * control
+    predicted = work.predicted
+    iterate = work.iterate
+    corrected = work.corrected
+    rate = work.rate
     predict(n, integrator.y, f_eff, 1.0, predicted)
     modify(n, predicted, integrator.predictor_error, iterate)
     status = NOT_CONVERGED
@@ -142,13 +146,14 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
             status = OK
             break
         iterate[:] = corrected
-    y_new = np.empty(4)
+    y_new = work.y_new
     final_value(n, predicted, corrected, y_new)
     kinematics_of(config, y_new, kin)
     cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
     if n >= 3:
-        integrator.predictor_error[:] = predicted - corrected
-    _finish(config, state, y_new, cn, cm)
+        for k in range(4):
+            integrator.predictor_error[k] = predicted[k] - corrected[k]
+    _finish(config, state, work, y_new, cn, cm)
     if not (np.all(np.isfinite(y_new)) and math.isfinite(cn) and math.isfinite(cm)):
         return NON_FINITE, iterations
     if status == OK:
@@ -159,13 +164,14 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
 @njit(cache=True)
 def prescribed_step(config: Config, state: State, work: Work, y_new: np.ndarray) -> int:
     """Advance the air by one step with the plate moved to the state ``y_new`` (prescribed motion)."""
-    kin = np.empty(4)
+    kin = work.kinematics
     n_free = _prepare_wake(config, state, work, kin)
-    gamma_prev = state.circulation.copy()
+    gamma_prev = work.gamma_prev
+    gamma_prev[:] = state.circulation
     order = 2 if state.integrator.step[0] >= 1 else 1
     kinematics_of(config, y_new, kin)
     cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
-    _finish(config, state, y_new, cn, cm)
+    _finish(config, state, work, y_new, cn, cm)
     if not (math.isfinite(cn) and math.isfinite(cm)):
         return NON_FINITE
     return _wake_status(config, state)

@@ -226,6 +226,18 @@ class Simulation:
             simulation is left at the failed level and refuses further steps (``"halted"``) until
             :meth:`reset` or :meth:`restore`.
         """
+        control = self._begin_step(control_moment)
+        if self.motion is not None:
+            s_new = (self.step_count + 1) * 2.0 / self.n_elements
+            y_new = self._to_internal(*self.motion(s_new))
+            status = self._step_kernel(self.config, self._state, self._work, y_new)
+            iterations = 0
+        else:
+            status, iterations = self._step_kernel(self.config, self._state, self._work, control)
+        self._end_step(control, status, iterations)
+
+    def _begin_step(self, control_moment: float) -> float:
+        """Check the control moment and that the simulation may step; return it as a float."""
         if isinstance(control_moment, (complex, np.complexfloating)) or isinstance(control_moment, bool):
             raise TypeError(f"Simulation.step: control_moment must be a real number, got {control_moment!r}")
         control = float(control_moment)
@@ -237,15 +249,16 @@ class Simulation:
                 f"Simulation.step: the simulation failed at step {self.step_count} ({self._failure.cause}: "
                 f"{self._failure}); call reset() or restore() before stepping again",
             )
-        if self.motion is not None:
-            if control != 0.0:
-                raise ValueError("Simulation.step: a prescribed-motion simulation takes no control moment")
-            s_new = (self.step_count + 1) * 2.0 / self.n_elements
-            y_new = self._to_internal(*self.motion(s_new))
-            status = self._step_kernel(self.config, self._state, self._work, y_new)
-            iterations = 0
-        else:
-            status, iterations = self._step_kernel(self.config, self._state, self._work, control)
+        if self.motion is not None and control != 0.0:
+            raise ValueError("Simulation.step: a prescribed-motion simulation takes no control moment")
+        return control
+
+    def _end_step(self, control: float, status: int, iterations: int) -> None:
+        """Record the new level, report a failure or ground contact, and keep room in the wake.
+
+        Called after the compiled step advanced the state (here or in a
+        :class:`~flutter_env.batch.SimulationBatch`).
+        """
         self.last_iterations = iterations
         self._record(control)
         if status != coupled.OK:

@@ -165,6 +165,19 @@ class Work(NamedTuple):
     source_gamma: np.ndarray
     target_u: np.ndarray  # (N + 2 + capacity,) their induced velocity
     target_w: np.ndarray
+    close: np.ndarray  # (N + 2 + capacity,) bool: points within a vortex core (induced_velocity's scratch)
+    unit: np.ndarray  # (1,) a unit circulation
+    zero: np.ndarray  # (1,) zero (the residual vortex's dipole)
+    far_extra: np.ndarray  # (FAR_FIELD_ORDER,) complex: the residual vortex's far-field terms
+    kinematics: np.ndarray  # (4,) plate kinematics of an iterate
+    predicted: np.ndarray  # (4,) corrector iterates and rates of one step
+    iterate: np.ndarray
+    corrected: np.ndarray
+    rate: np.ndarray
+    influence: np.ndarray
+    y_new: np.ndarray
+    forcing: np.ndarray  # (3, 4) rates with the step's control, f_k + b_k u
+    gamma_prev: np.ndarray  # (2, N + 1) circulations of the two previous levels
 
 
 def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> dict:
@@ -284,6 +297,16 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
             for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w", "unit_u", "unit_w")
         },
         **{name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")},
+        close=np.zeros(m, dtype=np.bool_),
+        unit=np.ones(1),
+        zero=np.zeros(1),
+        far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
+        **{
+            name: np.zeros(4)
+            for name in ("kinematics", "predicted", "iterate", "corrected", "rate", "influence", "y_new")
+        },
+        forcing=np.zeros((3, 4)),
+        gamma_prev=np.zeros((2, n + 1)),
     )
 
 
@@ -294,7 +317,7 @@ def grow_wake(config: Config, state: State, work: Work) -> tuple[State, Work]:
     capacity = grown.x.shape[0]
     m = _source_length(config, capacity)
     sources = {name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")}
-    return state._replace(wake=grown), work._replace(**sources)
+    return state._replace(wake=grown), work._replace(**sources, close=np.zeros(m, dtype=np.bool_))
 
 
 def _copy(value):

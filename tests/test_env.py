@@ -442,3 +442,59 @@ def test_lco_start_with_a_gust_arrives_after_the_episode_start():
         *_, info = env.step(np.zeros(1, dtype=np.float32))
         seen.append(info["gust_w"])
     assert max(seen) > 0.3 * 0.01 and seen[-1] < 0.5 * max(seen)  # it arrives, and the ground blocks it
+
+
+def test_sb3_adapter_equals_single_envs_through_an_autoreset():
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+
+    venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=3, max_episode_steps=25, start="disturbance"))
+    venv.seed(11)
+    obs = venv.reset()
+    single = [PlateFlutterGroundEnv(start="disturbance") for _ in range(3)]
+    expected = np.stack([env.reset(seed=11 + i)[0] for i, env in enumerate(single)])
+    actions = np.array([[0.5], [-0.2], [0.9]], dtype=np.float32)
+    for step in range(40):
+        np.testing.assert_array_equal(obs, expected)
+        obs, rewards, dones, infos = venv.step(actions)
+        rows = [env.step(actions[i]) for i, env in enumerate(single)]
+        np.testing.assert_array_equal(rewards, np.float32([r[1] for r in rows]))
+        expected = np.stack([r[0] for r in rows])
+        if step == 24:  # the time limit: SB3 resets at once and keeps the last observation
+            assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
+            np.testing.assert_array_equal(np.stack([info["terminal_observation"] for info in infos]), expected)
+            expected = np.stack([env.reset()[0] for env in single])
+        else:
+            assert not dones.any()
+    venv.close()
+
+
+def test_thread_count_does_not_change_the_trajectory():
+    runs = []
+    for threads in (1, 2):
+        envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=threads, start="disturbance")
+        runs.append(_vector_rollout_n(envs, 60))
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def _vector_rollout_n(envs, steps: int) -> list[np.ndarray]:
+    obs, _ = envs.reset(seed=21)
+    rows = [obs]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        obs, reward, *_ = envs.step(rng.uniform(-1, 1, (envs.num_envs, 1)))
+        rows.append(np.concatenate([obs.ravel(), reward]))
+    envs.close()
+    return rows
+
+
+def test_sb3_ppo_trains_on_the_batched_env():
+    from stable_baselines3 import PPO
+
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+
+    venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, max_episode_steps=100, start="disturbance"))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=512)
+    assert model.num_timesteps == 512
+    venv.close()

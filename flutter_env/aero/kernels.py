@@ -67,17 +67,24 @@ def induced_velocity(
     ground: bool,
     u: np.ndarray,
     w: np.ndarray,
+    close: np.ndarray | None = None,
 ) -> None:
     """Add to (u, w) at the points (x, z) the velocity of the first ``n_vortices`` vortices and images.
 
     A point that coincides with a vortex gets nothing from it, so a set of vortices may be passed
     as its own targets. The loop over points is branch-free (it vectorises); points that come
     within the core cutoff of any vortex or image are then corrected with the cored kernel.
+    ``close`` (bool, at least as long as ``x``) is scratch for those flags, so that the time loop
+    allocates nothing; without it one is allocated.
     """
     core2 = core * core
     cut2 = _CORE_CUTOFF2 * core2
     n_points = x.shape[0]
-    close = np.zeros(n_points, dtype=np.bool_)
+    if close is None:
+        close = np.zeros(n_points, dtype=np.bool_)
+    else:
+        close = close[:n_points]
+        close[:] = False
     for j in range(n_vortices):
         xj, zj = xv[j], zv[j]
         gk = gamma[j] / _TWO_PI
@@ -175,7 +182,8 @@ def far_field_coefficients(
     """
     order = coefficients.shape[0]
     centre = complex(x0, z0)
-    acc = np.zeros(order, dtype=np.complex128)
+    acc = coefficients  # accumulated in place, scaled at the end
+    acc[:] = 0.0
     for j in range(start, stop):
         g = gamma[j]
         d = complex(dipole_x[j], dipole_z[j])
@@ -197,7 +205,7 @@ def far_field_coefficients(
                     power = following
     scale = 1j / _TWO_PI
     for k in range(order):
-        coefficients[k] = scale * acc[k]
+        coefficients[k] = scale * acc[k]  # acc is coefficients: each entry read before it is written
 
 
 @njit(cache=True)

@@ -121,8 +121,9 @@ def solve_plate(
     free_x = wake.x[first_free:n_wake]
     free_z = wake.z[first_free:n_wake]
     free_g = wake.gamma[first_free:n_wake]
-    induced_velocity(xc, zc, free_x, free_z, free_g, n_free, core, ground, uc, wc)
-    induced_velocity(xb, zb, free_x, free_z, free_g, n_free, core, ground, ub, wb)
+    close = work.close
+    induced_velocity(xc, zc, free_x, free_z, free_g, n_free, core, ground, uc, wc, close)
+    induced_velocity(xb, zb, free_x, free_z, free_g, n_free, core, ground, ub, wb, close)
     if first_free > 0 or far.n_merged[0] > 0:
         far_field_velocity(xc, zc, far.centre[0], far.centre[1], far.coefficients, uc, wc)
         far_field_velocity(xb, zb, far.centre[0], far.centre[1], far.coefficients, ub, wb)
@@ -141,16 +142,16 @@ def solve_plate(
         rhs[i] = -((1.0 + uc[i] - up) * nx + (wc[i] - wp) * nz)
     # influence of unit bound and shed vortices (with images) on the control points' normal velocity
     du, dw = work.unit_u, work.unit_w
-    unit = np.ones(1)
+    unit = work.unit
     for j in range(n + 1):
         du[:] = 0.0
         dw[:] = 0.0
-        induced_velocity(xc, zc, xv[j : j + 1], zv[j : j + 1], unit, 1, core, ground, du, dw)
+        induced_velocity(xc, zc, xv[j : j + 1], zv[j : j + 1], unit, 1, core, ground, du, dw, close)
         for i in range(n):
             matrix[i, j] = du[i] * nx + dw[i] * nz
     # Kelvin: bound + shed circulation cancels that of the wake and the residual vortex
     matrix[n, :] = 1.0
-    if not (np.all(np.isfinite(rhs[:n])) and math.isfinite(theta)):
+    if not (_all_finite(rhs, n) and math.isfinite(theta)):
         gamma_out[0, :] = np.nan  # a blown-up state: let the caller report it
         return np.nan, np.nan
     total_wake = far.residual_gamma[0]
@@ -162,7 +163,7 @@ def solve_plate(
     gamma_out[1] = gamma_prev[0]
 
     # tangential velocity relative to the plate at each bound vortex
-    induced_velocity(xb, zb, xv, zv, gamma_new, n + 1, core, ground, ub, wb)
+    induced_velocity(xb, zb, xv, zv, gamma_new, n + 1, core, ground, ub, wb, close)
 
     n_force = 0.0
     moment = 0.0
@@ -230,7 +231,7 @@ def advance_wake(
     tw = work.target_w[:n_src]
     tu[:] = 0.0
     tw[:] = 0.0
-    induced_velocity(sx[n:], sz[n:], sx, sz, sg, n_src, core, ground, tu[n:], tw[n:])
+    induced_velocity(sx[n:], sz[n:], sx, sz, sg, n_src, core, ground, tu[n:], tw[n:], work.close)
     if config.gust.on:
         add_gust(config.gust, sx[n:], sz[n:], time, tu[n:], tw[n:])
 
@@ -328,8 +329,16 @@ def _merge_into(wake: Wake, i: int, j: int) -> None:
     wake.age[i] = wake.age[j]
 
 
+@njit(cache=True, inline="always")
+def _all_finite(values: np.ndarray, count: int) -> bool:
+    for i in range(count):
+        if not math.isfinite(values[i]):
+            return False
+    return True
+
+
 @njit(cache=True)
-def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int) -> None:
+def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work: Work) -> None:
     """Expansion about ``far.centre`` of the frozen wake and the residual vortex."""
     n_frozen = wake.count[0] - n_free
     far_field_coefficients(
@@ -346,8 +355,8 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int) -> N
         far.coefficients,
     )
     if far.n_merged[0] > 0:
-        extra = np.zeros_like(far.coefficients)
-        none = np.zeros(1)
+        extra = work.far_extra
+        none = work.zero  # a single vortex has no dipole
         far_field_coefficients(
             far.residual_x,
             far.residual_z,

@@ -407,22 +407,37 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info(None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        value = self._begin(action)
+        if value is None:
+            return self._after_termination()
+        error = None
+        try:
+            self.sim.step(self._applied)
+        except SimulationError as err:
+            error = err
+        return self._conclude(value, error)
+
+    def _begin(self, action: np.ndarray) -> float | None:
+        """Check the action and set the moment to apply; ``None`` after termination."""
         if self.sim is None:
             raise RuntimeError("PlateFlutterGroundEnv: call reset() before step()")
         value = self._action_value(action)
         if self._termination is not None:
-            gym.logger.warn(
-                "You are calling 'step()' even though this environment has already returned terminated = True "
-                f"({self._termination}). Call 'reset()' first; the plate stays where it ended and the reward is 0."
-            )
-            return self._observation(), 0.0, True, False, self._info(self._termination)
+            return None
         value = min(1.0, max(-1.0, value)) if self.control else 0.0
         self._applied = value * self.max_control_moment
-        cause = None
-        try:
-            self.sim.step(self._applied)
-        except SimulationError as err:
-            cause = err.cause
+        return value
+
+    def _after_termination(self) -> tuple[np.ndarray, float, bool, bool, dict]:
+        gym.logger.warn(
+            "You are calling 'step()' even though this environment has already returned terminated = True "
+            f"({self._termination}). Call 'reset()' first; the plate stays where it ended and the reward is 0."
+        )
+        return self._observation(), 0.0, True, False, self._info(self._termination)
+
+    def _conclude(self, value: float, error: SimulationError | None) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Observation, reward, termination and info after the physics advanced (or failed)."""
+        cause = None if error is None else error.cause
         self._measure()
         h, theta = self._values[0], self._values[2]
         if cause is None and abs(theta) > self.max_pitch:

@@ -1,4 +1,11 @@
-"""A native vector environment of PlateFlutterGround-v0 (no wrappers, no subprocesses)."""
+"""A batched vector environment of PlateFlutterGround-v0, and an SB3 ``VecEnv`` over it.
+
+Each plate is a :class:`PlateFlutterGroundEnv` (its own simulation, wake, histories, RNG stream,
+resets and termination), and one step advances the physics of every plate together in compiled,
+GIL-free calls over ``num_threads`` threads (:class:`flutter_env.batch.SimulationBatch`). The
+Python around the physics is the single env's own, so plate ``i`` of a batch seeded with ``s``
+follows the single env seeded with ``s + i`` bit for bit.
+"""
 
 from __future__ import annotations
 
@@ -8,20 +15,22 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from flutter_env.batch import SimulationBatch
 from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS, PlateFlutterGroundEnv
 
-__all__ = ["PlateFlutterGroundVectorEnv"]
+__all__ = ["PlateFlutterGroundVectorEnv", "SB3VecEnv"]
 
 
 class PlateFlutterGroundVectorEnv(VectorEnv):
-    """``num_envs`` plates stepped in one process with batched arrays in and out.
+    """``num_envs`` plates stepped together, with batched arrays in and out.
 
     Made by ``gymnasium.make_vec("PlateFlutterGround-v0", num_envs=n)`` (its default
-    vectorisation). Keyword arguments are those of :class:`PlateFlutterGroundEnv`; each plate
-    draws its own V, H and start from its own RNG (``reset(seed=s)`` seeds plate ``i`` with
-    ``s + i``). Episodes end as in the single environment, or are truncated after
-    ``max_episode_steps``; an ended plate is reset on the next ``step`` (``AutoresetMode.NEXT_STEP``),
-    which returns its first observation with reward 0.
+    vectorisation). Keyword arguments are those of :class:`PlateFlutterGroundEnv`, plus
+    ``num_threads`` (threads of the physics, default 1; at most the cores). Each plate draws its
+    own V, H, start and gust from its own RNG (``reset(seed=s)`` seeds plate ``i`` with ``s + i``,
+    or give a list of ``num_envs`` seeds). Episodes end as in the single environment, or are
+    truncated after ``max_episode_steps``; an ended plate is reset on the next ``step``
+    (``AutoresetMode.NEXT_STEP``), which returns its first observation with reward 0.
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -31,14 +40,17 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         num_envs: int = 1,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
+        num_threads: int = 1,
         **kwargs: Any,
     ):
         if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if isinstance(max_episode_steps, bool) or not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
             raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
+        self.batch = SimulationBatch(num_envs, num_threads)
         self.envs = [PlateFlutterGroundEnv(render_mode=render_mode, **kwargs) for _ in range(num_envs)]
         self.num_envs = num_envs
+        self.num_threads = num_threads
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.single_observation_space = self.envs[0].observation_space
@@ -48,17 +60,18 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._ended = np.zeros(num_envs, dtype=bool)
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+    def _seeds(self, seed: int | list[int] | None) -> list[int | None]:
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"reset: seed is a list of {len(seed)} seeds for {self.num_envs} plates")
-            seeds = list(seed)
-        elif seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            raise TypeError(f"reset: seed must be an int, a list of {self.num_envs} ints or None, got {seed!r}")
+            return list(seed)
+        if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+            return [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        raise TypeError(f"reset: seed must be an int, a list of {self.num_envs} ints or None, got {seed!r}")
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         observations, infos = [], {}
-        for i, (env, s) in enumerate(zip(self.envs, seeds)):
+        for i, (env, s) in enumerate(zip(self.envs, self._seeds(seed))):
             obs, info = env.reset(seed=s, options=options)
             observations.append(obs)
             infos = self._add_info(infos, info, i)
@@ -66,19 +79,38 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._ended[:] = False
         return np.stack(observations), infos
 
-    def step(self, actions: np.ndarray):
+    def advance(self, actions: np.ndarray, active: np.ndarray) -> list[tuple | None]:
+        """Step the ``active`` plates one step together; per plate the single env's
+        ``(obs, reward, terminated, truncated, info)``, or ``None`` for an inactive plate.
+        ``actions`` are checked for every plate first (see :meth:`step`)."""
         actions = self._checked_actions(actions)
+        values = [env._begin(actions[i]) if active[i] else None for i, env in enumerate(self.envs)]
+        stepping = np.array([v is not None for v in values])
+        controls = np.array([env._applied if stepping[i] else 0.0 for i, env in enumerate(self.envs)])
+        errors = self.batch.step([env.sim for env in self.envs], controls, stepping)
+        results: list[tuple | None] = []
+        for i, env in enumerate(self.envs):
+            if not active[i]:
+                results.append(None)
+            elif values[i] is None:  # stepped after termination: the single env's warning and reply
+                results.append(env._after_termination())
+            else:
+                results.append(env._conclude(values[i], errors[i]))
+        return results
+
+    def step(self, actions: np.ndarray):
         observations = np.empty(self.observation_space.shape, dtype=np.float32)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
         infos: dict[str, Any] = {}
+        results = self.advance(actions, ~self._ended)
         for i, env in enumerate(self.envs):
             if self._ended[i]:
                 observations[i], info = env.reset()
                 self._steps[i] = 0
             else:
-                observations[i], rewards[i], terminated[i], _, info = env.step(actions[i])
+                observations[i], rewards[i], terminated[i], _, info = results[i]
                 self._steps[i] += 1
                 truncated[i] = not terminated[i] and self._steps[i] >= self.max_episode_steps
             infos = self._add_info(infos, info, i)
@@ -104,5 +136,88 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
+        self.batch.close()
         for env in self.envs:
             env.close()
+
+
+def SB3VecEnv(vector_env: PlateFlutterGroundVectorEnv):  # noqa: N802 (a class factory: SB3 is optional)
+    """Stable-Baselines3's ``VecEnv`` interface over a :class:`PlateFlutterGroundVectorEnv`, so that
+    SB3 trains on the batched physics in one process.
+
+    SB3's conventions: ``reset()`` returns the observations only (``venv.seed(s)`` seeds plate
+    ``i`` with ``s + i`` at the next reset), an ended plate is reset at once with its last
+    observation in ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` telling
+    a time limit from a termination.
+    """
+    return _sb3_class()(vector_env)
+
+
+def _sb3_class():
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    class _SB3VecEnv(VecEnv):
+        def __init__(self, vector_env: PlateFlutterGroundVectorEnv) -> None:
+            if not isinstance(vector_env, PlateFlutterGroundVectorEnv):
+                raise TypeError(f"SB3VecEnv wraps a PlateFlutterGroundVectorEnv, got {type(vector_env).__name__}")
+            self.vector_env = vector_env
+            super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
+            self._actions: np.ndarray | None = None
+            self._steps = np.zeros(self.num_envs, dtype=np.int64)
+
+        def reset(self) -> np.ndarray:
+            seeds = [None if s is None else int(s) for s in self._seeds]
+            observations = []
+            for i, env in enumerate(self.vector_env.envs):
+                obs, info = env.reset(seed=seeds[i], options=self._options[i] or None)
+                observations.append(obs)
+                self.reset_infos[i] = info
+            self._reset_seeds()
+            self._reset_options()
+            self._steps[:] = 0
+            return np.stack(observations)
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = actions
+
+        def step_wait(self):
+            results = self.vector_env.advance(self._actions, np.ones(self.num_envs, dtype=bool))
+            observations = np.empty((self.num_envs, *self.observation_space.shape), dtype=np.float32)
+            rewards = np.zeros(self.num_envs, dtype=np.float32)
+            dones = np.zeros(self.num_envs, dtype=bool)
+            infos = []
+            limit = self.vector_env.max_episode_steps
+            for i, (obs, reward, terminated, _, info) in enumerate(results):
+                self._steps[i] += 1
+                truncated = not terminated and self._steps[i] >= limit
+                info = dict(info)
+                if terminated or truncated:
+                    info["terminal_observation"] = obs
+                    info["TimeLimit.truncated"] = truncated
+                    obs, self.reset_infos[i] = self.vector_env.envs[i].reset()
+                    self._steps[i] = 0
+                observations[i], rewards[i], dones[i] = obs, reward, terminated or truncated
+                infos.append(info)
+            return observations, rewards, dones, infos
+
+        def close(self) -> None:
+            self.vector_env.close()
+
+        def get_attr(self, attr_name: str, indices=None) -> list:
+            return [getattr(self.vector_env.envs[i], attr_name) for i in self._get_indices(indices)]
+
+        def set_attr(self, attr_name: str, value, indices=None) -> None:
+            for i in self._get_indices(indices):
+                setattr(self.vector_env.envs[i], attr_name, value)
+
+        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+            envs = self.vector_env.envs
+            return [getattr(envs[i], method_name)(*method_args, **method_kwargs) for i in self._get_indices(indices)]
+
+        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+            return [False for _ in self._get_indices(indices)]
+
+        def get_images(self) -> list:
+            return [env.render() for env in self.vector_env.envs]
+
+    return _SB3VecEnv

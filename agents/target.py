@@ -1,0 +1,112 @@
+"""The training target and the callback that stops training when a policy first meets it.
+
+Target (V = 1.95, H = 0.5, from the developed open-loop LCO, deterministic policy): at least
+95 % of the pitch amplitude removed within 10 open-loop flutter cycles, no ground strike, and
+the plate resting within ``REST_PITCH`` of zero pitch over the episode's last flutter cycle.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from agents.controllers import Controller, OpenLoop
+from agents.evaluate import DESIGN_POINT, episode_metrics, run_episode
+from flutter_env.analysis import period_in_samples
+
+__all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
+
+TARGET_REDUCTION = 0.95  # share of the open-loop pitch amplitude removed
+TARGET_CYCLES = 10.0  # open-loop flutter cycles allowed to get there
+REST_PITCH = 0.0005  # rad: what "at rest" means (a tenth of a degree is 0.0017 rad)
+TARGET_STEPS = 3000  # about 20 flutter cycles near the ground
+
+
+@dataclass(frozen=True)
+class TargetResult:
+    met: bool
+    pitch_reduction: float
+    cycles_to_suppress: float | None
+    rest_pitch: float
+    ground_strike: bool
+
+
+class _Reference:
+    """The open-loop run of the target episode (computed once)."""
+
+    def __init__(self, seed: int) -> None:
+        run = run_episode(OpenLoop(), *DESIGN_POINT, seed, TARGET_STEPS)
+        self.pitch = 0.5 * float(np.ptp(run["theta"][-len(run["theta"]) // 5 :]))
+        self.plunge = 0.5 * float(np.ptp(run["h"][-len(run["h"]) // 5 :]))
+        self.period = period_in_samples(run["theta"]) * 2.0 / run["n_elements"]
+        self.period_steps = int(round(period_in_samples(run["theta"])))
+
+
+def meets_target(controller: Controller, seed: int = 0, reference: _Reference | None = None) -> TargetResult:
+    """Run the target episode with ``controller`` and judge it."""
+    reference = reference or _Reference(seed)
+    run = run_episode(controller, *DESIGN_POINT, seed, TARGET_STEPS)
+    metrics = episode_metrics(run, reference.pitch, reference.plunge, reference.period)
+    rest = float(np.max(np.abs(run["theta"][-reference.period_steps :])))
+    cycles = metrics["cycles_to_suppress"]
+    met = (
+        metrics["pitch_reduction"] >= TARGET_REDUCTION
+        and cycles is not None
+        and cycles <= TARGET_CYCLES
+        and not metrics["ground_strike"]
+        and rest <= REST_PITCH
+    )
+    return TargetResult(bool(met), metrics["pitch_reduction"], cycles, rest, metrics["ground_strike"])
+
+
+class _LivePolicy(Controller):
+    """The model being trained, with the training env's current observation normalisation."""
+
+    name = "ppo"
+
+    def __init__(self, model, normalize) -> None:
+        self.model, self.normalize = model, normalize
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.normalize is not None:
+            obs = self.normalize.normalize_obs(obs)
+        action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)
+
+
+class TargetCallback(BaseCallback):
+    """Every ``every`` environment steps, run the target episode; record the wall time (from the
+    start of training) at which it is first met and, with ``stop=True``, stop training there."""
+
+    def __init__(self, every: int, normalize=None, stop: bool = True, log=print) -> None:
+        super().__init__()
+        self.every, self.normalize, self.stop, self.log = every, normalize, stop, log
+        self.met_at: float | None = None
+        self.met_steps: int | None = None
+        self._next = every
+        self._start = time.perf_counter()
+        self._reference: _Reference | None = None
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps < self._next:
+            return True
+        self._next += self.every
+        self._reference = self._reference or _Reference(0)
+        result = meets_target(_LivePolicy(self.model, self.normalize), reference=self._reference)
+        elapsed = time.perf_counter() - self._start
+        cycles = "-" if result.cycles_to_suppress is None else f"{result.cycles_to_suppress:.1f}"
+        self.log(
+            f"[target] {self.num_timesteps:,} steps, {elapsed:.0f} s: pitch reduction {result.pitch_reduction:.1%}, "
+            f"cycles {cycles}, rest {result.rest_pitch:.5f} rad" + (" - met" if result.met else "")
+        )
+        if result.met and self.met_at is None:
+            self.met_at, self.met_steps = elapsed, self.num_timesteps
+            return not self.stop
+        return True

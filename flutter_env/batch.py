@@ -1,0 +1,149 @@
+"""Many plates advanced together: compiled calls that step the simulations of a batch, in
+parallel over plates on threads (the batched vector env's engine; nothing of RL here).
+
+The plates' configurations, states and work areas live in numba typed Lists that persist between
+steps (passing them costs 3 us; unboxing 16 plates' NamedTuples afresh cost 110 us a step, all of
+it under the GIL), and a slot is replaced only when its plate's objects change (a reset, a grown
+wake). The plates are split into one contiguous share per thread; each share is one compiled call
+that releases the GIL for its whole duration (numba's parallel loops take only arrays and
+scalars, not the typed states, so the threads are Python's, each running machine code).
+
+Each plate keeps its own state, wake, histories and failures: the compiled kernel is the same
+:func:`flutter_env.coupled.step` the single simulation calls, and the Python around it is the
+simulation's own (``Simulation._begin_step`` / ``_end_step``), so a plate stepped in a batch
+takes exactly the trajectory, to the bit, that it takes alone.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit, typeof
+from numba.typed import List
+
+from flutter_env import coupled
+from flutter_env.simulation import Simulation, SimulationError
+
+__all__ = ["SimulationBatch", "step_batch"]
+
+
+@njit(cache=True, nogil=True)
+def step_batch(configs, states, works, controls, active, status, iterations, start, stop) -> None:
+    """Step plates ``start:stop`` (``configs[i], states[i], works[i]``: tuples of one length) with
+    ``controls[i]`` wherever ``active[i]``; write each status and corrector iteration count."""
+    for i in range(start, stop):
+        if active[i]:
+            status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
+
+
+@njit(cache=True)
+def _store(items, index, item) -> None:
+    items[index] = item
+
+
+class SimulationBatch:
+    """Step a fixed number of free (not prescribed-motion) simulations together.
+
+    Parameters
+    ----------
+    size : int
+        Number of plates; the simulations themselves are passed to each :meth:`step`, so a
+        plate may be replaced (reset) between steps.
+    num_threads : int
+        Threads the batch uses (at most the cores, ``os.cpu_count()``).
+    """
+
+    def __init__(self, size: int, num_threads: int = 1) -> None:
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise ValueError(f"SimulationBatch: size must be a positive integer, got {size!r}")
+        limit = os.cpu_count() or 1
+        if isinstance(num_threads, bool) or not isinstance(num_threads, int) or not 1 <= num_threads <= limit:
+            raise ValueError(f"SimulationBatch: num_threads must lie in [1, {limit}] (the cores), got {num_threads!r}")
+        self.size = size
+        self.num_threads = num_threads
+        self._status = np.zeros(size, dtype=np.int64)
+        self._iterations = np.zeros(size, dtype=np.int64)
+        self._kernel = None
+        self._lists: tuple | None = None  # typed Lists of configs, states, works
+        self._stored: list[tuple] = []  # the Python objects each slot holds
+        self._setters: tuple | None = None
+        self._pool: ThreadPoolExecutor | None = None
+        bounds = np.linspace(0, size, num_threads + 1).round().astype(int)
+        self._shares = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        # machine code, native lists and threads are made again on arrival
+        state.update(_kernel=None, _pool=None, _lists=None, _stored=[], _setters=None)
+        return state
+
+    def _sync(self, simulations: Sequence[Simulation]) -> tuple:
+        """The typed Lists, with every slot whose plate's objects changed stored again."""
+        objects = [(sim.config, sim._state, sim._work) for sim in simulations]
+        if self._lists is None:
+            first = objects[0]
+            self._lists = tuple(List.empty_list(typeof(item)) for item in first)
+            for triple in objects:
+                for items, item in zip(self._lists, triple):
+                    items.append(item)
+            self._setters = tuple(coupled.compiled(_store, items, 0, item) for items, item in zip(self._lists, first))
+            self._stored = objects
+            return self._lists
+        for i, (new, old) in enumerate(zip(objects, self._stored)):
+            for k in range(3):
+                if new[k] is not old[k]:
+                    self._setters[k](self._lists[k], i, new[k])
+            self._stored[i] = new
+        return self._lists
+
+    def close(self) -> None:
+        """Stop the worker threads (they are started again by the next step)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def step(
+        self, simulations: Sequence[Simulation], controls: np.ndarray, active: np.ndarray | None = None
+    ) -> list[SimulationError | None]:
+        """Advance each active simulation one step with its control moment.
+
+        ``controls`` (shape ``(size,)``) are control moment coefficients; ``active`` (bool,
+        ``(size,)``, default all) says which plates step. Every control is checked before any
+        plate moves. Returns, per plate, the ``SimulationError`` its step raised (the plate is
+        then halted, as after a failed :meth:`Simulation.step`) or ``None``.
+        """
+        if len(simulations) != self.size:
+            raise ValueError(f"SimulationBatch.step: {len(simulations)} simulations for a batch of {self.size}")
+        controls = np.asarray(controls, dtype=np.float64)
+        if controls.shape != (self.size,):
+            raise ValueError(f"SimulationBatch.step: controls must have shape ({self.size},), got {controls.shape}")
+        active = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        checked = np.array([sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls, active)])
+        if any(sim.motion is not None for sim in simulations):
+            raise ValueError("SimulationBatch.step: prescribed-motion simulations step alone")
+        configs, states, works = self._sync(simulations)
+        args = (configs, states, works, checked, active, self._status, self._iterations)
+        if self._kernel is None:
+            self._kernel = coupled.compiled(step_batch, *args, 0, self.size)
+        if len(self._shares) > 1 and self._pool is None:
+            self._pool = ThreadPoolExecutor(len(self._shares) - 1, thread_name_prefix="flutter-batch")
+        others = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._shares[1:]]
+        first = self._shares[0]
+        self._kernel(*args, *first)  # the calling thread takes the first share ...
+        errors = [self._finish(simulations[i], i, checked, active) for i in range(*first)]
+        for done, (a, b) in zip(others, self._shares[1:]):  # ... and finishes it while the rest run
+            done.result()
+            errors += [self._finish(simulations[i], i, checked, active) for i in range(a, b)]
+        return errors
+
+    def _finish(self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray) -> SimulationError | None:
+        if not active[i]:
+            return None
+        try:
+            sim._end_step(float(checked[i]), int(self._status[i]), int(self._iterations[i]))
+        except SimulationError as err:
+            return err
+        return None
