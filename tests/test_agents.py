@@ -189,3 +189,27 @@ def test_agents_is_importable_from_any_directory(tmp_path):
         [sys.executable, "-m", "agents.evaluate", "--help"], cwd=tmp_path, capture_output=True, text=True
     )
     assert out.returncode == 0 and "agents.evaluate" in out.stdout
+
+
+@pytest.mark.slow
+def test_training_with_one_seed_gives_the_same_model_bits(tmp_path, monkeypatch):
+    import dataclasses
+
+    import torch
+
+    monkeypatch.syspath_prepend(str(DEFAULT_POLICY.parents[1]))
+    from agents.config import TrainConfig
+    from train import train
+
+    config = dataclasses.replace(
+        TrainConfig(), total_timesteps=1024, n_envs=4, n_steps=128, batch_size=128, n_epochs=2, target_every=10**6
+    )
+    weights = []
+    for run in ("a", "b"):
+        out, _, _ = train(config, tmp_path / run, progress=False)
+        from stable_baselines3 import PPO
+
+        model = PPO.load(out / "model.zip", device="cpu")
+        weights.append([p.detach().clone() for p in model.policy.parameters()])
+    for a, b in zip(*weights):
+        assert torch.equal(a, b)
