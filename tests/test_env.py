@@ -199,6 +199,7 @@ def test_rgb_array_render_draws_the_plate_where_it_is():
     assert left[0] < left[1]  # image rows count downward: nose up means a smaller row index
 
 
+@pytest.mark.slow
 def test_record_video(tmp_path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
@@ -239,6 +240,7 @@ def test_gymnasium_vector_envs_equal_the_native_one(mode):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_sb3_subprocess_vec_env_equals_single_envs():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv

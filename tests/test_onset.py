@@ -120,6 +120,7 @@ def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_mot
     np.testing.assert_allclose(far.theta, near.theta, atol=1e-12)  # the imposed motion is the recorded one
 
 
+@pytest.mark.slow
 def test_onset_cli_json_schema_and_trend(tmp_path):
     import json
     import subprocess

@@ -67,6 +67,7 @@ def test_restore_rejects_other_settings():
         Simulation(flow=Flow(n_elements=10)).restore(snap)
 
 
+@pytest.mark.slow
 def test_memory_stays_bounded_over_long_runs():
     sim = Simulation(flow=Flow(reduced_speed=2.0, height=0.5), record_history=False)
     sizes = []
