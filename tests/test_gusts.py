@@ -27,6 +27,7 @@ def kussner_errors(n_elements: int) -> tuple[np.ndarray, np.ndarray]:
     return s, history.cn[1:] / (2 * math.pi * 0.01) / kussner_function(s) - 1
 
 
+@pytest.mark.slow
 def test_kussner_lift_matches_the_exact_function():
     s20, e20 = kussner_errors(20)
     # at N_el = 20: within 1.3 % for every s >= 2 but the one step at s = 2.00, when the front

@@ -83,7 +83,13 @@ def _wrong_dtype(path):
     np.savez(path.open("wb"), **arrays)
 
 
-@pytest.mark.parametrize("damage", [_truncate, _garbage, _foreign, _old_format, _wrong_dtype])
+SLOW = pytest.mark.slow  # each variant recomputes a cycle: two of them run with the slow tests
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [_truncate, _garbage, pytest.param(_foreign, marks=SLOW), pytest.param(_old_format, marks=SLOW), _wrong_dtype],
+)
 def test_a_damaged_file_is_reported_moved_aside_and_recomputed(cache, reference, damage):
     lco()
     (path,) = cache.glob("lco-*.npz")

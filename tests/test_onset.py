@@ -110,6 +110,7 @@ def test_ground_lowers_the_critical_speed():
     assert limit_cycle(1.95, height=0.5, theta0=0.05).pitch_amplitude > 0.1
 
 
+@pytest.mark.slow
 def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_motion_far_away():
     from flutter_env.stability import imposed_motion_comparison
 

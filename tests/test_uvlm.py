@@ -74,7 +74,7 @@ def harmonic_errors(kind: str, k: float, n_elements: int) -> tuple[float, float,
 
 
 @pytest.mark.parametrize("kind", ["pitch", "plunge"])
-@pytest.mark.parametrize("k", [0.1, 0.5, 1.0])
+@pytest.mark.parametrize("k", [pytest.param(0.1, marks=pytest.mark.slow), 0.5, 1.0])  # k = 0.1: 6 long periods
 def test_harmonic_loads_match_theodorsen(kind, k):
     # at N_el = 40 the lift is within 0.8 % and 0.25 deg of Theodorsen for k <= 1 and the moment
     # within 2.0 % and 1.8 deg (it converges at first order, see the next test)

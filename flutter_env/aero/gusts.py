@@ -247,7 +247,7 @@ def _period(w: np.ndarray, d_eta: float, periodic: bool) -> float:
     return (w.size - 1) * d_eta if periodic else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def gust_at(field: GustField, x: float, z: float, t: float) -> tuple[float, float]:
     """Gust velocity ``(u, w)`` per U at ``(x, z)`` and time ``t`` (paper units)."""
     eta = field.front - x + t

@@ -329,7 +329,7 @@ def _merge_into(wake: Wake, i: int, j: int) -> None:
     wake.age[i] = wake.age[j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _all_finite(values: np.ndarray, count: int) -> bool:
     for i in range(count):
         if not math.isfinite(values[i]):
