@@ -127,6 +127,13 @@ class PPOController(Controller):
                 )
             self.normalize.training = False  # evaluation: the statistics stay as trained
 
+    @classmethod
+    def live(cls, model, normalize) -> PPOController:
+        """A controller of a model being trained, with its training env's normalisation (``None``: none)."""
+        controller = cls.__new__(cls)
+        controller.directory, controller.model, controller.normalize = None, model, normalize
+        return controller
+
     def __getstate__(self) -> dict:
         # SB3's unpickled VecNormalize cannot be pickled again: travel as the folder, load on arrival
         return {"directory": self.directory}

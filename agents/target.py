@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.controllers import Controller, OpenLoop
+from agents.controllers import Controller, OpenLoop, PPOController
 from agents.evaluate import DESIGN_POINT, episode_metrics, run_episode
 from flutter_env.analysis import period_in_samples
 
@@ -62,22 +62,6 @@ def meets_target(controller: Controller, seed: int = 0, reference: _Reference | 
     return TargetResult(bool(met), metrics["pitch_reduction"], cycles, rest, metrics["ground_strike"])
 
 
-class _LivePolicy(Controller):
-    """The model being trained, with the training env's current observation normalisation."""
-
-    name = "ppo"
-
-    def __init__(self, model, normalize) -> None:
-        self.model, self.normalize = model, normalize
-
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float32)
-        if self.normalize is not None:
-            obs = self.normalize.normalize_obs(obs)
-        action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)
-
-
 class TargetCallback(BaseCallback):
     """Every ``every`` environment steps, run the target episode; record the wall time (from the
     start of training) at which it is first met and, with ``stop=True``, stop training there."""
@@ -99,7 +83,7 @@ class TargetCallback(BaseCallback):
             return True
         self._next += self.every
         self._reference = self._reference or _Reference(0)
-        result = meets_target(_LivePolicy(self.model, self.normalize), reference=self._reference)
+        result = meets_target(PPOController.live(self.model, self.normalize), reference=self._reference)
         elapsed = time.perf_counter() - self._start
         cycles = "-" if result.cycles_to_suppress is None else f"{result.cycles_to_suppress:.1f}"
         self.log(

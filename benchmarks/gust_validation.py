@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from flutter_env import Flow, InitialState, Simulation
-from flutter_env.params import OneMinusCosineGust, SharpEdgedGust, SinusoidalGust
+from flutter_env.params import OneMinusCosineGust, SharpEdgedGust
+from flutter_env.stability import sinusoidal_gust_lift
 from flutter_env.theodorsen import kussner_function, sears_function
 
 
@@ -47,14 +48,8 @@ def kussner_table() -> None:
 
 
 def sears_row(k: float, n: int) -> tuple[float, float]:
-    angle, period = 0.01, 2 * math.pi / k
-    history = held(SinusoidalGust(angle, k), n).run(int(8 * period * n / 2))
-    window = history.s > 4 * period
-    s = history.s[window]
-    basis = np.column_stack([np.cos(k * s), np.sin(k * s), np.ones_like(s)])
-    (a, b, _), *_ = np.linalg.lstsq(basis, history.cn[window], rcond=None)
-    measured, reference = complex(a, -b), 2 * math.pi * sears_function(k) * (-1j * angle)
-    return abs(measured) / abs(reference) - 1, math.degrees(np.angle(measured / reference))
+    ratio = sinusoidal_gust_lift(k, n_elements=n) / (2 * math.pi * sears_function(k))
+    return abs(ratio) - 1, math.degrees(np.angle(ratio))
 
 
 def sears_table() -> None:
@@ -72,13 +67,7 @@ def sears_table() -> None:
 
 
 def lift_amplitude(k: float, height: float | None) -> float:
-    angle, period = 0.001, 2 * math.pi / k
-    history = held(SinusoidalGust(angle, k), 20, height).run(int(6 * period * 10))
-    window = history.s > 3 * period
-    s = history.s[window]
-    basis = np.column_stack([np.cos(k * s), np.sin(k * s), np.ones_like(s)])
-    (a, b, _), *_ = np.linalg.lstsq(basis, history.cn[window], rcond=None)
-    return math.hypot(a, b) / angle
+    return abs(sinusoidal_gust_lift(k, angle=0.001, height=height, periods=6.0, settle=3.0))
 
 
 def ground_table() -> None:

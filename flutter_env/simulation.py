@@ -433,11 +433,8 @@ class Simulation:
         ``free_stream=True`` adds the free stream; the default is the disturbance velocity. Merged
         far-wake groups act with their dipole moments.
         """
-        if np.shape(x) != np.shape(z):
-            raise ValueError(f"Simulation.induced_velocity: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
+        xs, zs = self._field_points("induced_velocity", x, z)
         n = self.n_elements
-        xs = np.ascontiguousarray(np.ravel(x), dtype=float) * n
-        zs = np.ascontiguousarray(np.ravel(z), dtype=float) * n
         u, w = np.zeros_like(xs), np.zeros_like(xs)
         s, work, k = self._state, self._work, self.wake_size
         bx, bz = np.empty(n + 1), np.empty(n + 1)
@@ -457,6 +454,13 @@ class Simulation:
             u = u + 1.0
         return u, w
 
+    def _field_points(self, caller: str, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Field points given in chords as flat arrays in element lengths (the kernels' units)."""
+        if np.shape(x) != np.shape(z):
+            raise ValueError(f"Simulation.{caller}: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
+        n = self.n_elements
+        return np.ascontiguousarray(np.ravel(x), dtype=float) * n, np.ascontiguousarray(np.ravel(z), dtype=float) * n
+
     def gust_velocity(self, x: np.ndarray, z: np.ndarray, s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Gust velocity ``(u, w)`` per U at field points (chords, the simulation's frame) at
         reduced time ``s`` (default: now).
@@ -467,11 +471,7 @@ class Simulation:
         time = float(self.step_count) if s is None else float(s) * self.n_elements / 2.0
         if not math.isfinite(time):
             raise ValueError(f"Simulation.gust_velocity: s must be finite, got {s!r}")
-        if np.shape(x) != np.shape(z):
-            raise ValueError(f"Simulation.gust_velocity: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
-        n = self.n_elements
-        xs = np.ascontiguousarray(np.ravel(x), dtype=float) * n
-        zs = np.ascontiguousarray(np.ravel(z), dtype=float) * n
+        xs, zs = self._field_points("gust_velocity", x, z)
         u, w = np.zeros_like(xs), np.zeros_like(xs)
         if self.config.gust.on:
             add_gust(self.config.gust, xs, zs, time, u, w)

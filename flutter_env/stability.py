@@ -26,7 +26,7 @@ from flutter_env.analysis import (
     work_per_cycle,
     zero_crossing,
 )
-from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
+from flutter_env.params import Flow, InitialState, Plate, SinusoidalGust, SolverSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, recorded_motion
 from flutter_env.theodorsen import flutter_solution
 
@@ -39,6 +39,7 @@ __all__ = [
     "limit_cycle",
     "critical_speed_from_lcos",
     "imposed_motion_comparison",
+    "sinusoidal_gust_lift",
     "SweepSettings",
     "critical_speeds",
     "onset_sweep",
@@ -382,3 +383,29 @@ def imposed_motion_comparison(
     cycle = last_cycle(near_history.theta)
     works = [work_per_cycle(x.h[cycle], x.theta[cycle], x.cn[cycle], x.cm[cycle]) for x in (near_history, far_history)]
     return near_history, far_history, cycle, works
+
+
+def sinusoidal_gust_lift(
+    reduced_frequency: float,
+    angle: float = 0.01,
+    height: float | None = None,
+    n_elements: int = 20,
+    periods: float = 8.0,
+    settle: float = 4.0,
+) -> complex:
+    """Lift of a plate held level in a sinusoidal gust, per unit complex gust angle.
+
+    The gust is ``w_g/U = angle sin(k s) = Re(-i angle e^{iks})`` at the mid-chord; ``C_n`` is
+    fitted as ``Re(A e^{iks}) + const`` over the last ``periods - settle`` gust periods of a run
+    of ``periods``, and ``A / (-i angle)`` returned: Sears' theory gives ``2 pi S(k)`` in free air.
+    """
+    k = reduced_frequency
+    flow = Flow(n_elements=n_elements, height=height, initial=InitialState(theta=0.0), gust=SinusoidalGust(angle, k))
+    sim = Simulation(flow=flow, motion=lambda s: (0.0, 0.0, 0.0, 0.0))
+    period = 2 * math.pi / k
+    history = sim.run(int(periods * period * n_elements / 2))
+    window = history.s > settle * period
+    s = history.s[window]
+    basis = np.column_stack([np.cos(k * s), np.sin(k * s), np.ones_like(s)])
+    (a, b, _), *_ = np.linalg.lstsq(basis, history.cn[window], rcond=None)
+    return complex(a, -b) / (-1j * angle)

@@ -9,6 +9,7 @@ from scipy.signal import welch
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.aero.gusts import gust_field, turbulence_psd
 from flutter_env.params import OneMinusCosineGust, SharpEdgedGust, SinusoidalGust, Turbulence
+from flutter_env.stability import sinusoidal_gust_lift
 from flutter_env.theodorsen import kussner_function, sears_function
 
 # the steady lift of a plate at H = 0.5 over that far from the ground (tests/test_uvlm.py: image theory)
@@ -57,18 +58,10 @@ def test_kussner_function_against_direct_quadrature():
 
 
 def sears_errors(k: float, n_elements: int) -> tuple[float, float]:
-    """Lift amplitude (relative) and phase (deg) errors against ``2 pi S(k) w_g``, the gust's
-    phase referred to the mid-chord."""
-    angle = 0.01
-    period = 2 * math.pi / k
-    history = held(SinusoidalGust(angle, k), n_elements).run(int(8 * period * n_elements / 2))
-    window = history.s > 4 * period
-    s = history.s[window]
-    basis = np.column_stack([np.cos(k * s), np.sin(k * s), np.ones_like(s)])
-    (a, b, _), *_ = np.linalg.lstsq(basis, history.cn[window], rcond=None)
-    measured = complex(a, -b)  # cn = Re(measured e^{iks})
-    reference = 2 * math.pi * sears_function(k) * (-1j * angle)  # w_g = Re(-i angle e^{iks})
-    return abs(measured) / abs(reference) - 1, math.degrees(np.angle(measured / reference))
+    """Lift amplitude (relative) and phase (deg) errors against ``2 pi S(k)``, the gust's phase
+    referred to the mid-chord."""
+    ratio = sinusoidal_gust_lift(k, n_elements=n_elements) / (2 * math.pi * sears_function(k))
+    return abs(ratio) - 1, math.degrees(np.angle(ratio))
 
 
 @pytest.mark.parametrize("k", [0.1, 0.5, 1.0])
@@ -178,14 +171,7 @@ def test_periodic_and_finite_ground_fields_agree():
 
 
 def _lift_amplitude(k: float, height: float | None) -> float:
-    angle = 0.001
-    period = 2 * math.pi / k
-    history = held(SinusoidalGust(angle, k), 20, height).run(int(6 * period * 10))
-    window = history.s > 3 * period
-    s = history.s[window]
-    basis = np.column_stack([np.cos(k * s), np.sin(k * s), np.ones_like(s)])
-    (a, b, _), *_ = np.linalg.lstsq(basis, history.cn[window], rcond=None)
-    return math.hypot(a, b) / angle
+    return abs(sinusoidal_gust_lift(k, angle=0.001, height=height, periods=6.0, settle=3.0))
 
 
 def test_near_ground_lift_per_local_gust_exceeds_free_air_and_tends_to_the_steady_factor():
