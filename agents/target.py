@@ -14,7 +14,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.controllers import Controller, OpenLoop, PPOController
-from agents.evaluate import DESIGN_POINT, episode_metrics, run_episode
+from agents.evaluate import DESIGN_POINT, _amplitude, episode_metrics, run_episode
 from flutter_env.analysis import period_in_samples
 
 __all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
@@ -39,10 +39,10 @@ class _Reference:
 
     def __init__(self, seed: int) -> None:
         run = run_episode(OpenLoop(), *DESIGN_POINT, seed, TARGET_STEPS)
-        self.pitch = 0.5 * float(np.ptp(run["theta"][-len(run["theta"]) // 5 :]))
-        self.plunge = 0.5 * float(np.ptp(run["h"][-len(run["h"]) // 5 :]))
-        self.period = period_in_samples(run["theta"]) * 2.0 / run["n_elements"]
-        self.period_steps = int(round(period_in_samples(run["theta"])))
+        self.pitch, self.plunge = _amplitude(run["theta"]), _amplitude(run["h"])
+        samples = period_in_samples(run["theta"])
+        self.period = samples * 2.0 / run["n_elements"]
+        self.period_steps = int(round(samples))
 
 
 def meets_target(controller: Controller, seed: int = 0, reference: _Reference | None = None) -> TargetResult:

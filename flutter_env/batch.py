@@ -32,8 +32,8 @@ __all__ = ["SimulationBatch", "step_batch"]
 
 @njit(cache=True, nogil=True)
 def step_batch(configs, states, works, controls, active, status, iterations, start, stop) -> None:
-    """Step plates ``start:stop`` (``configs[i], states[i], works[i]``: tuples of one length) with
-    ``controls[i]`` wherever ``active[i]``; write each status and corrector iteration count."""
+    """Step plates ``start:stop`` (``configs[i], states[i], works[i]``: typed Lists of one length)
+    with ``controls[i]`` wherever ``active[i]``; write each status and corrector iteration count."""
     for i in range(start, stop):
         if active[i]:
             status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
@@ -120,10 +120,10 @@ class SimulationBatch:
         controls = np.asarray(controls, dtype=np.float64)
         if controls.shape != (self.size,):
             raise ValueError(f"SimulationBatch.step: controls must have shape ({self.size},), got {controls.shape}")
-        active = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
-        checked = np.array([sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls, active)])
         if any(sim.motion is not None for sim in simulations):
             raise ValueError("SimulationBatch.step: prescribed-motion simulations step alone")
+        active = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        checked = np.array([sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls, active)])
         configs, states, works = self._sync(simulations)
         args = (configs, states, works, checked, active, self._status, self._iterations)
         if self._kernel is None:

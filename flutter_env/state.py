@@ -276,14 +276,16 @@ def make_state(config: Config, y0: np.ndarray, capacity: int = INITIAL_WAKE_CAPA
     return State(integrator, np.zeros(2), np.zeros((2, n + 1)), _wake(capacity), far)
 
 
-def _source_length(config: Config, capacity: int) -> int:
-    return config.n_elements + 2 + min(config.n_free_max, capacity)
+def _capacity_arrays(config: Config, capacity: int) -> dict[str, np.ndarray]:
+    """The scratch arrays whose length follows the wake's capacity (made anew when it grows)."""
+    m = config.n_elements + 2 + min(config.n_free_max, capacity)
+    arrays = {name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")}
+    return {**arrays, "close": np.zeros(m, dtype=np.bool_)}
 
 
 def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
     """Scratch arrays for a wake of ``capacity`` elements."""
     n = config.n_elements
-    m = _source_length(config, capacity)
     return Work(
         s_bound=np.arange(n) + 0.25,
         s_control=np.arange(n) + 0.75,
@@ -296,8 +298,7 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
             name: np.zeros(n)
             for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w", "unit_u", "unit_w")
         },
-        **{name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")},
-        close=np.zeros(m, dtype=np.bool_),
+        **_capacity_arrays(config, capacity),
         unit=np.ones(1),
         zero=np.zeros(1),
         far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
@@ -314,10 +315,7 @@ def grow_wake(config: Config, state: State, work: Work) -> tuple[State, Work]:
     """Double the wake capacity (the elements in use are kept)."""
     wake = state.wake
     grown = Wake(*(np.concatenate([a, np.zeros_like(a)]) for a in wake[:-1]), count=wake.count)
-    capacity = grown.x.shape[0]
-    m = _source_length(config, capacity)
-    sources = {name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")}
-    return state._replace(wake=grown), work._replace(**sources, close=np.zeros(m, dtype=np.bool_))
+    return state._replace(wake=grown), work._replace(**_capacity_arrays(config, grown.x.shape[0]))
 
 
 def _copy(value):

@@ -18,4 +18,11 @@ def fixed_plate(alpha: float, n_elements: int = 20, height: float | None = None,
     )
 
 
-__all__ = ["fixed_plate", "harmonic_motion"]
+def assert_usage_error(main, args: list[str], message: str, capsys) -> None:
+    """``main(args)`` stops at parse time with argparse's exit code 2 and ``message`` on stderr."""
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+__all__ = ["fixed_plate", "harmonic_motion", "assert_usage_error"]

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import assert_usage_error
 
 from agents.controllers import LQG, OpenLoop, PPOController, VelocityFeedback
 from agents.evaluate import DEFAULT_POLICY, DESIGN_POINT, _cell, episode_metrics
@@ -169,9 +170,7 @@ def test_committed_ppo_policy_meets_the_near_ground_target():
 def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
     from agents.evaluate import main
 
-    with pytest.raises(SystemExit) as exit_:
-        main(args)
-    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert_usage_error(main, args, message, capsys)
 
 
 @pytest.mark.parametrize("args", [["--total-timesteps", "0"], ["--n-envs", "0"], ["--n-envs", "two"]])
@@ -179,9 +178,7 @@ def test_train_cli_rejects_bad_input_before_any_work(args, capsys, monkeypatch):
     monkeypatch.syspath_prepend(str(DEFAULT_POLICY.parents[1]))  # train.py sits at the repository root
     from train import main
 
-    with pytest.raises(SystemExit) as exit_:
-        main(args)
-    assert exit_.value.code == 2 and args[0] in capsys.readouterr().err
+    assert_usage_error(main, args, args[0], capsys)
 
 
 def test_agents_is_importable_from_any_directory(tmp_path):

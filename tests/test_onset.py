@@ -1,9 +1,11 @@
 """Flutter onset in the time domain against Theodorsen, and the analysis helpers on synthetic data."""
 
 import math
+import sys
 
 import numpy as np
 import pytest
+from conftest import assert_usage_error
 
 from flutter_env import Plate
 from flutter_env.analysis import (
@@ -24,6 +26,9 @@ from flutter_env.stability import (
 from flutter_env.theodorsen import flutter_solution
 
 THEODORSEN = flutter_solution(Plate()).V_c
+# a sweep of the onset CLI small enough for a test: far and H = 0.5, a coarse lattice, short runs
+SMALL_SWEEP = [sys.executable, "-m", "flutter_env.onset", "--heights", "inf", "0.5", "--n-elements", "10",
+               "--window", "200", "--lco-max-length", "4000"]  # fmt: skip
 
 
 def test_matrix_pencil_recovers_a_known_damped_sinusoid():
@@ -125,22 +130,10 @@ def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_mot
 def test_onset_cli_json_schema_and_trend(tmp_path):
     import json
     import subprocess
-    import sys
 
     out = subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "flutter_env.onset",
-            "--heights",
-            "inf",
-            "0.5",
-            "--n-elements",
-            "10",
-            "--window",
-            "200",
-            "--lco-max-length",
-            "4000",
+            *SMALL_SWEEP,
             "--jobs",
             "2",
             "--out",
@@ -184,30 +177,16 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
 def test_onset_cli_rejects_bad_input_before_any_work(args, message, capsys):
     from flutter_env.onset import main
 
-    with pytest.raises(SystemExit) as exit_:
-        main(args)
-    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert_usage_error(main, args, message, capsys)
 
 
 @pytest.mark.slow
 def test_onset_plots_write_every_figure(tmp_path):
     import subprocess
-    import sys
 
     subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "flutter_env.onset",
-            "--heights",
-            "inf",
-            "0.5",
-            "--n-elements",
-            "10",
-            "--window",
-            "200",
-            "--lco-max-length",
-            "4000",
+            *SMALL_SWEEP,
             "--out",
             str(tmp_path),
             "--plots",

@@ -99,8 +99,8 @@ def turbulence_psd(omega: np.ndarray, turbulence: Turbulence) -> np.ndarray:
     return sigma2 * scale / math.pi * (1.0 + 8.0 / 3.0 * y) / (1.0 + y) ** (11.0 / 6.0)
 
 
-def _free_air(gust: Gust, n_elements: int) -> tuple[np.ndarray, float, float, bool]:
-    """Samples of the free-air ``w_g / U`` behind the front: ``(w, eta0, d_eta, periodic)``.
+def _free_air(gust: Gust, n_elements: int) -> tuple[np.ndarray, float, bool]:
+    """Samples of the free-air ``w_g / U`` from the front (``eta = 0``) on: ``(w, d_eta, periodic)``.
 
     Periodic samples hold one period and its first sample repeated at the end.
     """
@@ -110,7 +110,7 @@ def _free_air(gust: Gust, n_elements: int) -> tuple[np.ndarray, float, float, bo
         period = 2.0 * math.pi / kappa
         count = math.ceil(period / TABLE_SPACING)
         eta = np.arange(count + 1) * (period / count)
-        return gust.angle * np.sin(kappa * eta + gust.phase), 0.0, period / count, True
+        return gust.angle * np.sin(kappa * eta + gust.phase), period / count, True
     if isinstance(gust, Turbulence):
         period = gust.length * n
         count = 2 * math.ceil(period / TURBULENCE_SPACING / 2)
@@ -123,10 +123,10 @@ def _free_air(gust: Gust, n_elements: int) -> tuple[np.ndarray, float, float, bo
         spectrum = np.zeros(count // 2 + 1, dtype=complex)
         spectrum[1 : count // 2] = 0.5 * count * amplitude * np.exp(1j * phases)
         w = np.fft.irfft(spectrum, n=count)
-        return np.append(w, w[0]), 0.0, period / count, True
+        return np.append(w, w[0]), period / count, True
     if isinstance(gust, (SharpEdgedGust, OneMinusCosineGust)):
         eta = np.arange(math.ceil(_length(gust, n) / TABLE_SPACING) + 1) * TABLE_SPACING
-        return _shape(gust, n, eta), 0.0, TABLE_SPACING, False
+        return _shape(gust, n, eta), TABLE_SPACING, False
     raise TypeError(f"unknown gust {gust!r}")
 
 
@@ -160,25 +160,25 @@ def gust_field(gust: Gust | None, n_elements: int, s_elastic_axis: float, height
     elements behind the leading edge, ``height`` chords above the ground (``None``: free air)."""
     if gust is None:
         return no_gust()
-    w, eta0, d_eta, periodic = _free_air(gust, n_elements)
+    w, d_eta, periodic = _free_air(gust, n_elements)
     front = _front(gust, n_elements, s_elastic_axis)
     if height is None:
         period = _period(w, d_eta, periodic)
-        return GustField(True, periodic, front, eta0, d_eta, 0.0, period, w[None, :], np.zeros((1, w.size)))
+        return GustField(True, periodic, front, 0.0, d_eta, 0.0, period, w[None, :], np.zeros((1, w.size)))
     n_z = int(math.ceil((height + HEIGHT_MARGIN) * n_elements / HEIGHT_SPACING)) + 1
     z = np.arange(n_z) * HEIGHT_SPACING
     if periodic:  # zero-mean and periodic: the Fourier factors apply exactly on the period
         w_table, u_table = _periodic_ground_field(w[:-1], d_eta, z)
         w_table = np.concatenate([w_table, w_table[:, :1]], axis=1)
         u_table = np.concatenate([u_table, u_table[:, :1]], axis=1)
-        return GustField(True, True, front, eta0, d_eta, HEIGHT_SPACING, _period(w, d_eta, True), w_table, u_table)
+        return GustField(True, True, front, 0.0, d_eta, HEIGHT_SPACING, _period(w, d_eta, True), w_table, u_table)
     pad = int(math.ceil(AHEAD * n_elements / d_eta))
     # tabulate as far behind the gust's end as ahead of its front: the image's field trails it
     nodes = (np.arange(w.size + 2 * pad) - pad) * d_eta
     w_table, u_table = _finite_ground_field(
         _shape(gust, n_elements, nodes), _shape(gust, n_elements, nodes + 0.5 * d_eta), d_eta, z
     )
-    start = eta0 - pad * d_eta
+    start = -pad * d_eta
     return GustField(True, False, front, start, d_eta, HEIGHT_SPACING, 0.0, w_table, u_table)
 
 
