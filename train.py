@@ -5,6 +5,8 @@
 
 Writes ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and ``config.json`` to
 ``--out``; evaluations and checkpoints as it goes; TensorBoard logs with ``--tensorboard``.
+Progress: a live bar in a terminal, a line every 30 s when the output goes to a file (``nohup``,
+batch jobs), and the same lines with the target checks in ``OUT/train.log``.
 Then runs ``agents.evaluate`` on the trained policy and the baselines and prints the table.
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import time
 from pathlib import Path
 
 from agents.config import TrainConfig
@@ -43,11 +46,19 @@ def train(
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
+    from agents.progress import ProgressCallback
     from agents.target import TargetCallback
 
     torch.set_num_threads(1)  # the cores belong to the environments; the MLP is small
     out.mkdir(parents=True, exist_ok=True)
     config.save(out / "config.json")
+    log_file = out / "train.log"
+
+    def log(line: str) -> None:  # the target checks, on stdout and in the log
+        print(line, flush=True)
+        with log_file.open("a") as handle:
+            handle.write(time.strftime("%Y-%m-%d %H:%M:%S ") + line + "\n")
+
     if config.vec == "batched":  # every plate's physics in one process, on config.num_threads threads
         from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
 
@@ -98,9 +109,11 @@ def train(
             deterministic=True,
         ),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
-        target := TargetCallback(config.target_every, normalize=venv, stop=stop_at_target),
+        target := TargetCallback(config.target_every, normalize=venv, stop=stop_at_target, log=log),
     ]
-    model.learn(total_timesteps=config.total_timesteps, callback=callbacks, progress_bar=progress)
+    if progress:
+        callbacks.append(ProgressCallback(config.total_timesteps, log_file=log_file))
+    model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
@@ -124,7 +137,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="physics threads of the batched env (default: 2, at most the cores)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs to OUT/tensorboard")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress (default: a bar in a terminal, a line every 30 s elsewhere, and OUT/train.log)",
+    )
     parser.add_argument("--no-evaluate", action="store_true", help="skip the evaluation after training")
     args = parser.parse_args(argv)
     if args.tensorboard:

@@ -17,19 +17,22 @@ cycle, each episode starts from the same developed LCO (same seed, same phase) a
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
+from joblib import delayed
 
 from agents.controllers import LQG, Controller, OpenLoop, PPOController, VelocityFeedback
 from agents.linear_model import identify
 from flutter_env import InitialState, cli
 from flutter_env.analysis import period_in_samples
+from flutter_env.clusters import run_all
 from flutter_env.envs import PlateFlutterGroundEnv
 from flutter_env.envs.lco_cache import NoLimitCycle
+from flutter_env.plots import PAGE_WIDTH, figure, save, styled
+from flutter_env.progress import duration
 
 __all__ = ["build_controllers", "episode_metrics", "evaluate_grid", "main", "DESIGN_POINT", "VELOCITY_GAINS"]
 
@@ -38,6 +41,14 @@ VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_
 DEFAULT_POLICY = Path(__file__).parent / "policy"
 # An episode must span several flutter cycles (about 150 steps each) for amplitudes and periods
 MIN_STEPS = 600
+
+
+# What evaluation.json's nulls mean (standard JSON has no Infinity).
+CONVENTIONS = {
+    "cycles_to_suppress": "null: the pitch never stays below 5 % of the open-loop amplitude",
+    "time_to_suppress": "null: as cycles_to_suppress",
+    "flutter_speed": "null: the closed loop returns to rest at every speed of the grid",
+}
 
 
 def build_controllers(policy: Path | None) -> dict[str, Controller]:
@@ -177,13 +188,16 @@ def evaluate_grid(
     flutter_speeds: list[float],
     seed: int = 0,
     n_jobs: int = -1,
+    log_file: Path | None = None,
 ) -> dict:
-    cells = Parallel(n_jobs=n_jobs)(delayed(_cell)(controllers, v, h, seed, steps) for h in heights for v in speeds)
+    """Every controller at every (V, H) from its start, and each one's closed-loop flutter speed
+    per height; progress on stderr (a bar in a terminal, lines elsewhere) and in ``log_file``."""
+    grid = [delayed(_cell)(controllers, v, h, seed, steps) for h in heights for v in speeds]
+    cells = run_all(grid, n_jobs, "evaluation grid", unit="cell", log_file=log_file)
     cases = [row for cell in cells for row in cell]
     jobs = [(name, h) for h in heights for name in controllers]
-    found = Parallel(n_jobs=n_jobs)(
-        delayed(closed_loop_flutter_speed)(controllers[name], h, flutter_speeds, steps) for name, h in jobs
-    )
+    searches = [delayed(closed_loop_flutter_speed)(controllers[name], h, flutter_speeds, steps) for name, h in jobs]
+    found = run_all(searches, n_jobs, "closed-loop flutter speeds", unit="search", log_file=log_file)
     flutter = [{"controller": name, "H": h, "flutter_speed": v} for (name, h), v in zip(jobs, found)]
     return {
         "cases": cases,
@@ -233,56 +247,52 @@ def _print_table(result: dict) -> None:
         print(f"  {f['controller']:18s} H = {f['H']:g}: {found}")
 
 
+@styled
 def _plots(result: dict, controllers: dict[str, Controller], out: Path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     v, h = DESIGN_POINT
-    fig = Figure(figsize=(10, 7), dpi=110)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(3, 1, sharex=True)
+    fig, grid = figure(PAGE_WIDTH, 5.0, 3, 1, sharex=True)
+    axes = grid[:, 0]
     for name, controller in controllers.items():
         run = run_episode(controller, v, h, 0, result["steps"])
         s = np.arange(len(run["theta"])) * 2.0 / run["n_elements"]
         axes[0].plot(s, run["theta"], lw=0.8, label=name)
-        axes[1].plot(s, run["h"], lw=0.8)
-        axes[2].plot(s[1:], run["moment"], lw=0.8)
-    axes[0].set(ylabel="theta (rad)", title=f"Control from a developed LCO, V = {v}, H = {h}")
-    axes[0].legend(fontsize=8)
-    axes[1].set(ylabel="h (chords)")
-    axes[2].set(ylabel="control moment C_m", xlabel="s (semichords)")
-    fig.tight_layout()
-    fig.savefig(out / "control_histories.png")
+        axes[1].plot(s, run["h"], lw=0.8, label=name)
+        axes[2].plot(s[1:], run["moment"], lw=0.8, label=name)
+    axes[0].set(ylabel=r"pitch $\theta$ (rad)", title=f"Control from a developed LCO, V = {v}, H = {h} c")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncols=len(controllers))
+    axes[1].set(ylabel="plunge $h$ (chords)")
+    axes[2].set(ylabel="control moment $C_m$", xlabel="reduced time $s$ (semichords)")
+    save(fig, out / "control_histories.png")
 
     names = [n for n in controllers if n != "open_loop"]
     cases = [c for c in result["cases"] if "skipped" not in c]
-    speeds = sorted({c["V"] for c in cases})
-    heights = sorted({c["H"] for c in cases})
-    fig = Figure(figsize=(4 * len(names), 3.5), dpi=110)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(names), squeeze=False)[0]
+    skipped = {(c["V"], c["H"]): c["skipped"].split(";")[0] for c in result["cases"] if "skipped" in c}
+    speeds = sorted({c["V"] for c in result["cases"]})
+    heights = sorted({c["H"] for c in result["cases"]})
+    fig, grid = figure(PAGE_WIDTH, 2.4, 1, len(names), sharey=True)
+    axes = grid[0]
     for ax, name in zip(axes, names):
-        grid = np.full((len(heights), len(speeds)), np.nan)
+        ax.grid(False)
+        values = np.full((len(heights), len(speeds)), np.nan)
         for c in cases:
             if c["controller"] == name:
-                grid[heights.index(c["H"]), speeds.index(c["V"])] = c["pitch_reduction"]
-        image = ax.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto")
-        ax.set_xticks(range(len(speeds)), [f"{s:g}" for s in speeds])
+                values[heights.index(c["H"]), speeds.index(c["V"])] = 100 * c["pitch_reduction"]
+        image = ax.imshow(values, origin="lower", vmin=0, vmax=100, cmap="viridis", aspect="auto")
+        ax.set_xticks(range(len(speeds)), [f"{x:g}" for x in speeds])
         ax.set_yticks(range(len(heights)), [f"{x:g}" for x in heights])
-        ax.set(title=f"{name}: pitch reduction", xlabel="V", ylabel="H")
-        for (i, j), value in np.ndenumerate(grid):
+        ax.set(title=name, xlabel="reduced speed $V$")
+        for (i, j), value in np.ndenumerate(values):
             if math.isfinite(value):
-                ax.text(
-                    j,
-                    i,
-                    f"{value:.0%}",
-                    ha="center",
-                    va="center",
-                    fontsize=7,
-                    color="white" if value < 0.6 else "black",
-                )
-    fig.colorbar(image, ax=list(axes))
-    fig.savefig(out / "reduction_maps.png")
+                text, colour = f"{value:.1f}", "white" if value < 60 else "black"
+            else:
+                text, colour = "no\nLCO", "gray"  # the open loop settles on no cycle there: no case to run
+            ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour)
+    axes[0].set_ylabel("height $H$ (chords)")
+    colorbar = fig.colorbar(image, ax=list(axes))
+    colorbar.set_label("pitch-amplitude reduction (%)")
+    if skipped:
+        fig.suptitle("Pitch-amplitude reduction from the developed LCO (no LCO: the open loop decays, not run)")
+    save(fig, out / "reduction_maps.png")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -310,6 +320,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--steps must be at least {MIN_STEPS} (the metrics need several flutter cycles)")
     if not (args.policy / "model.zip").exists():
         parser.error(f"--policy {args.policy}: no model.zip there (train one with train.py)")
+    start = time.perf_counter()
+    args.out.mkdir(parents=True, exist_ok=True)
     controllers = build_controllers(args.policy)
     result = evaluate_grid(
         controllers,
@@ -319,15 +331,17 @@ def main(argv: list[str] | None = None) -> int:
         sorted(args.flutter_speeds),
         seed=args.seed,
         n_jobs=args.jobs,
+        log_file=args.out / "evaluate.log",
     )
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "evaluation.json").write_text(json.dumps(result, indent=2))
+    result["conventions"] = CONVENTIONS
     if args.plots:
         _plots(result, controllers, args.out)
+    (args.out / "evaluation.json").write_text(cli.to_json(result, indent=2))
     if args.json:
-        print(json.dumps(result))
+        print(cli.to_json(result))
     else:
         _print_table(result)
+        print(f"({duration(time.perf_counter() - start)}; results in {args.out})")
     return 0
 
 

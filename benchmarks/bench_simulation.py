@@ -1,7 +1,7 @@
 """Speed and far-wake accuracy of ``Simulation.step`` (prints figures; not a test).
 
     python benchmarks/bench_simulation.py                 # speed table (about a minute)
-    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut free wake (about 40 min)
+    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut free wake (about an hour)
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
 V = 1.95) or far from the ground (V = 2.15), medians of repeated timed blocks measured side by
@@ -16,11 +16,13 @@ import argparse
 import time
 
 import numpy as np
+from joblib import delayed
 
 from flutter_env import Flow, InitialState, Simulation, WakeSettings
-from flutter_env.analysis import lco_amplitude
+from flutter_env.analysis import lco_amplitude, zero_crossing
+from flutter_env.clusters import run_all
 from flutter_env.params import Turbulence
-from flutter_env.stability import critical_speed_from_damping
+from flutter_env.stability import growth_rate_at
 
 
 def steps_per_second(flow: Flow, wake: WakeSettings, warmup: int = 3000, block: int = 1000, repeats: int = 7) -> float:
@@ -34,20 +36,23 @@ def steps_per_second(flow: Flow, wake: WakeSettings, warmup: int = 3000, block: 
     return block / float(np.median(times))
 
 
-def speed_table() -> None:
-    print("== Simulation.step speed (median of 7 blocks of 1000 steps, after 3000 steps) ==")
+def speed_table() -> str:
+    """Markdown: steps per second near the ground and far from it, and the ratio to the default."""
     turbulence = Turbulence(0.02, scale_length=4.0)
     cases = [
-        ("default (N=20, free 4 c, coarsened)", 20, WakeSettings(), None),
+        ("default (N_el = 20, free 4 c, coarsened)", 20, WakeSettings(), None),
         ("von Karman turbulence, 2 %, L = 4 c", 20, WakeSettings(), turbulence),
-        ("N=10", 10, WakeSettings(), None),
-        ("N=40", 40, WakeSettings(), None),
-        ("free wake 2 chords", 20, WakeSettings(free_length=2.0), None),
-        ("free wake 8 chords", 20, WakeSettings(free_length=8.0), None),
-        ("no coarsening, 40-chord wake", 20, WakeSettings(length=40.0, coarsening=0.0), None),
+        ("N_el = 10", 10, WakeSettings(), None),
+        ("N_el = 40", 40, WakeSettings(), None),
+        ("free wake 2 c", 20, WakeSettings(free_length=2.0), None),
+        ("free wake 8 c", 20, WakeSettings(free_length=8.0), None),
+        ("no coarsening, cut at 40 c", 20, WakeSettings(length=40.0, coarsening=0.0), None),
         ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), None),
     ]
-    print(f"{'case':40s} {'ground H=0.5':>14s} {'no ground':>12s}   ratio to default (ground, no ground)")
+    lines = [
+        "| case | steps/s, H = 0.5 LCO (V = 1.95) | steps/s, no ground (V = 2.15) | ratio to default |",
+        "|---|---|---|---|",
+    ]
     base = None
     for label, n, wake, gust in cases:
         blocks = dict(block=200, repeats=3) if wake.free_length is None else {}
@@ -55,7 +60,9 @@ def speed_table() -> None:
         far_flow = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
         far = steps_per_second(far_flow, wake, **blocks)
         base = base or (ground, far)
-        print(f"{label:40s} {ground:14,.0f} {far:12,.0f}   {ground / base[0]:6.2f} {far / base[1]:6.2f}")
+        ratios = " / ".join(f"{r:.2f}" if r >= 0.1 else f"{r:.3f}" for r in (ground / base[0], far / base[1]))
+        lines.append(f"| {label} | {ground:,.0f} | {far:,.0f} | {ratios} |")
+    return "\n".join(lines)
 
 
 def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, steps: int = 8000) -> float:
@@ -63,41 +70,65 @@ def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, step
     return lco_amplitude(sim.run(steps).theta)[0]
 
 
-def accuracy_table() -> None:
-    from tqdm.auto import tqdm
+def _signed_percent(x: float, digits: int) -> str:
+    return f"{x:+.{digits}%}".replace("-", "−").replace("%", " %")
 
-    print("\n== far-wake treatment vs the uncut free wake (N = 20) ==")
+
+def accuracy_table() -> str:
+    """Markdown: V_c and the LCO pitch amplitude of each far-wake treatment against the uncut
+    free wake (the same protocol for every treatment; the uncut runs take most of an hour)."""
     treatments = [
-        ("default (free 4 c, coarsened, 2000 c)", WakeSettings()),
+        ("**default**: free 4 c, coarsened, 2000 c", WakeSettings()),
         ("free 2 c, coarsened", WakeSettings(free_length=2.0)),
-        ("free 4 c, no coarsening, 2000 c", WakeSettings(coarsening=0.0)),
-        ("free 4 c, truncated at 44 c", WakeSettings(length=44.0, coarsening=0.0)),
+        ("free 8 c, coarsened", WakeSettings(free_length=8.0)),
+        ("free 4 c, not coarsened (2000 c)", WakeSettings(coarsening=0.0)),
+        ("free 4 c, cut at 44 c (residual beyond)", WakeSettings(length=44.0, coarsening=0.0)),
     ]
     reference = WakeSettings(free_length=None)
-    for height, speeds in ((None, [2.06, 2.08, 2.10, 2.12]), (0.5, [1.88, 1.90, 1.92])):
-        label = "no ground" if height is None else f"H = {height}"
-        with tqdm(total=len(treatments) + 1, desc=label, leave=False) as bar:
-            v_ref = critical_speed_from_damping(speeds, height, wake=reference)[0].V_c
-            a_ref = lco_pitch_amplitude(v_ref + 0.05, height, reference)
-            bar.update()
-            rows = []
-            for name, wake in treatments:
-                v_c = critical_speed_from_damping(speeds, height, wake=wake)[0].V_c
-                amp = lco_pitch_amplitude(v_ref + 0.05, height, wake)
-                rows.append((name, v_c, amp))
-                bar.update()
-        print(f"{label}: uncut free wake V_c = {v_ref:.5f}, LCO pitch amplitude at V_c + 0.05 = {a_ref:.5f}")
-        for name, v_c, amp in rows:
-            print(f"  {name:40s} V_c {v_c:.5f} ({v_c / v_ref - 1:+.4%})  LCO {amp:.5f} ({amp / a_ref - 1:+.3%})")
+    speeds = {None: [2.06, 2.08, 2.10, 2.12], 0.5: [1.88, 1.90, 1.92]}
+    wakes = {None: reference, **dict(treatments)}
+    # every growth-rate run, then every LCO run, as parallel jobs: the uncut ones dominate
+    rate_jobs = [(h, name, v) for h, grid in speeds.items() for name in wakes for v in grid]
+    rates = run_all(
+        [delayed(growth_rate_at)(v, h, wake=wakes[name]) for h, name, v in rate_jobs], desc="far-wake growth rates"
+    )
+    v_c = {}
+    for h, grid in speeds.items():
+        for name in wakes:
+            own = [r for (hh, nn, _), r in zip(rate_jobs, rates) if hh == h and nn == name]
+            v_c[h, name] = zero_crossing(np.array(grid), np.array(own)).V_c
+    lco_jobs = [(h, name) for h in speeds for name in wakes]
+    lcos = [delayed(lco_pitch_amplitude)(v_c[h, None] + 0.05, h, wakes[name]) for h, name in lco_jobs]
+    amplitudes = dict(zip(lco_jobs, run_all(lcos, desc="far-wake LCOs")))
+    found = {key: (v_c[key], amplitudes[key]) for key in lco_jobs}
+    (v_far, a_far), (v_near, a_near) = found[None, None], found[0.5, None]
+    lines = [
+        f"| treatment | V_c, no ground | V_c, H = 0.5 | LCO, no ground (V = {v_far + 0.05:.4f}) "
+        f"| LCO, H = 0.5 (V = {v_near + 0.05:.4f}) |",
+        "|---|---|---|---|---|",
+        f"| uncut free wake | {v_far:.5f} | {v_near:.5f} | {a_far:.5f} | {a_near:.5f} |",
+    ]
+    for name, _ in treatments:
+        cells = []
+        for height in speeds:
+            speed, _ = found[height, name]
+            cells.append(_signed_percent(speed / found[height, None][0] - 1, 4))
+        for height in speeds:
+            _, amplitude = found[height, name]
+            cells.append(_signed_percent(amplitude / found[height, None][1] - 1, 2))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--accuracy", action="store_true", help="also compare far-wake treatments with the uncut wake")
     args = parser.parse_args()
-    speed_table()
+    print("Simulation.step speed (medians of 7 blocks of 1000 steps, after 3000 steps of development)\n")
+    print(speed_table())
     if args.accuracy:
-        accuracy_table()
+        print("\nFar-wake treatment against the uncut free wake (N_el = 20)\n")
+        print(accuracy_table())
 
 
 if __name__ == "__main__":

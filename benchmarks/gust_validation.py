@@ -21,6 +21,7 @@ import numpy as np
 
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.params import OneMinusCosineGust, SharpEdgedGust
+from flutter_env.plots import COLUMN_WIDTH, figure, save, styled
 from flutter_env.stability import sinusoidal_gust_lift
 from flutter_env.theodorsen import kussner_function, sears_function
 
@@ -30,21 +31,22 @@ def held(gust, n_elements: int, height: float | None = None) -> Simulation:
     return Simulation(flow=flow, motion=lambda s: (0.0, 0.0, 0.0, 0.0))
 
 
-def kussner_table() -> None:
+def kussner_table() -> str:
+    """Markdown: the lift entering a sharp-edged gust against Kussner's function."""
     points = (1.0, 2.0, 2.2, 3.0, 4.0, 10.0, 20.0)
     runs = {}
     for n in (10, 20, 40):
         history = held(SharpEdgedGust(0.01), n).run(int(21 * n / 2))
         runs[n] = (history.s, history.cn / (2 * math.pi * 0.01))
-    print("| s | Kussner psi(s) | UVLM N_el = 10 | N_el = 20 | N_el = 40 |")
-    print("|---|---|---|---|---|")
+    lines = ["| s | Kussner psi(s) | UVLM N_el = 10 | N_el = 20 | N_el = 40 |", "|---|---|---|---|---|"]
     for s in points:
         exact = kussner_function(s)
         cells = []
         for n in (10, 20, 40):
             times, lift = runs[n]
             cells.append(f"{np.interp(s, times, lift) / exact - 1:+.2%}")
-        print(f"| {s:g} | {exact:.4f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {s:g} | {exact:.4f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def sears_row(k: float, n: int) -> tuple[float, float]:
@@ -52,38 +54,43 @@ def sears_row(k: float, n: int) -> tuple[float, float]:
     return abs(ratio) - 1, math.degrees(np.angle(ratio))
 
 
-def sears_table() -> None:
-    print(
-        "| k | abs(S) | arg S (deg) | amplitude N_el = 20 | phase N_el = 20 | amplitude N_el = 40 | phase N_el = 40 |"
-    )
-    print("|---|---|---|---|---|---|---|")
+def sears_table() -> str:
+    """Markdown: the lift in a sinusoidal gust against Sears' function."""
+    lines = [
+        "| k | abs(S) | arg S (deg) | amplitude N_el = 20 | phase N_el = 20 | amplitude N_el = 40 | phase N_el = 40 |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k in (0.1, 0.5, 1.0):
         sears = sears_function(k)
         cells = []
         for n in (20, 40):
             amplitude, phase = sears_row(k, n)
             cells += [f"{amplitude:+.2%}", f"{phase:+.2f} deg"]
-        print(f"| {k:g} | {abs(sears):.4f} | {math.degrees(np.angle(sears)):+.2f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {k:g} | {abs(sears):.4f} | {math.degrees(np.angle(sears)):+.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def lift_amplitude(k: float, height: float | None) -> float:
     return abs(sinusoidal_gust_lift(k, angle=0.001, height=height, periods=6.0, settle=3.0))
 
 
-def ground_table() -> None:
-    print("| k | vertical gust left at H = 0.5 | lift at H = 0.5 / free air, per free-air gust | per local gust |")
-    print("|---|---|---|---|")
+def ground_table() -> str:
+    """Markdown: the lift at H = 0.5 in a sinusoidal gust against free air's."""
+    lines = [
+        "| k | vertical gust left at H = 0.5 | lift at H = 0.5 / free air, per free-air gust | per local gust |",
+        "|---|---|---|---|",
+    ]
     for k in (0.05, 0.1, 0.2, 0.5):
         local = 1.0 - math.exp(-2 * k * 0.5)
         ratio = lift_amplitude(k, 0.5) / lift_amplitude(k, None)
-        print(f"| {k:g} | {local:.3f} | {ratio:.3f} | {ratio / local:.3f} |")
+        lines.append(f"| {k:g} | {local:.3f} | {ratio:.3f} | {ratio / local:.3f} |")
+    return "\n".join(lines)
 
 
+@styled
 def response_figure(out: Path) -> None:
-    from flutter_env.plots import figure, save
-
     gust = OneMinusCosineGust(0.02, 2.0, start=2.0)
-    fig, grid = figure(7.0, 6.0, 3, 1, sharex=True)
+    fig, grid = figure(COLUMN_WIDTH, 4.2, 3, 1, sharex=True)
     axes = grid[:, 0]
     for height, label in ((None, "no ground"), (0.5, "H = 0.5 c")):
         flow = Flow(reduced_speed=1.8, height=height, initial=InitialState(theta=0.0), gust=gust)
@@ -101,7 +108,7 @@ def response_figure(out: Path) -> None:
     axes[1].set(ylabel=r"pitch $\theta$ (deg)")
     axes[2].set(ylabel="plunge $h$ (chords)", xlabel="reduced time $s$ (semichords)")
     axes[0].legend()
-    axes[0].set_title(r"1 - cos gust, 0.02 rad, $H_g$ = 2 c, V = 1.8 (open loop)")
+    axes[0].set_title(r"Open loop, V = 1.8: 1 $-$ cos gust, 0.02 rad, $H_g$ = 2 c")
     save(fig, out / "gust_response")
 
 
@@ -111,11 +118,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     start = time.perf_counter()
     print("**Kussner** (sharp-edged gust, front at the leading edge at s = 0), C_l / (2 pi w_g/U) - psi:\n")
-    kussner_table()
+    print(kussner_table())
     print("\n**Sears** (sinusoidal gust, phase at the mid-chord), lift against 2 pi (w_g/U) S(k):\n")
-    sears_table()
+    print(sears_table())
     print("\n**Near the ground** (sinusoidal gust, level plate), lift amplitude over free air's at the same k:\n")
-    ground_table()
+    print(ground_table())
     args.out.mkdir(parents=True, exist_ok=True)
     response_figure(args.out)
     print(f"\n(figure {args.out / 'gust_response.png'}; {time.perf_counter() - start:.0f} s)")

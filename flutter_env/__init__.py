@@ -3,14 +3,17 @@
 The physics (2-D unsteady vortex-lattice method with ground images and a free wake, coupled to
 a plunge-pitch plate by an iterated Hamming predictor-corrector) follows Nuhait & Mook,
 J. Aircraft 47(2), 2010.
+
+Importing the package registers the Gymnasium ids and nothing else; the names below are loaded
+on first use, so that ``python -m flutter_env.theodorsen`` (or any module run as a script) does
+not find itself imported before it runs.
 """
 
-import gymnasium
+from __future__ import annotations
 
-from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS
-from flutter_env.params import Flow, InitialState, Plate, SolverSettings, WakeSettings
-from flutter_env.simulation import History, Simulation, SimulationError, Snapshot, harmonic_motion
-from flutter_env.theodorsen import flutter_solution
+import importlib
+
+from flutter_env.registration import register
 
 __all__ = [
     "Plate",
@@ -27,9 +30,29 @@ __all__ = [
 ]
 __version__ = "0.1.0"
 
-gymnasium.register(
-    id="PlateFlutterGround-v0",
-    entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
-    vector_entry_point="flutter_env.envs.vector:PlateFlutterGroundVectorEnv",
-    max_episode_steps=MAX_EPISODE_STEPS,
-)
+_HOMES = {
+    "Plate": "flutter_env.params",
+    "Flow": "flutter_env.params",
+    "InitialState": "flutter_env.params",
+    "WakeSettings": "flutter_env.params",
+    "SolverSettings": "flutter_env.params",
+    "Simulation": "flutter_env.simulation",
+    "SimulationError": "flutter_env.simulation",
+    "Snapshot": "flutter_env.simulation",
+    "History": "flutter_env.simulation",
+    "harmonic_motion": "flutter_env.simulation",
+    "flutter_solution": "flutter_env.theodorsen",
+}
+
+
+def __getattr__(name: str):
+    if name in _HOMES:
+        return getattr(importlib.import_module(_HOMES[name]), name)
+    raise AttributeError(f"module 'flutter_env' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+register()

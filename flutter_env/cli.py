@@ -1,15 +1,25 @@
-"""Argument types for the command-line drivers: bad values are usage errors at parse time.
+"""Shared pieces of the command-line drivers: argument types, standard JSON and progress lines.
 
-Each function is an ``argparse`` ``type=``: it converts the text or raises
+Each argument type is an ``argparse`` ``type=``: it converts the text or raises
 ``argparse.ArgumentTypeError`` with a message naming what is wrong, before any work starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
-__all__ = ["positive_float", "non_negative_float", "positive_int", "height", "speed", "n_jobs", "ordered_pair"]
+__all__ = [
+    "positive_float",
+    "non_negative_float",
+    "positive_int",
+    "height",
+    "speed",
+    "n_jobs",
+    "ordered_pair",
+    "to_json",
+]
 
 
 def _number(text: str) -> float:
@@ -79,3 +89,20 @@ def ordered_pair(parser: argparse.ArgumentParser, name: str, pair: list[float] |
     if not low < high:
         parser.error(f"{name}: the first value must be below the second, got {low:g} {high:g}")
     return low, high
+
+
+def _finite(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(item) for item in value]
+    return value
+
+
+def to_json(value, **kwargs) -> str:
+    """``value`` as standard JSON (RFC 8259 has no ``Infinity`` or ``NaN``): a non-finite float is
+    written as ``null``. The drivers use ``null`` for a height of infinity (no ground) and for a
+    growth rate too large to fit; their JSON says so under ``"conventions"``."""
+    return json.dumps(_finite(value), allow_nan=False, **kwargs)

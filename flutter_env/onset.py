@@ -7,19 +7,31 @@ CSV and (with ``--plots``) the figures, and prints the table.
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
+import sys
 import time
 from pathlib import Path
 
 from flutter_env import cli
+from flutter_env.clusters import BACKENDS, EngineMissing, parallel_backend, require
 from flutter_env.params import Flow, Plate
-from flutter_env.stability import SweepSettings, onset_sweep
+from flutter_env.stability import (
+    MAP_PARAMETERS,
+    SweepSettings,
+    boundary_map,
+    extrapolated_critical_speeds,
+    onset_sweep,
+)
 
 __all__ = ["main", "BACKENDS"]
 
-# joblib backends: local processes (loky, multiprocessing), threads, or a cluster whose joblib
-# backend is installed and whose client is up (dask, ray)
-BACKENDS = ("loky", "threading", "multiprocessing", "dask", "ray")
+# What onset.json's nulls mean (standard JSON has no Infinity).
+CONVENTIONS = {
+    "H": "height of the elastic axis in chords; null: no ground (H = infinity)",
+    "rate": "growth rate per semichord; null: the response grew out of the fit window (strongly unstable)",
+    "V_c_damping": "null: no damping crossing in the speed range (see note)",
+    "V_c_extrapolated": "null: a level had no bracketed crossing, or (3 levels) no monotone convergence",
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,8 +40,10 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m flutter_env.onset",
         description="Open-loop flutter onset of a plunge-pitch plate at several heights above the ground.",
         epilog="Runs are dispatched through joblib: --backend loky (default, local processes), threading, "
-        "multiprocessing, or dask / ray once their joblib backends are installed and a cluster is up "
-        "(joblib.parallel_config). Results: onset.json and onset.csv in --out.",
+        "multiprocessing, dask (--scheduler ADDRESS, or a local Dask cluster of this machine's cores) or ray "
+        "(--ray-address ADDRESS, or a local Ray cluster); dask and ray need pip install -e '.[distributed]'. "
+        "Results: onset.json (standard JSON: null for H = infinity, see its "
+        "'conventions') and onset.csv in --out.",
     )
     for name in ("mu", "sigma", "r2", "a", "x0"):
         parser.add_argument(f"--{name}", type=float, default=getattr(defaults, name), help=f"plate {name}")
@@ -67,8 +81,31 @@ def main(argv: list[str] | None = None) -> int:
         default=sweep.lco_max_length,
         help="semichords an LCO run may take to become steady",
     )
+    parser.add_argument(
+        "--extrapolate",
+        type=int,
+        nargs="?",
+        const=2,
+        choices=(2, 3),
+        help="also V_c at 2 N_el (and 4 N_el with 3), Richardson-extrapolated with an error estimate",
+    )
+    parser.add_argument(
+        "--map",
+        nargs="+",
+        metavar=("PARAMETER", "VALUE"),
+        help="instead of the sweep, the flutter boundary V_c(H, PARAMETER) at the --heights for each VALUE of "
+        f"one plate parameter ({', '.join(MAP_PARAMETERS)}): boundary_map.json and (with --plots) boundary_map.png",
+    )
     parser.add_argument("--jobs", type=cli.n_jobs, default=-1, help="parallel processes (default: all cores)")
-    parser.add_argument("--backend", default="loky", choices=BACKENDS, help="joblib backend (default: loky)")
+    parser.add_argument("--backend", choices=BACKENDS, help="joblib backend (default: loky, or the address's engine)")
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler (tcp://host:8786)"
+    )
+    parser.add_argument(
+        "--ray-address",
+        metavar="ADDRESS",
+        help="run on this Ray cluster (ray://host:10001, or auto: one on this machine)",
+    )
     parser.add_argument("--out", type=Path, default=Path("onset-results"), help="output folder")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
     parser.add_argument("--plots", action="store_true", help="also write the figures (PNG) to --out")
@@ -86,24 +123,95 @@ def main(argv: list[str] | None = None) -> int:
         Flow(n_elements=args.n_elements)
     except (TypeError, ValueError) as err:
         parser.error(str(err))
-    from joblib import parallel_config
-
-    start = time.perf_counter()
-    with parallel_config(backend=args.backend):
+    map_values = _map_values(parser, args, plate)
+    backend, address = _engine(parser, args)
+    try:
+        require(backend)
+    except EngineMissing as err:
+        parser.error(str(err))
+    log = sys.stderr if args.json else sys.stdout  # stdout carries only the JSON object then
+    begin = time.perf_counter()
+    with parallel_backend(backend, address, workers=None if args.jobs < 0 else args.jobs) as where:
+        print(f"running on {where}", file=log, flush=True)
+        start = time.perf_counter()
+        if map_values is not None:
+            return _run_map(args, plate, settings, map_values, log, begin)
         result = onset_sweep(plate, args.heights, settings, n_jobs=args.jobs)
-    result["elapsed_s"] = time.perf_counter() - start
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "onset.json").write_text(json.dumps(result, indent=2))
-    _write_csv(result, args.out / "onset.csv")
-    if args.plots:
-        from flutter_env.plots import onset_figures
+        if args.extrapolate:
+            result["extrapolation"] = extrapolated_critical_speeds(
+                plate, args.heights, settings, levels=args.extrapolate, n_jobs=args.jobs
+            )
+        result["conventions"] = CONVENTIONS
+        result["elapsed_s"] = time.perf_counter() - start
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "onset.json").write_text(cli.to_json(result, indent=2))
+        _write_csv(result, args.out / "onset.csv")
+        if args.json:
+            print(cli.to_json(result))
+        else:
+            _print_table(result)
+        if args.plots:
+            from flutter_env.plots import onset_figures
 
-        onset_figures(result, plate, args.out)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        _print_table(result)
+            print(f"figures into {args.out} ...", file=log, flush=True)
+            paths = onset_figures(result, plate, args.out, n_jobs=args.jobs)
+            figures_s = time.perf_counter() - start - result["elapsed_s"]
+            print(f"{len(paths)} figures (PNG and PDF) in {figures_s:.0f} s", file=log)
+    if not args.json:
+        print(f"total {time.perf_counter() - begin:.0f} s (sweep {result['elapsed_s']:.0f} s)")
     return 0
+
+
+def _map_values(parser: argparse.ArgumentParser, args: argparse.Namespace, plate: Plate) -> list[float] | None:
+    """The --map values, checked before any work: a known parameter, numbers, valid plates."""
+    if args.map is None:
+        return None
+    name, *texts = args.map
+    if name not in MAP_PARAMETERS:
+        parser.error(f"--map: the parameter must be one of {', '.join(MAP_PARAMETERS)}, got {name!r}")
+    if len(texts) < 2:
+        parser.error(f"--map {name}: give at least two values")
+    values = []
+    for text in texts:
+        try:
+            value = float(text)
+            dataclasses.replace(plate, **{name: value})
+        except (TypeError, ValueError) as err:
+            parser.error(f"--map {name} {text}: {err}")
+        values.append(value)
+    return values
+
+
+def _run_map(args, plate: Plate, settings: SweepSettings, values: list[float], log, begin: float) -> int:
+    result = boundary_map(plate, args.map[0], values, args.heights, settings, n_jobs=args.jobs)
+    result["conventions"] = CONVENTIONS
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "boundary_map.json").write_text(cli.to_json(result, indent=2))
+    if args.json:
+        print(cli.to_json(result))
+    else:
+        heights = ["inf" if h is None else f"{h:g}" for h in result["heights"]]
+        print(f"{result['parameter']:>8s} " + " ".join(f"{'H = ' + h:>10s}" for h in heights) + "  Theodorsen")
+        for value, row, v_t in zip(result["values"], result["V_c"], result["theodorsen"]):
+            cells = " ".join(f"{'-' if v is None else f'{v:.4f}':>10s}" for v in row)
+            print(f"{value:8g} {cells}  {'-' if v_t is None else f'{v_t:.4f}'}")
+    if args.plots:
+        from flutter_env.plots import boundary_map_figure
+
+        path = boundary_map_figure(result, args.out / "boundary_map.png")
+        print(f"figure {path} (and PDF)", file=log)
+    print(f"total {time.perf_counter() - begin:.0f} s", file=log)
+    return 0
+
+
+def _engine(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[str, str | None]:
+    """The backend and cluster address the arguments ask for; contradictions are usage errors."""
+    if args.scheduler and args.ray_address:
+        parser.error("--scheduler (Dask) and --ray-address (Ray) exclude each other")
+    implied = "dask" if args.scheduler else "ray" if args.ray_address else None
+    if implied and args.backend not in (None, implied):
+        parser.error(f"--backend {args.backend} does not run on a {implied} cluster address")
+    return args.backend or implied or "loky", args.scheduler or args.ray_address
 
 
 def _write_csv(result: dict, path: Path) -> None:
@@ -161,7 +269,19 @@ def _print_table(result: dict) -> None:
             f"{h:>6s} {r['V_c_damping']:>10.4f} +- {r['V_c_damping_uncertainty']:.4f} {eq12:>13s} "
             f"{r['bifurcation']:>13s}   {lcos}"
         )
-    print(f"({result['elapsed_s']:.0f} s)")
+    for e in result.get("extrapolation", []):
+        h = "inf" if e["H"] is None else f"{e['H']:g}"
+        levels = ", ".join(
+            f"{lv['n_elements']}: " + ("-" if lv["V_c"] is None else f"{lv['V_c']:.4f}") for lv in e["V_c_levels"]
+        )
+        if e["V_c_extrapolated"] is None:
+            print(f"{h:>6s} extrapolation failed (V_c at N_el {levels})")
+            continue
+        kind = "observed" if e["order_observed"] else "assumed"
+        print(
+            f"{h:>6s} V_c extrapolated {e['V_c_extrapolated']:.4f} +- {e['error_estimate']:.4f} "
+            f"(order {e['order']:.2f} {kind}; N_el {levels})"
+        )
 
 
 if __name__ == "__main__":

@@ -8,9 +8,11 @@ the ground, wake shapes and disturbance-velocity fields.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from joblib import Parallel, delayed
 
@@ -20,43 +22,142 @@ from flutter_env.simulation import History, Simulation, recorded_motion
 from flutter_env.stability import SweepSettings, critical_speeds, imposed_motion_comparison, limit_cycle
 from flutter_env.theodorsen import flutter_solution
 
-__all__ = ["onset_figures", "figure", "save"]
+__all__ = [
+    "onset_figures",
+    "boundary_map_figure",
+    "figure",
+    "save",
+    "styled",
+    "missing_labels",
+    "COLUMN_WIDTH",
+    "PAGE_WIDTH",
+    "STYLE",
+]
+
+COLUMN_WIDTH = 3.5  # inches: one column of a two-column journal page (figures are drawn at print size)
+PAGE_WIDTH = 7.2  # inches: the full text width of such a page
+# One style for every figure: 8-point text is what journals ask for at print size; PNGs at 200 dpi
+# are sharp on screen, and the PDFs beside them are vector with embedded (Type 42) fonts.
+STYLE = {
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "lines.linewidth": 1.0,
+    "lines.markersize": 3.5,
+    "axes.grid": True,
+    "grid.linewidth": 0.4,
+    "grid.alpha": 0.4,
+    "legend.frameon": False,
+    "savefig.dpi": 200,
+    "pdf.fonttype": 42,
+}
 
 # What the figures simulate, following the paper's figures. Speeds are offsets from each height's
 # damping-crossing V_c; lengths are semichords of travel.
 HISTORY_OFFSETS = (-0.05, 0.03)  # Figs. 5, 6, 9, 10: a decaying and a growing response
 HISTORY_LENGTH = 2500.0  # long enough for the growing response to settle on its LCO
 LCO_OFFSET = 0.05  # Figs. 7, 13-17: a developed LCO clear of the onset
-PHASE_PLANE_PITCHES = (0.05, 0.15, 0.225, 0.25)  # Fig. 7: initial pitches (rad) inside and near the cycle
+# Fig. 7: initial pitches as fractions of the LCO's pitch amplitude, two inside and two outside it
+PHASE_PLANE_STARTS = (0.2, 0.7, 1.4, 2.0)
 PHASE_PLANE_LENGTH = 1500.0
 AMPLITUDE_OFFSETS = (0.01, 0.02, 0.04, 0.06, 0.08)  # Fig. 8: LCO amplitude against speed
 HEIGHT_STUDY_SPEED = 2.1  # Fig. 11: the paper's LCO at V = 2.1 against height
 WORK_HEIGHT = 0.5  # Figs. 13-17 use the height nearest to the paper's H = 0.5
 WAKE_STEPS = 12000  # steps run before the wake snapshots: a developed cycle and wake
+WAKE_VIEW = (-0.5, 6.0)  # chords of the wake shown behind the elastic axis (Fig. 15)
 X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # Fig. 12: centre-of-mass positions (semichords)
 
 
-def figure(width: float = 8.0, height: float = 4.5, rows: int = 1, cols: int = 1, sharex: bool = False):
-    """An off-screen figure (no pyplot state) and its ``(rows, cols)`` axes."""
+def figure(
+    width: float = COLUMN_WIDTH,
+    height: float = 2.6,
+    rows: int = 1,
+    cols: int = 1,
+    sharex: bool | str = False,
+    sharey: bool | str = False,
+):
+    """An off-screen figure in the project's style (no pyplot state) and its ``(rows, cols)`` axes.
+
+    ``width`` and ``height`` are in inches: :data:`COLUMN_WIDTH` for one journal column,
+    :data:`PAGE_WIDTH` for a whole page. The layout is constrained (labels and colour bars never
+    overlap a neighbouring panel).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), dpi=110)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex)
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(width, height), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex, sharey=sharey)
     return fig, axes
 
 
+def styled(function):
+    """Decorator: draw inside the project's style (font sizes, line widths, resolution)."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        with matplotlib.rc_context(STYLE):
+            return function(*args, **kwargs)
+
+    return wrapper
+
+
+def missing_labels(fig) -> list[str]:
+    """What a reader could not read off ``fig``: axes with data but no x or y label (a label on an
+    axes sharing that axis, or the figure's ``supxlabel``/``supylabel``, counts), and colour bars
+    without a label."""
+    missing = []
+    for index, ax in enumerate(fig.axes):
+        name = f"axes {index} ({ax.get_title() or 'untitled'})"
+        colorbar = getattr(ax, "_colorbar", None)
+        if colorbar is not None:
+            if not (ax.get_ylabel() or ax.get_xlabel()):
+                missing.append(f"{name}: colour bar without a label")
+            continue
+        if not (ax.lines or ax.collections or ax.images or ax.patches):
+            continue
+        for axis, shared, figure_label in (
+            ("x", ax.get_shared_x_axes(), getattr(fig, "_supxlabel", None)),
+            ("y", ax.get_shared_y_axes(), getattr(fig, "_supylabel", None)),
+        ):
+            label = getattr(ax, f"get_{axis}label")
+            siblings = shared.get_siblings(ax)
+            if not (label() or any(getattr(o, f"get_{axis}label")() for o in siblings) or figure_label):
+                missing.append(f"{name}: no {axis} label")
+    return missing
+
+
 def save(fig, path: Path) -> None:
-    """Write ``path`` (PNG, or the suffix given) and a vector PDF beside it."""
+    """Write ``path`` (PNG, or the suffix given) and a vector PDF beside it.
+
+    Raises ``ValueError`` naming what is unlabelled (see :func:`missing_labels`): a figure that
+    cannot be read is not written.
+    """
+    missing = missing_labels(fig)
+    if missing:
+        raise ValueError(f"figure {Path(path).name} is not ready to publish: " + "; ".join(missing))
     path = Path(path)
-    fig.tight_layout()
-    fig.savefig(path.with_suffix(path.suffix or ".png"))
-    fig.savefig(path.with_suffix(".pdf"))
+    with matplotlib.rc_context(STYLE):
+        fig.savefig(path.with_suffix(path.suffix or ".png"))
+        fig.savefig(path.with_suffix(".pdf"))
 
 
 def _label(h: float | None) -> str:
-    return "no ground" if h is None else f"H = {h:g}"
+    return "no ground" if h is None else f"H = {h:g} c"
+
+
+SPEED_LABEL = r"reduced speed $V = U/(b\omega_\theta)$"
+TIME_LABEL = "reduced time $s$ (semichords)"
+PITCH_LABEL = r"pitch $\theta$ (rad)"
+PLUNGE_LABEL = "plunge $h$ (chords)"
+# Disturbance-velocity arrows longer than this (over U) are drawn at this length: next to a wake
+# vortex the velocity grows without bound and would hide the rest of the field.
+ARROW_CAP = 0.3
+ARROW_SCALE = 2.0  # velocity over U drawn as one chord of arrow: the capped arrows stay below 0.15 c
 
 
 def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: int) -> History:
@@ -98,6 +199,19 @@ def _wake_snapshots(plate: Plate, v: float, height: float, n: int, steps: int, p
     return shots
 
 
+def _wake_legend(fig) -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], ls="", marker="o", color="tab:blue", label=r"wake vortex, $\Gamma \geq 0$ (clockwise)"),
+        Line2D([], [], ls="", marker="o", color="tab:red", label=r"wake vortex, $\Gamma < 0$"),
+        Line2D([], [], color="black", lw=2, label="plate"),
+        Line2D([], [], color="saddlebrown", lw=1.5, label="ground"),
+    ]
+    fig.legend(handles=handles, loc="outside upper center", ncols=4)
+
+
+@styled
 def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> list[Path]:
     """Write the figures for an onset sweep's ``result`` into ``out``; return their paths."""
     n = int(result["settings"]["n_elements"])
@@ -105,52 +219,64 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     paths: list[Path] = []
     found = [r for r in result["results"] if r["V_c_damping"] is not None]
 
+    def write(fig, name: str) -> None:
+        save(fig, out / f"{name}.png")
+        paths.append(out / f"{name}.png")
+
     # damping against speed, with the fitted crossings
-    fig, ax = figure()
+    fig, ax = figure(COLUMN_WIDTH, 2.6)
     for r in result["results"]:
         pts = r["coarse"] + r.get("growth_rates", [])
-        pts = sorted((p["V"], p["rate"]) for p in pts if math.isfinite(p["rate"]))
+        pts = sorted((p["V"], p["rate"]) for p in pts if p["rate"] is not None and math.isfinite(p["rate"]))
         ax[0, 0].plot(*zip(*pts), "o-", label=_label(r["H"]))
     ax[0, 0].axhline(0.0, color="black", lw=0.8)
-    ax[0, 0].axvline(result["theodorsen"]["V_c"], color="gray", ls="--", label="Theodorsen V_c")
-    ax[0, 0].set(xlabel="reduced speed V", ylabel="growth rate per semichord", title="Small-amplitude damping")
+    ax[0, 0].axvline(result["theodorsen"]["V_c"], color="gray", ls="--", label="Theodorsen $V_c$")
+    ax[0, 0].set(xlabel=SPEED_LABEL, ylabel="growth rate (1/semichord)", title="Small-amplitude damping")
     ax[0, 0].legend()
-    save(fig, out / "damping.png")
-    paths.append(out / "damping.png")
+    write(fig, "damping")
 
     # response histories below and above onset (Figs. 5, 6, 9, 10)
     cases = [(r["H"], r["V_c_damping"] + HISTORY_OFFSETS[0], r["V_c_damping"] + HISTORY_OFFSETS[1]) for r in found]
     steps = int(HISTORY_LENGTH * n / 2)
     runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v, h, 0.05, steps, n) for h, lo, hi in cases for v in (lo, hi))
-    fig, axes = figure(10, 2.6 * len(cases), len(cases), 2)
+    fig, axes = figure(PAGE_WIDTH, 1.6 * len(cases) + 0.4, len(cases), 2, sharex=True)
     for i, (h, lo, hi) in enumerate(cases):
         for j, (v, hist) in enumerate(((lo, runs[2 * i]), (hi, runs[2 * i + 1]))):
             a = axes[i, j]
-            a.plot(hist.s, hist.theta, label="theta (rad)", lw=0.8)
-            a.plot(hist.s, hist.h, label="h (chords)", lw=0.8)
-            a.set(title=f"{_label(h)}, V = {v:.3f}", xlabel="s (semichords)")
-            a.legend(loc="upper right", fontsize=7)
-    save(fig, out / "histories.png")
-    paths.append(out / "histories.png")
+            a.plot(hist.s, hist.theta, label=r"$\theta$ (rad)", lw=0.6)
+            a.plot(hist.s, hist.h, label="$h$ (chords)", lw=0.6)
+            a.set(title=f"{_label(h)}, V = {v:.3f}", ylabel=r"$\theta$ (rad), $h$ (chords)")
+    for a in axes[-1]:
+        a.set_xlabel(TIME_LABEL)
+    axes[0, 0].legend(loc="upper left", ncols=2)
+    write(fig, "histories")
 
-    # phase planes from several initial pitches reaching the same LCO (Fig. 7)
+    # phase planes from inside and outside the LCO, all reaching it (Fig. 7)
     first = found[0]
     v7 = first["V_c_damping"] + LCO_OFFSET
-    thetas0 = PHASE_PLANE_PITCHES
+    cycle = limit_cycle(v7, first["H"], plate, n)
+    thetas0 = [round(f * cycle.pitch_amplitude, 3) for f in PHASE_PLANE_STARTS]
     steps = int(PHASE_PLANE_LENGTH * n / 2)
     runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v7, first["H"], t0, steps, n) for t0 in thetas0)
-    fig, axes = figure(10, 2.6, 1, 4)
+    fig, axes = figure(PAGE_WIDTH, 2.2, 1, len(thetas0), sharex=True, sharey=True)
     for a, t0, hist in zip(axes[0], thetas0, runs):
-        a.plot(hist.theta, hist.theta_rate, lw=0.4)
-        a.set(title=f"theta0 = {t0}", xlabel="theta", ylabel="d theta / ds")
-    fig.suptitle(f"Phase planes, {_label(first['H'])}, V = {v7:.3f}")
-    save(fig, out / "phase_planes.png")
-    paths.append(out / "phase_planes.png")
+        settled = last_cycle(hist.theta)
+        a.plot(hist.theta, hist.theta_rate, lw=0.3, color="tab:blue", label="approach")
+        a.plot(hist.theta[settled], hist.theta_rate[settled], lw=1.2, color="black", label="last cycle")
+        a.plot([t0], [0.0], "o", color="tab:red", label="start")
+        where = "inside" if t0 < cycle.pitch_amplitude else "outside"
+        a.set(title=rf"$\theta_0$ = {t0:g} rad ({where})", xlabel=PITCH_LABEL)
+    axes[0, 0].set_ylabel(r"pitch rate $d\theta/ds$ (rad/semichord)")
+    axes[0, 0].legend(loc="lower left")
+    fig.suptitle(
+        f"Phase planes, {_label(first['H'])}, V = {v7:.3f} (LCO pitch amplitude {cycle.pitch_amplitude:.3f} rad)"
+    )
+    write(fig, "phase_planes")
 
     # LCO amplitude against speed (Fig. 8) with the supercritical parabola through V_c
     grid = [(r["H"], r["V_c_damping"] + d) for r in found for d in AMPLITUDE_OFFSETS]
     cycles = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(v, h, plate, n) for h, v in grid)
-    fig, ax = figure()
+    fig, ax = figure(COLUMN_WIDTH, 2.8)
     for r in found:
         pts = [
             (c.reduced_speed, c.pitch_amplitude)
@@ -165,94 +291,131 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                 v_fit, np.sqrt(np.maximum(a2 * (v_fit - r["V_c_damping"]), 0)), "--", color=line.get_color(), lw=0.8
             )
     ax[0, 0].set(
-        xlabel="reduced speed V",
+        xlabel=SPEED_LABEL,
         ylabel="LCO pitch amplitude (rad)",
-        title="Limit-cycle amplitude (dashed: a^2 ~ V - V_c)",
+        title=r"Limit-cycle amplitude (dashed: $a^2 \propto V - V_c$)",
     )
     ax[0, 0].legend()
-    save(fig, out / "lco_amplitude.png")
-    paths.append(out / "lco_amplitude.png")
+    write(fig, "lco_amplitude")
 
     # V_c and the LCO pitch amplitude at V = 2.1 against height (Fig. 11)
     grounded = [r for r in found if r["H"] is not None]
     if grounded:
         at21 = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(HEIGHT_STUDY_SPEED, r["H"], plate, n) for r in grounded)
-        fig, axes = figure(10, 3.5, 1, 2)
+        fig, axes = figure(PAGE_WIDTH, 2.6, 1, 2)
         hs = [r["H"] for r in grounded]
         axes[0, 0].plot(hs, [r["V_c_damping"] for r in grounded], "o-", label="time domain")
         far = [r for r in found if r["H"] is None]
         if far:
             axes[0, 0].axhline(far[0]["V_c_damping"], color="gray", ls="--", label="no ground")
-        axes[0, 0].set(xlabel="H (chords)", ylabel="V_c", title="Critical speed")
+        axes[0, 0].set(
+            xlabel="height $H$ of the elastic axis (chords)", ylabel="critical speed $V_c$", title="Critical speed"
+        )
         axes[0, 0].legend()
-        axes[0, 1].plot(hs, [c.pitch_amplitude for c in at21], "o-")
-        for hh, c in zip(hs, at21):
-            if c.ground_strike:
-                axes[0, 1].annotate("ground strike", (hh, c.pitch_amplitude), fontsize=7)
-        axes[0, 1].set(xlabel="H (chords)", ylabel="pitch amplitude (rad)", title=f"LCO at V = {HEIGHT_STUDY_SPEED:g}")
-        save(fig, out / "height.png")
-        paths.append(out / "height.png")
+        held = [(hh, c.pitch_amplitude) for hh, c in zip(hs, at21) if not c.ground_strike]
+        struck = [(hh, c.pitch_amplitude) for hh, c in zip(hs, at21) if c.ground_strike]
+        if held:
+            axes[0, 1].plot(*zip(*held), "o-", label="LCO")
+        if struck:
+            axes[0, 1].plot(*zip(*struck), "x", color="tab:red", ms=6, label="strikes the ground (amplitude then)")
+        axes[0, 1].legend()
+        axes[0, 1].set(
+            xlabel="height $H$ of the elastic axis (chords)",
+            ylabel="LCO pitch amplitude (rad)",
+            title=f"LCO at V = {HEIGHT_STUDY_SPEED:g}",
+        )
+        write(fig, "height")
 
     # loads over one cycle near the ground and imposed far from it; work per cycle (Figs. 13, 14)
     near_h = min((r["H"] for r in grounded), default=None, key=lambda x: abs(x - WORK_HEIGHT))
     if near_h is not None:
         v_w = next(r["V_c_damping"] for r in grounded if r["H"] == near_h) + LCO_OFFSET
         near, far, cycle, works = imposed_motion_comparison(plate, v_w, near_h, n)
-        fig, axes = figure(10, 6, 2, 2)
+        fig, axes = figure(PAGE_WIDTH, 6.0, 3, 2, sharey="row")
         for col, (hist, w, name) in enumerate(
-            ((near, works[0], f"near ground (H = {near_h:g})"), (far, works[1], "far, same motion"))
+            ((near, works[0], f"near the ground (LCO, H = {near_h:g} c)"), (far, works[1], "far, same motion imposed"))
         ):
-            axes[0, col].plot(hist.s[cycle] - hist.s[cycle][0], hist.cn[cycle], label="C_n")
-            axes[0, col].plot(hist.s[cycle] - hist.s[cycle][0], hist.cm[cycle], label="C_m")
-            axes[0, col].set(title=name, xlabel="s over one cycle")
-            axes[0, col].legend()
-            axes[1, col].plot(
-                hist.h[cycle],
-                hist.cn[cycle] * np.cos(hist.theta[cycle]),
-                label=f"C_n cos(theta) vs h: W = {w.lift:+.4f}",
-            )
-            axes[1, col].plot(hist.theta[cycle], hist.cm[cycle], label=f"C_m vs theta: W = {w.moment:+.4f}")
-            axes[1, col].set(title=f"net work {w.net:+.4f}", xlabel="h (chords) / theta (rad)")
-            axes[1, col].legend(fontsize=7)
-        save(fig, out / "work_per_cycle.png")
-        paths.append(out / "work_per_cycle.png")
+            s = hist.s[cycle] - hist.s[cycle][0]
+            axes[0, col].plot(s, hist.cn[cycle], label="$C_n$")
+            axes[0, col].plot(s, hist.cm[cycle], label="$C_m$")
+            axes[0, col].set(title=f"{name}: net work {w.net:+.4f}", xlabel="$s$ over one cycle (semichords)")
+            axes[1, col].plot(hist.h[cycle], hist.cn[cycle] * np.cos(hist.theta[cycle]), label=f"W = {w.lift:+.4f}")
+            axes[1, col].set(xlabel=PLUNGE_LABEL, title="lift work: loop of $C_n\\cos\\theta$ over $h$")
+            axes[2, col].plot(hist.theta[cycle], hist.cm[cycle], color="tab:orange", label=f"W = {w.moment:+.4f}")
+            axes[2, col].set(xlabel=PITCH_LABEL, title=r"moment work: loop of $C_m$ over $\theta$")
+            for row in range(3):
+                axes[row, col].legend(loc="upper right")
+        axes[0, 0].set_ylabel("load coefficient")
+        axes[1, 0].set_ylabel(r"$C_n \cos\theta$")
+        axes[2, 0].set_ylabel("$C_m$ (about the elastic axis)")
+        write(fig, "work_per_cycle")
 
         # wake shapes over one cycle (Fig. 15) and disturbance velocity (Fig. 17)
         shots = _wake_snapshots(plate, v_w, near_h, n, WAKE_STEPS)
-        fig, axes = figure(10, 1.4 * len(shots), len(shots), 2)
+        fig, axes = figure(PAGE_WIDTH, 1.05 * len(shots) + 0.9, len(shots), 2, sharex=True, sharey="col")
         for k, pair in enumerate(shots):
             for col, (plate_xy, wake, gamma, _) in enumerate(pair):
                 a = axes[k, col]
-                a.scatter(wake[:, 0], wake[:, 1], s=3, c=np.where(gamma >= 0, "tab:blue", "tab:red"), linewidths=0)
+                a.grid(False)
+                a.scatter(wake[:, 0], wake[:, 1], s=2, c=np.where(gamma >= 0, "tab:blue", "tab:red"), linewidths=0)
                 a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
                 if col == 0:
-                    a.axhline(0.0, color="saddlebrown")
-                a.set_xlim(-0.5, 6.0)
-                a.set_aspect("equal", adjustable="datalim")
-                a.set_xticks([])
-        axes[0, 0].set_title(f"near the ground (H = {near_h:g}, V = {v_w:.3f}), eighths of a cycle")
-        axes[0, 1].set_title("same motion, far from the ground")
-        save(fig, out / "wake_shapes.png")
-        paths.append(out / "wake_shapes.png")
+                    a.axhline(0.0, color="saddlebrown", lw=1.5)
+                a.set_aspect("equal", adjustable="box")
+            axes[k, 0].set_ylabel(f"t/T = {k}/{len(shots)}\nZ / c")
+            axes[k, 1].set_ylabel("Z / c")
+        for col in range(2):  # each column's vertical extent: what its wakes and plates reach
+            shown = [np.vstack([p[col][0], p[col][1][(p[col][1][:, 0] < WAKE_VIEW[1])]]) for p in shots]
+            z = np.concatenate([xy[:, 1] for xy in shown])
+            bottom = -0.05 if col == 0 else z.min() - 0.05
+            axes[0, col].set(xlim=WAKE_VIEW, ylim=(bottom, z.max() + 0.05))
+        for a in axes[-1]:
+            a.set_xlabel("X / c (from the elastic axis at rest)")
+        axes[0, 0].set_title(f"near the ground (H = {near_h:g} c, V = {v_w:.3f}, LCO)")
+        axes[0, 1].set_title("same motion imposed far from the ground")
+        _wake_legend(fig)
+        write(fig, "wake_shapes")
 
-        fig, axes = figure(10, 6, 2, 2)
+        fig, axes = figure(PAGE_WIDTH, 3.0, 2, 2, sharex=True)
         for row, k in enumerate((len(shots) // 4, 3 * len(shots) // 4)):
             for col, (plate_xy, _, _, (x, z, u, w)) in enumerate(shots[k]):
-                axes[row, col].quiver(x, z, u, w, scale=3.0, width=0.002)
-                axes[row, col].plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
-                if col == 0:
-                    axes[row, col].axhline(0.0, color="saddlebrown")
-                axes[row, col].set_aspect("equal")
-                axes[row, col].set_title(
-                    ("near ground" if col == 0 else "far") + f", {'1/4' if row == 0 else '3/4'} cycle"
+                a = axes[row, col]
+                a.grid(False)
+                speed = np.hypot(u, w)
+                shrink = np.minimum(1.0, ARROW_CAP / np.maximum(speed, 1e-300))
+                arrows = a.quiver(
+                    x,
+                    z,
+                    u * shrink,
+                    w * shrink,
+                    np.minimum(speed, ARROW_CAP),
+                    cmap="viridis",
+                    angles="xy",
+                    scale_units="xy",
+                    scale=ARROW_SCALE,
+                    width=0.003,
+                    clim=(0.0, ARROW_CAP),
                 )
-        save(fig, out / "velocity_field.png")
-        paths.append(out / "velocity_field.png")
+                a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
+                if col == 0:
+                    a.axhline(0.0, color="saddlebrown", lw=1.5)
+                a.set_aspect("equal")
+                a.set(
+                    title=("near the ground" if col == 0 else "far, same motion") + f", t/T = {k}/{len(shots)}",
+                    ylabel="Z / c",
+                )
+                if row == 1:
+                    a.set_xlabel("X / c (from the elastic axis at rest)")
+        fig.suptitle(f"Disturbance velocity (plate and wake), H = {near_h:g} c, V = {v_w:.3f}")
+        axes[0, 0].quiverkey(arrows, 0.03, 0.965, 0.1, "arrow of 0.1 U", coordinates="figure", labelpos="E")
+        colorbar = fig.colorbar(arrows, ax=axes, shrink=0.8)
+        colorbar.set_label(f"disturbance speed / U (arrows capped at {ARROW_CAP:g})")
+        write(fig, "velocity_field")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
     x0s = X0_VALUES
     heights = [r["H"] for r in found][:2]
-    fig, ax = figure()
+    fig, ax = figure(COLUMN_WIDTH, 2.6)
     settings = SweepSettings(n_elements=n)
     plates = [Plate(**{**_plate_dict(plate), "x0": x}) for x in x0s]
     speeds = [critical_speeds(p, heights, settings, n_jobs=n_jobs) for p in plates]
@@ -265,14 +428,55 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         )
     ax[0, 0].plot(x0s, [flutter_solution(p).V_c for p in plates], "k--", label="Theodorsen")
     ax[0, 0].set(
-        xlabel="x0 (semichords aft of the elastic axis)",
-        ylabel="V_c",
+        xlabel="centre of mass $x_0$ (semichords aft of the elastic axis)",
+        ylabel="critical speed $V_c$",
         title="Critical speed against the centre of mass",
     )
     ax[0, 0].legend()
-    save(fig, out / "x0.png")
-    paths.append(out / "x0.png")
+    write(fig, "x0")
     return paths
+
+
+PARAMETER_LABELS = {
+    "mu": r"mass ratio $\mu$",
+    "sigma": r"frequency ratio $\sigma = \omega_h/\omega_\theta$",
+    "r2": r"radius of gyration $r^2$ (semichords$^2$)",
+    "a": "elastic axis $a$ (semichords aft of the mid-chord)",
+    "x0": "centre of mass $x_0$ (semichords aft of the elastic axis)",
+}
+
+
+@styled
+def boundary_map_figure(result: dict, path: Path) -> Path:
+    """The flutter boundary V_c(H, parameter) of :func:`flutter_env.stability.boundary_map`: V_c
+    against the parameter at each height beside Theodorsen's far-field line, and (with three or
+    more finite heights and values) its contours over (parameter, H)."""
+    values, heights = result["values"], result["heights"]
+    speeds = np.array([[np.nan if v is None else v for v in row] for row in result["V_c"]], dtype=float)
+    label = PARAMETER_LABELS[result["parameter"]]
+    finite = [j for j, h in enumerate(heights) if h is not None]
+    contour = len(finite) >= 3 and len(values) >= 3
+    fig, axes = figure(PAGE_WIDTH if contour else COLUMN_WIDTH, 2.8, 1, 2 if contour else 1)
+    ax = axes[0, 0]
+    for j, h in enumerate(heights):
+        ax.plot(values, speeds[:, j], "o-", label=f"time domain, {_label(h)}")
+    theodorsen = [np.nan if v is None else v for v in result["theodorsen"]]
+    ax.plot(values, theodorsen, "k--", label="Theodorsen (no ground)")
+    ax.set(xlabel=label, ylabel="critical speed $V_c$", title="Flutter boundary")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3)
+    if contour:
+        ax = axes[0, 1]
+        ax.grid(False)
+        order = sorted(finite, key=lambda j: heights[j])
+        grid_h = [heights[j] for j in order]
+        levels = ax.contourf(values, grid_h, speeds[:, order].T, levels=12, cmap="viridis")
+        ax.contour(values, grid_h, speeds[:, order].T, levels=levels.levels, colors="white", linewidths=0.4)
+        ax.plot(*np.meshgrid(values, grid_h), "o", color="black", mfc="white", ms=3)
+        ax.set(xlabel=label, ylabel="height $H$ of the elastic axis (chords)", title="$V_c(H)$ (dots: computed)")
+        colorbar = fig.colorbar(levels, ax=ax)
+        colorbar.set_label("critical speed $V_c$")
+    save(fig, path)
+    return Path(path)
 
 
 def _plate_dict(plate: Plate) -> dict:

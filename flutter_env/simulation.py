@@ -280,9 +280,9 @@ class Simulation:
             raise ValueError(f"Simulation.run: n_steps must be a non-negative integer, got {n_steps!r}")
         steps = range(int(n_steps))
         if progress:
-            from tqdm.auto import tqdm
+            from flutter_env.progress import track
 
-            steps = tqdm(steps, desc="steps", unit="step", mininterval=0.5)
+            steps = track(steps, len(steps), "simulation", unit="step")
         for _ in steps:
             self.step(control_moment)
         return self.history

@@ -26,6 +26,7 @@ from flutter_env.analysis import (
     work_per_cycle,
     zero_crossing,
 )
+from flutter_env.clusters import run_all
 from flutter_env.params import Flow, InitialState, Plate, SinusoidalGust, SolverSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, recorded_motion
 from flutter_env.theodorsen import flutter_solution
@@ -33,6 +34,10 @@ from flutter_env.theodorsen import flutter_solution
 __all__ = [
     "growth_rate_at",
     "critical_speed_from_damping",
+    "bracketed",
+    "extrapolated_critical_speeds",
+    "boundary_map",
+    "MAP_PARAMETERS",
     "LimitCycle",
     "SettleCriteria",
     "settle",
@@ -204,10 +209,12 @@ class SweepSettings:
 
     The damping crossing is bracketed on ``coarse_speeds`` speeds over ``speed_range`` (default:
     0.75 to 1.15 times Theodorsen's V_c), then fitted on ``fine_speeds`` speeds within
-    ``fine_half_width`` of the bracketed crossing. LCOs run at ``V_c + lco_offsets`` from
-    ``theta0 = 0.05`` until steady (``limit_cycle``); a large disturbance (``theta0 = 0.25``) at
-    ``V_c - subcritical_offset`` tells a subcritical bifurcation (it keeps an LCO) from a
-    supercritical one (it decays).
+    ``fine_half_width`` of the bracketed crossing (re-centred on the fitted crossing, up to
+    ``REFINEMENTS`` times, while they do not bracket it). LCOs run at ``V_c + lco_offsets`` from
+    ``theta0 = 0.05`` until steady (``limit_cycle``); where one strikes the ground both offsets are
+    halved, up to ``CLEARANCE_RETRIES`` times, and the result records the offsets used; a large
+    disturbance (``theta0 = 0.25``) at ``V_c - subcritical_offset`` tells a subcritical bifurcation
+    (it keeps an LCO) from a supercritical one (it decays).
     """
 
     n_elements: int = 20
@@ -251,15 +258,6 @@ def _lco_job(plate: Plate, height: float | None, v: float, theta0: float, settin
     return limit_cycle(v, height, plate, settings.n_elements, theta0=theta0, criteria=criteria)
 
 
-def _run_all(jobs: list, n_jobs: int, desc: str) -> list:
-    """Run delayed calls through joblib (the configured backend), in order, with a progress bar."""
-    from joblib import Parallel
-    from tqdm.auto import tqdm
-
-    results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
-    return list(tqdm(results, total=len(jobs), desc=desc, unit="run", leave=False))
-
-
 def _bracket(speeds: np.ndarray, rates: np.ndarray) -> float | None:
     """Linear interpolation at the first sign change of the growth rate from - to +."""
     for i in range(len(speeds) - 1):
@@ -279,18 +277,86 @@ def critical_speeds(plate: Plate, heights: list[float | None], settings: SweepSe
     low, high = _speed_range(plate, settings)
     coarse = np.linspace(low, high, settings.coarse_speeds)
     jobs = [delayed(_rate_job)(plate, h, float(v), settings) for h in heights for v in coarse]
-    coarse_rates = np.array(_run_all(jobs, n_jobs, "bracketing")).reshape(len(heights), -1)
+    coarse_rates = np.array(run_all(jobs, n_jobs, "bracketing")).reshape(len(heights), -1)
     guesses = [_bracket(coarse, r) for r in coarse_rates]
     fine = {
         i: np.linspace(g - settings.fine_half_width, g + settings.fine_half_width, settings.fine_speeds)
         for i, g in enumerate(guesses)
         if g is not None
     }
-    jobs = [delayed(_rate_job)(plate, heights[i], float(v), settings) for i, speeds in fine.items() for v in speeds]
-    flat = iter(_run_all(jobs, n_jobs, "damping fits"))
-    fine_rates = {i: np.array([next(flat) for _ in speeds]) for i, speeds in fine.items()}
+    fine_rates: dict[int, np.ndarray] = {}
+    pending = dict(fine)
+    # the fine speeds must bracket the crossing: where they do not (the fitted line's zero lies
+    # outside them), they are moved to centre on that zero and run again, up to REFINEMENTS times
+    for _ in range(REFINEMENTS + 1):
+        jobs = [delayed(_rate_job)(plate, heights[i], float(v), settings) for i, sp in pending.items() for v in sp]
+        flat = iter(run_all(jobs, n_jobs, "damping fits"))
+        moved = {}
+        for i, speeds in pending.items():
+            rates = np.array([next(flat) for _ in speeds])
+            fine[i], fine_rates[i] = speeds, rates
+            if not (rates.min() < 0 < rates.max()):
+                centre = zero_crossing(speeds, rates).V_c
+                moved[i] = np.linspace(
+                    centre - settings.fine_half_width, centre + settings.fine_half_width, len(speeds)
+                )
+        pending = moved
+        if not pending:
+            break
     fits = {i: zero_crossing(fine[i], fine_rates[i]) for i in fine}
     return coarse, coarse_rates, fits, fine, fine_rates
+
+
+CLEARANCE_RETRIES = 3  # halvings of the LCO offsets for Eq. (12) before it is reported missing
+REFINEMENTS = 3  # re-centrings of the fine speeds before a crossing is reported as not bracketed
+
+
+def bracketed(rates: np.ndarray) -> bool:
+    """Whether growth rates change sign across the speeds they were computed at."""
+    return bool(np.min(rates) < 0 < np.max(rates))
+
+
+def extrapolated_critical_speeds(
+    plate: Plate, heights: list[float | None], settings: SweepSettings, levels: int = 2, n_jobs: int = -1
+) -> list[dict]:
+    """V_c at ``N_el``, ``2 N_el`` (and ``4 N_el`` with ``levels=3``), Richardson-extrapolated.
+
+    With two levels the order is taken as 1 (the lattice's observed order of convergence, see
+    docs/validation.md) and the error estimate is the size of the correction, ``|V_2N - V_N|``.
+    With three the order ``p = log2((V_N - V_2N) / (V_2N - V_4N))`` is observed, the extrapolation
+    uses it, and the error estimate is its distance from the first-order extrapolation of the two
+    finest levels. Returns one JSON-ready dict per height (``V_c_extrapolated`` ``None`` where a
+    level found no bracketed crossing).
+    """
+    if levels not in (2, 3):
+        raise ValueError(f"extrapolated_critical_speeds: levels must be 2 or 3, got {levels!r}")
+    counts = [settings.n_elements * 2**k for k in range(levels)]
+    found = []
+    for n in counts:
+        _, _, fits, _, rates = critical_speeds(plate, heights, dataclasses.replace(settings, n_elements=n), n_jobs)
+        found.append({i: fits[i].V_c for i in fits if bracketed(rates[i])})
+    entries = []
+    for i, h in enumerate(heights):
+        entry: dict = {"H": h, "V_c_levels": [{"n_elements": n, "V_c": f.get(i)} for n, f in zip(counts, found)]}
+        speeds = [f.get(i) for f in found]
+        entry.update(V_c_extrapolated=None, order=None, order_observed=False, error_estimate=None)
+        if all(v is not None for v in speeds):
+            first_order = 2 * speeds[-1] - speeds[-2]
+            if levels == 2:
+                entry.update(V_c_extrapolated=first_order, order=1.0, error_estimate=abs(speeds[1] - speeds[0]))
+            else:
+                ratio = (speeds[0] - speeds[1]) / (speeds[1] - speeds[2])
+                if ratio > 1:  # monotone and converging: an order can be observed
+                    order = math.log2(ratio)
+                    value = speeds[2] + (speeds[2] - speeds[1]) / (2**order - 1)
+                    entry.update(
+                        V_c_extrapolated=value,
+                        order=order,
+                        order_observed=True,
+                        error_estimate=abs(value - first_order),
+                    )
+        entries.append(entry)
+    return entries
 
 
 def _speed_range(plate: Plate, settings: SweepSettings) -> tuple[float, float]:
@@ -316,8 +382,21 @@ def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettin
         lco_jobs.append(delayed(_lco_job)(plate, heights[i], fit.V_c - settings.subcritical_offset, 0.25, settings))
         keys.append((i, "below"))
     cycles: dict[int, dict[str, list[LimitCycle]]] = {i: {"lco": [], "below": []} for i in fits}
-    for (i, kind), cycle in zip(keys, _run_all(lco_jobs, n_jobs, "limit cycles")):
+    for (i, kind), cycle in zip(keys, run_all(lco_jobs, n_jobs, "limit cycles")):
         cycles[i][kind].append(cycle)
+    # Eq. (12) needs two cycles clear of the ground: where one strikes, halve both offsets
+    offsets = {i: tuple(settings.lco_offsets) for i in fits}
+    for _ in range(CLEARANCE_RETRIES):
+        struck = [i for i in fits if any(c.ground_strike for c in cycles[i]["lco"])]
+        if not struck:
+            break
+        jobs = []
+        for i in struck:
+            offsets[i] = tuple(0.5 * d for d in offsets[i])
+            jobs += [delayed(_lco_job)(plate, heights[i], fits[i].V_c + d, 0.05, settings) for d in offsets[i]]
+        found = iter(run_all(jobs, n_jobs, "limit cycles clear of the ground"))
+        for i in struck:
+            cycles[i]["lco"] = [next(found) for _ in offsets[i]]
 
     results = []
     for i, h in enumerate(heights):
@@ -341,8 +420,10 @@ def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettin
             V_c_damping=fit.V_c,
             V_c_damping_uncertainty=fit.uncertainty,
             growth_rates=[{"V": float(v), "rate": float(r)} for v, r in zip(fine[i], fine_rates[i])],
+            bracketed=bracketed(fine_rates[i]),
             V_c_eq12=critical_speed_from_lcos(lcos[0], lcos[1]) if usable else None,
             lco=[_lco_dict(c) for c in lcos],
+            lco_offsets=list(offsets[i]),
             below_onset=_lco_dict(below),
             bifurcation="subcritical" if below.pitch_amplitude > 0 and below.steady else "supercritical",
         )
@@ -352,6 +433,45 @@ def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettin
         "settings": dataclasses.asdict(settings),
         "theodorsen": {"V_c": theodorsen.V_c, "k": theodorsen.k, "omega_ratio": theodorsen.omega_ratio},
         "results": results,
+    }
+
+
+MAP_PARAMETERS = ("mu", "sigma", "r2", "a", "x0")  # the plate's parameters a boundary map can vary
+
+
+def boundary_map(
+    plate: Plate,
+    parameter: str,
+    values: list[float],
+    heights: list[float | None],
+    settings: SweepSettings,
+    n_jobs: int = -1,
+) -> dict:
+    """The flutter boundary V_c(H, parameter): the damping crossing at every height for the plate
+    with ``parameter`` set to each of ``values``, beside Theodorsen's far-field V_c. JSON-ready:
+    ``V_c[i][j]`` is at ``values[i]`` and ``heights[j]`` (``None`` where no crossing was found)."""
+    if parameter not in MAP_PARAMETERS:
+        raise ValueError(f"boundary_map: parameter must be one of {', '.join(MAP_PARAMETERS)}, got {parameter!r}")
+    plates = [dataclasses.replace(plate, **{parameter: float(v)}) for v in values]  # validated here, first
+    rows, theodorsen = [], []
+    for p in plates:
+        try:
+            theodorsen.append(flutter_solution(p).V_c)
+        except ValueError:  # no flutter point in the V-g solution
+            theodorsen.append(None)
+        if theodorsen[-1] is None and settings.speed_range is None:  # nowhere to look: give a speed_range
+            rows.append([None] * len(heights))
+            continue
+        _, _, fits, _, rates = critical_speeds(p, heights, settings, n_jobs)
+        rows.append([fits[j].V_c if j in fits and bracketed(rates[j]) else None for j in range(len(heights))])
+    return {
+        "plate": dataclasses.asdict(plate),
+        "parameter": parameter,
+        "values": [float(v) for v in values],
+        "heights": list(heights),
+        "V_c": rows,
+        "theodorsen": theodorsen,
+        "settings": dataclasses.asdict(settings),
     }
 
 

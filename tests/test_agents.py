@@ -78,7 +78,7 @@ def test_lqg_suppresses_the_design_lco(design_model):
 @pytest.mark.slow
 def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     out = tmp_path / "run"
-    subprocess.run(
+    proc = subprocess.run(
         [
             sys.executable,
             "train.py",
@@ -89,7 +89,6 @@ def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
             "--out",
             str(out),
             "--no-evaluate",
-            "--no-progress",
         ],
         check=True,
         capture_output=True,
@@ -97,6 +96,9 @@ def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     )
     config = json.loads((out / "config.json").read_text())
     assert config["total_timesteps"] == 1024
+    # output to a pipe, not a terminal: progress as plain lines, and the same in the log file
+    assert "training: 1,024/1,024 steps (100%)" in proc.stderr and "\r" not in proc.stderr
+    assert "training: 1,024/1,024 steps (100%)" in (out / "train.log").read_text()
     controller = PPOController(out)
     assert controller.predict(np.zeros(4, dtype=np.float32)).shape == (1,)
 
@@ -210,3 +212,92 @@ def test_training_with_one_seed_gives_the_same_model_bits(tmp_path, monkeypatch)
         weights.append([p.detach().clone() for p in model.policy.parameters()])
     for a, b in zip(*weights):
         assert torch.equal(a, b)
+
+
+class ConstantMoment:
+    """A full constant moment with no sensing: a gaming probe for the solved threshold."""
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        return np.ones(1, dtype=np.float32)
+
+
+class BangBang:
+    """Always saturated, switching on the sign of one observation (2: pitch, 3: pitch rate): a
+    gaming probe; on pitch it holds the plate near zero while paying the full action cost."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        return -np.sign(observation[self.index : self.index + 1]).astype(np.float32)
+
+
+@pytest.mark.slow
+def test_reward_threshold_separates_suppression_from_the_open_loop_and_gaming_probes(design_model):
+    import gymnasium as gym
+
+    threshold = gym.spec("PlateFlutterGround-v0").reward_threshold
+    controllers = {
+        "lqg": LQG(design_model),
+        "ppo": PPOController(DEFAULT_POLICY),
+        "open_loop": OpenLoop(),
+        "constant": ConstantMoment(),
+        "bang_bang_pitch": BangBang(2),
+        "bang_bang_rate": BangBang(3),
+    }
+    returns = {}
+    for name, controller in controllers.items():
+        env = gym.make("PlateFlutterGround-v0")
+        episode = []
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            controller.reset()
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = env.step(controller.predict(obs))
+                total, done = total + reward, terminated or truncated
+            episode.append(total)
+        returns[name] = min(episode) if name in ("lqg", "ppo") else max(episode)
+    assert returns["lqg"] >= threshold and returns["ppo"] >= threshold, returns
+    assert max(returns[name] for name in controllers if name not in ("lqg", "ppo")) < threshold, returns
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env-runners", "-1"], "--env-runners -1"),
+        (["--train-batch", "100", "--minibatch", "200"], "larger than --train-batch"),
+        (["--iterations", "0"], "--iterations"),
+    ],
+)
+def test_rllib_cli_rejects_bad_input_before_any_work(args, message, capsys):
+    from agents.rllib import main
+
+    assert_usage_error(main, args, message, capsys)
+
+
+def test_rllib_cli_without_ray_says_what_to_install(monkeypatch, capsys):
+    from agents.rllib import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)
+    assert_usage_error(main, [], ".[distributed]", capsys)
+
+
+@pytest.mark.slow
+def test_rllib_ppo_trains_a_few_iterations_locally(tmp_path, capsys):
+    pytest.importorskip("ray.rllib")
+    from agents.rllib import main
+
+    out = tmp_path / "rllib"
+    argv = ["--iterations", "2", "--env-runners", "1", "--train-batch", "400", "--minibatch", "100"]
+    assert main([*argv, "--epochs", "2", "--episode-steps", "200", "--start", "disturbance", "--out", str(out)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("iteration")]
+    assert [line.split(":")[1].split(",")[0].strip() for line in lines] == ["400 steps", "800 steps"]
+    assert all("mean episode return" in line and "nan" not in line for line in lines)
+    assert any(out.iterdir())  # the checkpoint

@@ -199,6 +199,20 @@ def test_rgb_array_render_draws_the_plate_where_it_is():
     assert left[0] < left[1]  # image rows count downward: nose up means a smaller row index
 
 
+def test_render_follows_a_reset_to_another_height():
+    env = PlateFlutterGroundEnv(start="disturbance", render_mode="rgb_array")
+    plate_rows = []
+    for height in (0.5, 1.0):
+        env.reset(seed=0, options={"height": height, "initial_state": InitialState(theta=0.0)})
+        frame = env.render()
+        assert frame.shape == (240, 640, 3)
+        # the plate is the thick black line around the elastic axis, a fifth of the way across
+        column = frame[:, 120:150].sum(axis=2).min(axis=1)
+        plate_rows.append(np.nonzero(column < 60)[0].mean())
+    assert plate_rows[1] < plate_rows[0] - 20  # higher above the ground: a smaller row index
+    env.close()
+
+
 @pytest.mark.slow
 def test_record_video(tmp_path):
     pytest.importorskip("moviepy")

@@ -17,6 +17,10 @@ PHYSICS = {
     "flutter_env.analysis",
     "flutter_env.theodorsen",
     "flutter_env.stability",
+    "flutter_env.validation",
+    "flutter_env.progress",
+    "flutter_env.registration",
+    "flutter_env.clusters",
 }
 ABOVE_PHYSICS = ("flutter_env.envs", "flutter_env.plots", "flutter_env.onset", "flutter_env.cli", "agents")
 

@@ -147,9 +147,10 @@ def test_a_missing_cycle_is_remembered(cache, monkeypatch):
         raise AssertionError("recomputed a parameter set known to have no limit cycle")
 
     monkeypatch.setattr(lco_cache, "settle", no_second_run)
-    with pytest.raises(NoLimitCycle, match="remembered") as second:
+    with pytest.raises(NoLimitCycle) as second:
         lco(reduced_speed=1.7)
-    assert second.value.reason == "decays"
+    # recalled, not recomputed, and in the same words: outputs do not depend on the cache's state
+    assert second.value.reason == "decays" and str(second.value) == str(first.value)
 
 
 def test_the_cycle_respects_the_contact_clearance(cache):

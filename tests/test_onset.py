@@ -139,12 +139,16 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
             "--out",
             str(tmp_path),
             "--json",
+            "--extrapolate",
         ],
         capture_output=True,
         text=True,
         check=True,
     )
     data = json.loads(out.stdout)
+    for entry in data["extrapolation"]:
+        assert [level["n_elements"] for level in entry["V_c_levels"]] == [10, 20]
+        assert entry["order"] == 1.0 and not entry["order_observed"] and entry["error_estimate"] > 0
     assert set(data["theodorsen"]) == {"V_c", "k", "omega_ratio"}
     far, near = data["results"]
     assert far["H"] is None and near["H"] == 0.5
@@ -155,6 +159,9 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
     assert near["V_c_damping"] < far["V_c_damping"]
     assert abs(far["V_c_damping"] / data["theodorsen"]["V_c"] - 1) < 0.02
     assert (tmp_path / "onset.json").exists() and (tmp_path / "onset.csv").read_text().count("\n") == 3
+    # standard JSON: the strict parser refuses Infinity and NaN, which the sweep's rates can be
+    strict = json.loads((tmp_path / "onset.json").read_text(), parse_constant=lambda name: pytest.fail(name))
+    assert "null" in strict["conventions"]["H"]
 
 
 @pytest.mark.parametrize(
@@ -172,6 +179,13 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
         (["--lco-offsets", "0.03", "0.03"], "lco_offsets"),
         (["--jobs", "0"], "--jobs"),
         (["--backend", "spark"], "--backend"),
+        (["--extrapolate", "4"], "--extrapolate"),
+        (["--map", "chord", "0.1", "0.2"], "the parameter must be one of"),
+        (["--map", "x0", "0.1"], "at least two values"),
+        (["--map", "x0", "0.1", "abc"], "--map x0 abc"),
+        (["--map", "mu", "-1", "20"], "--map mu -1"),
+        (["--scheduler", "tcp://a:8786", "--ray-address", "auto"], "exclude each other"),
+        (["--backend", "loky", "--scheduler", "tcp://a:8786"], "does not run on a dask cluster"),
     ],
 )
 def test_onset_cli_rejects_bad_input_before_any_work(args, message, capsys):
@@ -184,7 +198,7 @@ def test_onset_cli_rejects_bad_input_before_any_work(args, message, capsys):
 def test_onset_plots_write_every_figure(tmp_path):
     import subprocess
 
-    subprocess.run(
+    out = subprocess.run(
         [
             *SMALL_SWEEP,
             "--out",
@@ -195,6 +209,7 @@ def test_onset_plots_write_every_figure(tmp_path):
         capture_output=True,
         text=True,
     )
+    assert "9 figures (PNG and PDF)" in out.stdout and "total" in out.stdout.splitlines()[-1]
     expected = {
         "damping",
         "histories",
@@ -207,3 +222,87 @@ def test_onset_plots_write_every_figure(tmp_path):
         "x0",
     }
     assert expected <= {p.stem for p in tmp_path.glob("*.png")}
+    assert expected <= {p.stem for p in tmp_path.glob("*.pdf")}  # vector beside every PNG
+
+
+def test_a_missing_engine_is_a_usage_error_naming_the_extra(monkeypatch, capsys):
+    from flutter_env.onset import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
+    assert_usage_error(main, ["--backend", "ray"], '.[distributed]"', capsys)
+
+
+def _sweep_json(argv: list[str], capsys) -> dict:
+    import json
+
+    from flutter_env.onset import main
+
+    assert main([*SMALL_SWEEP[3:], "--json", *argv]) == 0
+    result = json.loads(capsys.readouterr().out)
+    result.pop("elapsed_s")
+    return result
+
+
+@pytest.mark.slow
+def test_the_sweep_on_a_dask_cluster_equals_the_local_run_bit_for_bit(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    local = _sweep_json(["--out", str(tmp_path / "loky")], capsys)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster:
+        remote = _sweep_json(["--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask")], capsys)
+    assert remote == local  # floats compared exactly
+
+
+@pytest.mark.slow
+def test_the_sweep_on_a_local_ray_cluster_equals_the_local_run_bit_for_bit(tmp_path, capsys):
+    pytest.importorskip("ray")
+    local = _sweep_json(["--out", str(tmp_path / "loky")], capsys)
+    remote = _sweep_json(["--backend", "ray", "--jobs", "2", "--out", str(tmp_path / "ray")], capsys)
+    assert remote == local
+
+
+# Two plates used nowhere else in the code or docs (not tuned on): mass ratio, radius of gyration,
+# elastic axis and centre of mass all differ from Table 1's.
+UNSEEN_PLATES = [Plate(mu=30, sigma=0.5, r2=0.3, a=-0.3, x0=0.15), Plate(mu=15, sigma=0.7, r2=0.2, a=-0.45, x0=0.25)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plate", UNSEEN_PLATES, ids=["mu30", "mu15"])
+def test_extrapolated_critical_speed_meets_theodorsen_on_unseen_plates(plate):
+    from flutter_env.stability import SweepSettings, extrapolated_critical_speeds
+
+    (far,) = extrapolated_critical_speeds(plate, [None], SweepSettings(), levels=2)
+    v_t = flutter_solution(plate).V_c
+    coarse = far["V_c_levels"][0]["V_c"]
+    assert abs(coarse / v_t - 1) > 0.003  # N_el = 20 alone is off by more than the target
+    assert far["V_c_extrapolated"] == pytest.approx(v_t, rel=0.002)
+    assert abs(far["V_c_extrapolated"] - v_t) < far["error_estimate"]  # the estimate covers the error
+
+
+@pytest.mark.slow
+def test_eq12_offsets_are_halved_until_both_cycles_clear_the_ground():
+    from flutter_env.stability import SweepSettings, onset_sweep
+
+    asked = (0.15, 0.3)  # V_c + 0.3 at H = 0.25 strikes the ground
+    settings = SweepSettings(n_elements=10, window=200.0, lco_max_length=4000.0, lco_offsets=asked)
+    (row,) = onset_sweep(Plate(), [0.25], settings)["results"]
+    assert row["lco_offsets"][1] < asked[1]
+    assert row["lco_offsets"][0] / row["lco_offsets"][1] == pytest.approx(0.5)  # both halved together
+    assert not any(c["ground_strike"] for c in row["lco"])
+    assert row["V_c_eq12"] == pytest.approx(row["V_c_damping"], abs=0.01)
+
+
+@pytest.mark.slow
+def test_boundary_map_cli_writes_the_map_and_its_figure(tmp_path, capsys):
+    import json
+
+    from flutter_env.onset import main
+
+    args = [*SMALL_SWEEP[3:], "--map", "x0", "0.1", "0.2", "0.3", "--heights", "inf", "1", "0.5", "0.25"]
+    assert main([*args, "--out", str(tmp_path), "--plots", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result == json.loads((tmp_path / "boundary_map.json").read_text())
+    speeds = np.array(result["V_c"])  # (x0, H)
+    assert speeds.shape == (3, 4)
+    assert np.all(np.diff(speeds, axis=1) < 0)  # lower plates flutter at lower speeds
+    assert np.all(speeds[1] < speeds[0]) and np.all(speeds[1] < speeds[2])  # the minimum near x0 = 0.2
+    assert (tmp_path / "boundary_map.png").exists() and (tmp_path / "boundary_map.pdf").exists()

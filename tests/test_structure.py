@@ -9,11 +9,10 @@ from flutter_env import Flow, InitialState, Plate, Simulation, SolverSettings
 from flutter_env.analysis import matrix_pencil
 from flutter_env.structure import (
     control_influence,
-    mechanical_energy,
-    natural_frequencies,
     structural_coefficients,
     structural_rhs,
 )
+from flutter_env.validation import energy_drift, in_vacuo_frequencies
 
 IN_VACUO = SolverSettings(aerodynamics=False)
 
@@ -65,24 +64,9 @@ def test_control_enters_beside_the_aerodynamic_moment(rng):
 
 
 def test_in_vacuo_motion_has_the_coupled_natural_frequencies():
-    plate, v, n = Plate(), 2.0, 20
-    sim = Simulation(
-        plate,
-        Flow(reduced_speed=v, n_elements=n, initial=InitialState(h=0.01, theta=0.01)),
-        solver=SolverSettings(aerodynamics=False, geometric_nonlinearity=False),
-    )
-    history = sim.run(6000)
-    fit = matrix_pencil(history.theta, 2.0 / n, n_modes=2)
-    expected = natural_frequencies(plate) / v  # per semichord of travel
-    np.testing.assert_allclose(np.sort(fit.omega), expected, rtol=1e-6)
-    assert np.all(np.abs(fit.rate) < 1e-7)
-
-
-def energy_drift(plate: Plate, n_elements: int) -> float:
-    flow = Flow(reduced_speed=2.0, n_elements=n_elements, initial=InitialState(h=0.1, theta=0.4, theta_rate=0.05))
-    history = Simulation(plate, flow, solver=IN_VACUO).run(1000 * n_elements)  # 2000 semichords
-    energies = mechanical_energy(history, plate, 2.0)
-    return float(np.ptp(energies) / energies[0])
+    fitted, expected, rate = in_vacuo_frequencies(Plate())
+    np.testing.assert_allclose(fitted, expected, rtol=1e-6)
+    assert rate < 1e-7
 
 
 @pytest.mark.parametrize("cubic", [0.0, 3.0])

@@ -60,6 +60,7 @@ def test_cli_prints_json():
     )
     data = json.loads(out.stdout)
     assert set(data) == {"V_c", "k", "omega_ratio"}
+    assert "Warning" not in out.stderr  # e.g. runpy's "found in sys.modules" when the package imports it
     assert data["V_c"] == pytest.approx(flutter_solution(Plate(x0=0.25)).V_c)
 
 

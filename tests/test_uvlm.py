@@ -4,20 +4,18 @@ import math
 
 import numpy as np
 import pytest
-from conftest import fixed_plate
 
-from flutter_env import Flow, InitialState, Simulation, WakeSettings, harmonic_motion
-from flutter_env.theodorsen import harmonic_loads
+from flutter_env import Flow, Simulation, WakeSettings
+from flutter_env.validation import (
+    LINEAR_IMAGE_THEORY,
+    WAGNER_ANGLE,
+    fixed_plate,
+    harmonic_errors,
+    steady_lift_ratio,
+    wagner_errors,
+)
 
-ALPHA = 0.01
-WAGNER = {1: 0.60061, 2: 0.66929, 4: 0.75797, 10: 0.87504, 20: 0.93665, 50: 0.97676}
-
-
-def wagner_errors(n_elements: int) -> dict[int, float]:
-    sim = fixed_plate(ALPHA, n_elements)
-    history = sim.run(50 * n_elements // 2)
-    lift = history.cn / (2 * math.pi * ALPHA)
-    return {s: lift[int(round(s * n_elements / 2))] / phi - 1 for s, phi in WAGNER.items()}
+ALPHA = WAGNER_ANGLE
 
 
 def test_wagner_function_within_one_percent_at_20_elements():
@@ -42,35 +40,6 @@ def test_steady_lift_tends_to_two_pi_alpha():
     assert c_inf == pytest.approx(2 * math.pi * ALPHA, rel=2e-3)
     # lift grows monotonically, up to the quadrupole error of far-wake merges (~1e-5 of C_l)
     assert np.all(np.diff(cl[5:]) > -1e-5 * cl[6:])
-
-
-def _fit(s: np.ndarray, signal: np.ndarray, k: float) -> complex:
-    basis = np.column_stack([np.cos(k * s), -np.sin(k * s), np.ones_like(s)])
-    coef, *_ = np.linalg.lstsq(basis, signal, rcond=None)
-    return complex(coef[0], coef[1])
-
-
-def harmonic_errors(kind: str, k: float, n_elements: int) -> tuple[float, float, float, float]:
-    amplitude = 0.01
-    if kind == "pitch":
-        motion = harmonic_motion(k, pitch=amplitude)
-        reference = harmonic_loads(k, -0.4, pitch=-1j * amplitude)
-    else:
-        motion = harmonic_motion(k, plunge=amplitude / 2)  # h/b = 0.01
-        reference = harmonic_loads(k, -0.4, plunge=-1j * amplitude)
-    sim = Simulation(flow=Flow(n_elements=n_elements, initial=InitialState(theta=0.0)), motion=motion)
-    period = 2 * math.pi / k
-    history = sim.run(int(6 * period * n_elements / 2))
-    window = history.s > 3 * period
-    cl = _fit(history.s[window], history.cn[window], k)
-    cm = _fit(history.s[window], history.cm[window], k)
-    cl_t, cm_t = reference
-    return (
-        abs(cl) / abs(cl_t) - 1,
-        math.degrees(np.angle(cl / cl_t)),
-        abs(cm) / abs(cm_t) - 1,
-        math.degrees(np.angle(cm / cm_t)),
-    )
 
 
 @pytest.mark.parametrize("kind", ["pitch", "plunge"])
@@ -99,22 +68,15 @@ def test_ground_plane_has_zero_normal_velocity():
     assert np.min(u) > 0.5  # the stream still flows along the ground
 
 
-def steady_lift(height: float | None, n_elements: int = 20) -> float:
-    alpha = math.radians(0.1)
-    sim = fixed_plate(alpha, n_elements, height=height)
-    sim.run(100 * n_elements)  # 100 chords: the starting vortex-image pair is then negligible
-    return sim.cn / (2 * math.pi * alpha)  # the lumped-vortex plate is exact without ground
-
-
 def test_steady_lift_rises_as_height_falls():
-    lifts = [steady_lift(h) for h in (2.0, 1.0, 0.5, 0.25)]
+    lifts = [steady_lift_ratio(h) for h in (2.0, 1.0, 0.5, 0.25)]
     assert np.all(np.diff(lifts) > 0)
     assert lifts[0] > 1.0
 
 
-@pytest.mark.parametrize("height, ratio", [(0.25, 1.5208), (0.5, 1.1908), (1.0, 1.0574)])
-def test_linear_ground_effect_matches_image_theory(height, ratio):
-    assert steady_lift(height, 20) == pytest.approx(ratio, rel=0.01)
+@pytest.mark.parametrize("height", sorted(LINEAR_IMAGE_THEORY))
+def test_linear_ground_effect_matches_image_theory(height):
+    assert steady_lift_ratio(height, 20) == pytest.approx(LINEAR_IMAGE_THEORY[height], rel=0.01)
 
 
 def test_wake_vortices_carry_the_shed_circulation_unchanged():

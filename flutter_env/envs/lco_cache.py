@@ -204,7 +204,7 @@ def _load_none(path: Path) -> NoLimitCycle | None:
         entry = json.loads(path.read_text())
         if entry["format"] != CACHE_FORMAT or entry["reason"] not in ("decays", "ground", "unsteady", "failed"):
             raise ValueError("unknown format or reason")
-        return NoLimitCycle(entry["reason"], str(entry["message"]) + " (remembered in the LCO cache)")
+        return NoLimitCycle(entry["reason"], str(entry["message"]))  # the same words as when computed
     except (OSError, KeyError, TypeError, ValueError) as err:
         _move_aside(path, err)
         return None

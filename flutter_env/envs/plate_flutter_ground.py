@@ -26,13 +26,11 @@ from flutter_env.params import (
     Turbulence,
     WakeSettings,
 )
+from flutter_env.registration import MAX_EPISODE_STEPS
 from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
 
 __all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES", "MAX_EPISODE_STEPS"]
 
-# Time limit of the registered ids: about 13 flutter cycles near the ground at N_el = 20
-# (150 steps a cycle), long enough to see a controller suppress the LCO and hold the plate.
-MAX_EPISODE_STEPS = 2000
 # One step costs about 0.13 ms at 20 elements, 0.7 ms at 100, 4 ms at 200 and 3.4 s at 1000 (the
 # dense solve grows as N^3): above SLOW_ELEMENTS training becomes impractical (a warning),
 # above MAX_ELEMENTS even an evaluation episode takes hours (an error).
@@ -131,6 +129,19 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ``exp(-c)`` with ``c = (theta/0.1)^2 + 0.5 (h/0.05)^2 + 0.1 a^2`` (``a`` the clipped action);
     1 for a plate at rest, about 0.05 in the uncontrolled near-ground LCO. Rewards are positive, so
     ending the episode early (by striking the ground) only loses reward. Weights: ``reward_weights``.
+    The registered spec's ``reward_threshold`` (1800 over the default 2000-step episode) is the
+    return that counts as solved: every suppressing controller of the evaluation earns more, the
+    open loop about 280, a saturated bang-bang or a constant full moment less (a slow test).
+
+    ## Rendering
+
+    ``render_mode="rgb_array"``: ``render()`` returns a 640 x 240 RGB frame of the plate, its wake
+    (coloured by the sign of the circulation, sized by its strength), the ground and any gust, with
+    a legend; the background is drawn once and each frame redraws only what moves (about 7 ms a
+    frame, ``benchmarks/bench_env.py``). Videos: ``gymnasium.wrappers.RecordVideo`` needs moviepy
+    (``pip install -e ".[video]"``). ``render_mode="human"`` draws the same frame in a Matplotlib
+    window at every step: it needs an interactive backend (TkAgg with the system's Tk, or
+    ``pip install pyqt6``) and a display (``xvfb-run`` on a headless machine).
 
     ## Starting State
 
@@ -206,7 +217,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     * v0: initial version. Unchanged dynamics since; later releases of v0 added argument checks,
       typed ``NoLimitCycle`` errors, the contact clearance in the LCO start, the warning on a
-      step after termination, and the optional ``gust`` (off by default: still air as before).
+      step after termination, and the optional ``gust`` (off by default: still air as before);
+      the spec's ``reward_threshold`` (1800) and a faster renderer with a legend (same frames' content).
 
     ## Example
 
@@ -298,7 +310,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
         self.sim: Simulation | None = None
         self._frames = np.zeros((self.history_length, len(self.observations)))
-        self._figure = None
+        self._renderer = None
         self._termination: str | None = None
 
     # -- validation helpers ------------------------------------------------------------------
@@ -523,21 +535,23 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self.sim is None:
             raise RuntimeError("PlateFlutterGroundEnv: call reset() before render()")
-        from flutter_env.envs.rendering import draw_frame
+        if self._renderer is not None and self._renderer.flow != self.sim.flow:
+            self.close()  # a reset to another speed, height or gust: a new view
+        if self._renderer is None:
+            from flutter_env.envs.rendering import PlateRenderer
 
-        self._figure, image = draw_frame(self._figure, self.sim, interactive=self.render_mode == "human")
+            self._renderer = PlateRenderer(self.sim, interactive=self.render_mode == "human")
+        image = self._renderer.draw(self.sim)
         return image if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        if self._figure is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._figure)
-            self._figure = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_figure"] = None  # figures do not travel to subprocesses
+        state["_renderer"] = None  # figures do not travel to subprocesses
         return state
 
 

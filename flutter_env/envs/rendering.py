@@ -1,4 +1,9 @@
-"""Matplotlib frames of the plate, its wake and the ground (used by the environment's render)."""
+"""Frames of the plate, its wake and the ground (used by the environment's render).
+
+The figure, the axes, the ground and the legend are drawn once into a background; each frame
+restores it and redraws only the moving artists (Matplotlib's blitting), which keeps a 640x240
+frame at a few milliseconds instead of a full redraw of the figure.
+"""
 
 from __future__ import annotations
 
@@ -8,73 +13,137 @@ import numpy as np
 
 from flutter_env.simulation import Simulation
 
-__all__ = ["draw_frame"]
+__all__ = ["PlateRenderer"]
 
 VIEW = (-1.0, 8.0)  # chords shown behind the elastic axis
+# 640 x 240 pixels: the aspect of the 9-chord view over a ground strip and twice the height.
+SIZE_INCHES = (8.0, 3.0)
+DPI = 80
+AXES = (0.075, 0.17, 0.9, 0.72)  # left, bottom, width, height in figure fractions: room for labels only
+GROUND_SHOWN = 0.3  # chords of ground drawn below Z = 0 while the plate stays within the view
 # Gust arrows: an arrow one chord long stands for this velocity over U (a 0.05 rad gust is half a
 # chord), on rows at these fractions of the height below and above the elastic axis (free air:
 # these heights in chords).
 GUST_ARROW_SCALE = 0.1
 GUST_ROWS = (-0.5, 0.8)
 GUST_ROWS_FREE = (-0.6, 0.6)
+GUST_COLUMNS = 18
+# Wake vortices are drawn with an area growing as sqrt(|Gamma|) relative to the strongest shown,
+# so the rolled-up cores stand out without hiding the weak sheet.
+MARKER_AREA = (4.0, 26.0)
+CLOCKWISE, COUNTER_CLOCKWISE = "tab:blue", "tab:red"  # Gamma >= 0 and Gamma < 0
 
 
-def draw_frame(figure, sim: Simulation, interactive: bool = False):
-    """Draw the present state into ``figure`` (created when ``None``); return it and an RGB array."""
-    if figure is None:
+class PlateRenderer:
+    """Draws a :class:`Simulation` into RGB frames of 640 x 240 pixels.
+
+    Parameters
+    ----------
+    sim
+        The simulation whose plate, wake and (if any) ground and gust are drawn; its flow fixes
+        the view (the ground and the height do not change within an episode).
+    interactive
+        ``True`` opens a pyplot window (``render_mode="human"``: needs a GUI backend and a
+        display); ``False`` draws off-screen with Agg and no pyplot state.
+    """
+
+    def __init__(self, sim: Simulation, interactive: bool = False) -> None:
         if interactive:
             import matplotlib.pyplot as plt
 
-            figure = plt.figure(figsize=(8, 3), dpi=80)
-        else:  # off-screen: no pyplot, no global state
+            self.figure = plt.figure(figsize=SIZE_INCHES, dpi=DPI)
+        else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
 
-            figure = Figure(figsize=(8, 3), dpi=80)
-            FigureCanvasAgg(figure)
-    figure.clear()
-    ax = figure.add_subplot(1, 1, 1)
-    plate = sim.plate_points(2)
-    wake = sim.wake_positions
-    gamma = sim.wake_circulation
-    shown = (wake[:, 0] > VIEW[0]) & (wake[:, 0] < VIEW[1])
-    wake, gamma = wake[shown], gamma[shown]
-    colours = np.where(gamma >= 0, "tab:blue", "tab:red")  # clockwise blue, counter-clockwise red
-    strength = np.abs(gamma) / max(np.abs(gamma).max(initial=0.0), 1e-300)
-    ax.scatter(wake[:, 0], wake[:, 1], s=4 + 26 * np.sqrt(strength), c=colours, linewidths=0)
-    ax.plot(plate[:, 0], plate[:, 1], color="black", lw=3)
-    ground = sim.flow.height is not None
-    z_ref = sim.flow.height if ground else 0.0
-    if sim.config.gust.on:  # the gust on two rows of arrows, under and over the plate
-        x, z = np.meshgrid(np.linspace(VIEW[0] + 0.25, VIEW[1] - 0.25, 18), z_ref + np.array(GUST_ROWS) * z_ref)
-        if not ground:
-            z = np.broadcast_to(np.array(GUST_ROWS_FREE)[:, None], x.shape)
-        u, w = sim.gust_velocity(x, z)
-        ax.quiver(x, z, u, w, color="tab:green", angles="xy", scale_units="xy", scale=GUST_ARROW_SCALE, width=0.003)
-        ax.text(
-            VIEW[0] + 0.1, z.max() + 0.1, f"gust (arrow of 1 c = {GUST_ARROW_SCALE:g} U)", color="tab:green", fontsize=7
-        )
-    if ground:
-        ax.axhline(0.0, color="saddlebrown", lw=2)
-        ax.fill_between(VIEW, -0.3, 0.0, color="burlywood", alpha=0.5)
-        ax.set_ylim(-0.3, 2 * z_ref + 0.4)
-    else:
-        ax.set_ylim(-1.0, 1.0)
-    ax.set_xlim(*VIEW)
-    ax.set_aspect("equal")
-    h, _, theta, _ = sim.state
-    ax.set_title(
-        f"s = {sim.reduced_time:7.1f}   h = {h:+.3f} c   theta = {math.degrees(theta):+6.2f} deg   "
-        f"V = {sim.flow.reduced_speed:.3f}   H = {sim.flow.height if ground else 'inf'}",
-        fontsize=9,
-    )
-    ax.set_xlabel("X / c")
-    ax.set_ylabel("Z / c")
-    figure.tight_layout()
-    if interactive:
-        import matplotlib.pyplot as plt
+            self.figure = Figure(figsize=SIZE_INCHES, dpi=DPI)
+            FigureCanvasAgg(self.figure)
+        self.interactive = interactive
+        self.flow = sim.flow
+        self._gust = bool(sim.config.gust.on)
+        ax = self.figure.add_axes(AXES)
+        self.ax = ax
+        ground = sim.flow.height is not None
+        z_ref = sim.flow.height if ground else 0.0
+        # equal scales in X and Z, so that the pitch angle is seen as it is
+        span = (VIEW[1] - VIEW[0]) * (AXES[3] * SIZE_INCHES[1]) / (AXES[2] * SIZE_INCHES[0])
+        bottom = -GROUND_SHOWN if ground and z_ref + GROUND_SHOWN < span / 2 else z_ref - span / 2
+        if ground:
+            ax.axhline(0.0, color="saddlebrown", lw=2)
+            ax.fill_between(VIEW, min(bottom, 0.0), 0.0, color="burlywood", alpha=0.5)
+        ax.set_ylim(bottom, bottom + span)
+        ax.set_xlim(*VIEW)
+        ax.set_xlabel("X / c (from the elastic axis at rest)", fontsize=8, labelpad=1)
+        ax.set_ylabel("Z / c", fontsize=8, labelpad=1)
+        ax.tick_params(labelsize=7, pad=1)
+        for colour, name in ((CLOCKWISE, "wake, clockwise"), (COUNTER_CLOCKWISE, "wake, counter-clockwise")):
+            ax.scatter([], [], s=12, c=colour, linewidths=0, label=name)
+        ax.plot([], [], color="black", lw=3, label="plate")
+        if self._gust:
+            ax.plot([], [], color="tab:green", lw=1, label=f"gust (1 c = {GUST_ARROW_SCALE:g} U)")
+        ax.legend(loc="upper right", fontsize=6, ncols=4 if self._gust else 3, frameon=False, handlelength=1.2)
+        self._wake = ax.scatter([], [], linewidths=0, animated=True)
+        (self._plate,) = ax.plot([], [], color="black", lw=3, animated=True)
+        self._title = self.figure.text(0.5, 0.955, "", ha="center", va="center", fontsize=8, animated=True)
+        self._arrows = None
+        if self._gust:
+            x, z = np.meshgrid(
+                np.linspace(VIEW[0] + 0.25, VIEW[1] - 0.25, GUST_COLUMNS), z_ref + np.array(GUST_ROWS) * z_ref
+            )
+            if not ground:
+                z = np.broadcast_to(np.array(GUST_ROWS_FREE)[:, None], x.shape)
+            self._arrow_points = (x, z)
+            self._arrows = ax.quiver(
+                x,
+                z,
+                np.zeros_like(x),
+                np.zeros_like(x),
+                color="tab:green",
+                angles="xy",
+                scale_units="xy",
+                scale=GUST_ARROW_SCALE,
+                width=0.003,
+                animated=True,
+            )
+        self.figure.canvas.draw()
+        self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
 
-        plt.pause(0.001)
-    figure.canvas.draw()
-    image = np.asarray(figure.canvas.buffer_rgba())[..., :3].copy()
-    return figure, image
+    def draw(self, sim: Simulation) -> np.ndarray:
+        """The present state of ``sim`` as an RGB array of shape ``(240, 640, 3)``, ``uint8``."""
+        if sim.flow != self.flow:
+            raise ValueError("PlateRenderer: the simulation's flow changed; make a new renderer for it")
+        canvas = self.figure.canvas
+        canvas.restore_region(self._background)
+        wake = sim.wake_positions
+        gamma = sim.wake_circulation
+        shown = (wake[:, 0] > VIEW[0]) & (wake[:, 0] < VIEW[1])
+        wake, gamma = wake[shown], gamma[shown]
+        strength = np.abs(gamma) / max(np.abs(gamma).max(initial=0.0), 1e-300)
+        self._wake.set_offsets(wake)
+        self._wake.set_sizes(MARKER_AREA[0] + MARKER_AREA[1] * np.sqrt(strength))
+        self._wake.set_facecolors(np.where(gamma >= 0, CLOCKWISE, COUNTER_CLOCKWISE))
+        plate = sim.plate_points(2)
+        self._plate.set_data(plate[:, 0], plate[:, 1])
+        h, _, theta, _ = sim.state
+        height = "inf" if self.flow.height is None else f"{self.flow.height:g}"
+        self._title.set_text(
+            f"s = {sim.reduced_time:7.1f}   h = {h:+.3f} c   theta = {math.degrees(theta):+6.2f} deg   "
+            f"V = {self.flow.reduced_speed:.3f}   H = {height} c"
+        )
+        artists = [self._wake, self._plate, self._title]
+        if self._arrows is not None:
+            u, w = sim.gust_velocity(*self._arrow_points)
+            self._arrows.set_UVC(u, w)
+            artists.append(self._arrows)
+        for artist in artists:
+            self.figure.draw_artist(artist)
+        if self.interactive:
+            canvas.blit(self.figure.bbox)
+            canvas.flush_events()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        if self.interactive:
+            import matplotlib.pyplot as plt
+
+            plt.close(self.figure)

@@ -1,0 +1,41 @@
+"""Progress of PPO training, in a terminal and in a log file alike (an SB3 callback)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from flutter_env.progress import Progress
+
+__all__ = ["ProgressCallback"]
+
+
+class ProgressCallback(BaseCallback):
+    """Shows training steps out of ``total`` with their rate and the time left, through
+    :class:`flutter_env.progress.Progress`: a live bar in a terminal, a line every
+    ``interval`` seconds elsewhere (``nohup``, a batch job), and every line in ``log_file``.
+
+    The time left assumes the whole ``total``; training that stops at the target ends sooner.
+    """
+
+    def __init__(self, total: int, log_file: str | Path | None = None, interval: float | None = None) -> None:
+        super().__init__()
+        self.total, self.log_file, self.interval = total, log_file, interval
+        self._progress: Progress | None = None
+        self._seen = 0
+
+    def _on_training_start(self) -> None:
+        extra = {} if self.interval is None else {"interval": self.interval}
+        self._progress = Progress(self.total, "training", unit="step", log_file=self.log_file, **extra)
+        self._seen = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        self._progress.update(self.num_timesteps - self._seen)
+        self._seen = self.num_timesteps
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._progress is not None:
+            self._progress.close()
+            self._progress = None

@@ -1,0 +1,127 @@
+"""PPO on Ray RLlib, for training beyond one machine: ``python -m agents.rllib``.
+
+    pip install -e ".[distributed]"
+    python -m agents.rllib --iterations 50 --env-runners 4           # local Ray, 4 runner processes
+    python -m agents.rllib --address ray://head-host:10001 --env-runners 64
+
+RLlib's env runners each step their own copies of ``PlateFlutterGround-v0`` (made from the
+Gymnasium id, so every runner registers it), on this machine or across a Ray cluster, and its
+learner updates the policy from their samples. Pick it over ``train.py`` (Stable-Baselines3) when
+one machine's cores are not enough: sampling then scales with the cluster's CPUs. On one small
+machine ``train.py`` is faster (its batched vector env steps every plate in one process).
+Each iteration prints the steps sampled, the mean episode return and the time; the trained
+algorithm is saved under ``--out`` (RLlib checkpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from flutter_env import cli
+from flutter_env.progress import duration
+
+__all__ = ["build", "main"]
+
+ENV_ID = "flutter_env:PlateFlutterGround-v0"  # the prefix makes every runner process import and register it
+
+
+def build(
+    env_runners: int = 2,
+    envs_per_runner: int = 1,
+    train_batch: int = 4000,
+    minibatch: int = 256,
+    epochs: int = 10,
+    learning_rate: float = 3e-4,
+    seed: int = 0,
+    env_config: dict | None = None,
+):
+    """An RLlib PPO algorithm on ``PlateFlutterGround-v0`` (Ray must be initialised or reachable).
+
+    ``env_config`` holds the environment's keyword arguments (e.g. ``{"start": "disturbance"}``);
+    ``train_batch`` steps are sampled per iteration by ``env_runners`` processes (0: sample in the
+    driver) with ``envs_per_runner`` environments each.
+    """
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    config = (
+        PPOConfig()
+        .environment(ENV_ID, env_config=env_config or {})
+        .framework("torch")
+        .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=envs_per_runner)
+        .training(
+            train_batch_size_per_learner=train_batch,
+            minibatch_size=minibatch,
+            num_epochs=epochs,
+            lr=learning_rate,
+            gamma=0.995,
+            lambda_=0.95,
+        )
+        .debugging(seed=seed)
+    )
+    return config.build_algo()
+
+
+def _summary(result: dict) -> tuple[int, float]:
+    runners = result.get("env_runners", {})
+    steps = int(result.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0)))
+    return steps, float(runners.get("episode_return_mean", float("nan")))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.rllib", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--iterations", type=cli.positive_int, default=20, help="training iterations")
+    parser.add_argument("--env-runners", type=int, default=2, help="sampling processes (0: in the driver)")
+    parser.add_argument("--envs-per-runner", type=cli.positive_int, default=1)
+    parser.add_argument("--train-batch", type=cli.positive_int, default=4000, help="steps sampled per iteration")
+    parser.add_argument("--minibatch", type=cli.positive_int, default=256)
+    parser.add_argument("--epochs", type=cli.positive_int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episode-steps", type=cli.positive_int, default=1000, help="time limit of each episode")
+    parser.add_argument("--start", choices=("lco", "disturbance"), default="lco", help="episode start")
+    parser.add_argument("--address", metavar="ADDRESS", help="an existing Ray cluster (default: start a local one)")
+    parser.add_argument("--out", type=Path, default=Path("runs/rllib"), help="checkpoint folder")
+    args = parser.parse_args(argv)
+    if args.env_runners < 0:
+        parser.error(f"--env-runners {args.env_runners}: must be 0 or more")
+    if args.minibatch > args.train_batch:
+        parser.error(f"--minibatch {args.minibatch} is larger than --train-batch {args.train_batch}")
+    try:
+        import ray
+        from ray.rllib.algorithms.ppo import PPOConfig  # noqa: F401
+    except ImportError as err:
+        parser.error(f"RLlib is not installed ({err}): pip install -e '.[distributed]'")
+    ray.init(address=args.address, log_to_driver=False, include_dashboard=False)
+    try:
+        algo = build(
+            env_runners=args.env_runners,
+            envs_per_runner=args.envs_per_runner,
+            train_batch=args.train_batch,
+            minibatch=args.minibatch,
+            epochs=args.epochs,
+            seed=args.seed,
+            env_config={"start": args.start, "max_episode_steps": args.episode_steps},
+        )
+        start = time.perf_counter()
+        for i in range(1, args.iterations + 1):
+            steps, mean_return = _summary(algo.train())
+            elapsed = time.perf_counter() - start
+            print(
+                f"iteration {i}/{args.iterations}: {steps:,} steps, mean episode return {mean_return:.1f}, "
+                f"{steps / elapsed:,.0f} steps/s, {duration(elapsed)}",
+                flush=True,
+            )
+        args.out.mkdir(parents=True, exist_ok=True)
+        algo.save(str(args.out.resolve()))
+        print(f"checkpoint in {args.out}")
+        algo.stop()
+    finally:
+        ray.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

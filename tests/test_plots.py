@@ -1,0 +1,39 @@
+"""The shared figure helpers refuse what a reader could not read."""
+
+import numpy as np
+import pytest
+
+from flutter_env.plots import COLUMN_WIDTH, figure, missing_labels, save
+
+
+def test_an_unlabelled_axis_is_refused_by_name(tmp_path):
+    fig, axes = figure(COLUMN_WIDTH, 2.0, 1, 2)
+    for ax in axes[0]:
+        ax.plot([0, 1], [0, 1])
+        ax.set_xlabel("s (semichords)")
+    axes[0, 0].set_ylabel("theta (rad)")
+    axes[0, 1].set_title("plunge")
+    with pytest.raises(ValueError, match=r"axes 1 \(plunge\): no y label"):
+        save(fig, tmp_path / "bad.png")
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_shared_labels_count_and_the_pdf_is_written_beside_the_png(tmp_path):
+    fig, axes = figure(COLUMN_WIDTH, 3.0, 2, 1, sharex=True)
+    axes[0, 0].plot([0, 1], [1, 0])
+    axes[1, 0].plot([0, 1], [0, 1])
+    axes[1, 0].set_xlabel("s (semichords)")  # shared with the upper panel
+    axes[0, 0].set_ylabel("h (chords)")
+    axes[1, 0].set_ylabel("theta (rad)")
+    save(fig, tmp_path / "good.png")
+    assert (tmp_path / "good.png").stat().st_size > 0 and (tmp_path / "good.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_a_colour_bar_needs_its_quantity():
+    fig, axes = figure()
+    image = axes[0, 0].imshow(np.eye(3))
+    axes[0, 0].set(xlabel="V", ylabel="H (chords)")
+    colorbar = fig.colorbar(image, ax=axes[0, 0])
+    assert missing_labels(fig) == ["axes 1 (untitled): colour bar without a label"]
+    colorbar.set_label("pitch reduction (%)")
+    assert missing_labels(fig) == []

@@ -1,0 +1,61 @@
+"""Progress lines off a terminal and in a log file; the shared JSON encoding."""
+
+import io
+import json
+import math
+
+import pytest
+
+from flutter_env import cli
+from flutter_env.progress import Progress, duration, track
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_lines_off_a_terminal_give_count_rate_and_time_left(tmp_path):
+    stream, log = io.StringIO(), tmp_path / "run.log"
+    with Progress(10, "sweep", unit="run", stream=stream, log_file=log, interval=1e-9) as progress:
+        for _ in range(3):
+            progress.update()
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith("sweep: 1/10 runs (10%)") and "runs/s" in lines[0] and "left" in lines[0]
+    assert lines[-1].startswith("sweep: 3/10 runs (30%)")  # the final line on close
+    assert "\r" not in stream.getvalue()
+    logged = log.read_text().splitlines()
+    assert len(logged) == len(lines) and logged[-1].endswith(lines[-1])
+
+
+def test_a_terminal_gets_a_bar_and_the_log_file_still_gets_lines(tmp_path):
+    stream, log = Terminal(), tmp_path / "run.log"
+    items = list(track(range(5), 5, "cells", unit="cell", stream=stream, log_file=log, interval=1e-9))
+    assert items == list(range(5))
+    assert "\r" in stream.getvalue()  # tqdm's live bar
+    assert "cells: 5/5 cells (100%)" in log.read_text()
+
+
+def test_no_line_before_the_interval():
+    stream = io.StringIO()
+    progress = Progress(None, "steps", stream=stream, interval=3600.0)
+    progress.update(100)
+    assert stream.getvalue() == ""
+    progress.close()
+    assert stream.getvalue().startswith("steps: 100 steps,")
+
+
+@pytest.mark.parametrize("kwargs, message", [({"total": -1}, "total"), ({"total": 3, "interval": 0.0}, "interval")])
+def test_bad_arguments_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Progress(desc="x", **kwargs)
+
+
+def test_duration_reads_as_hours_minutes_seconds():
+    assert [duration(x) for x in (42.2, 185, 3720)] == ["42 s", "3 min 05 s", "1 h 02 min"]
+
+
+def test_json_has_no_infinity_or_nan():
+    text = cli.to_json({"H": None, "rate": math.inf, "rows": [1.0, -math.inf, math.nan], "n": 3})
+    assert "Infinity" not in text and "NaN" not in text
+    assert json.loads(text) == {"H": None, "rate": None, "rows": [1.0, None, None], "n": 3}
