@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
@@ -16,7 +17,8 @@ class ProgressCallback(BaseCallback):
     :class:`flutter_env.progress.Progress`: a live bar in a terminal, a line every
     ``interval`` seconds elsewhere (``nohup``, a batch job), and every line in ``log_file``.
 
-    The time left assumes the whole ``total``; training that stops at the target ends sooner.
+    ``total`` is rounded up to whole rollouts (what an on-policy algorithm runs); the time left
+    assumes all of it, and training that stops at the target ends sooner.
     """
 
     def __init__(self, total: int, log_file: str | Path | None = None, interval: float | None = None) -> None:
@@ -27,7 +29,10 @@ class ProgressCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         extra = {} if self.interval is None else {"interval": self.interval}
-        self._progress = Progress(self.total, "training", unit="step", log_file=self.log_file, **extra)
+        # on-policy algorithms collect whole rollouts: the last one may run past ``total``
+        rollout = getattr(self.model, "n_steps", 1) * self.model.n_envs
+        total = math.ceil(self.total / rollout) * rollout
+        self._progress = Progress(total, "training", unit="step", log_file=self.log_file, **extra)
         self._seen = self.num_timesteps
 
     def _on_step(self) -> bool:

@@ -97,8 +97,9 @@ def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     config = json.loads((out / "config.json").read_text())
     assert config["total_timesteps"] == 1024
     # output to a pipe, not a terminal: progress as plain lines, and the same in the log file
-    assert "training: 1,024/1,024 steps (100%)" in proc.stderr and "\r" not in proc.stderr
-    assert "training: 1,024/1,024 steps (100%)" in (out / "train.log").read_text()
+    # (1024 steps asked: SB3 runs one whole rollout of 2048 with one env)
+    assert "training: 2,048/2,048 steps (100%)" in proc.stderr and "\r" not in proc.stderr
+    assert "training: 2,048/2,048 steps (100%)" in (out / "train.log").read_text()
     controller = PPOController(out)
     assert controller.predict(np.zeros(4, dtype=np.float32)).shape == (1,)
 

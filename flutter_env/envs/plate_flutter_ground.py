@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
 from flutter_env.envs.lco_cache import developed_lco
 from flutter_env.params import (
     GUST_TYPES,
@@ -133,6 +134,17 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     return that counts as solved: every suppressing controller of the evaluation earns more, the
     open loop about 280, a saturated bang-bang or a constant full moment less (a slow test).
 
+    ## Actuator and sensors
+
+    ``actuator=Actuator(time_constant, rate_limit, delay)`` (:mod:`flutter_env.envs.actuation`):
+    the command ``action * max_control_moment`` (the actuator's authority) is delayed by ``delay``
+    steps and followed by a first-order lag of ``time_constant`` semichords with its rate limited to
+    ``rate_limit`` per semichord; the plate receives the exact mean moment of each step, reported
+    as ``info["control_moment"]`` beside ``info["commanded_moment"]``. ``sensors=Sensors(noise,
+    delay)``: Gaussian noise of the given standard deviation (in each quantity's units) on the named
+    observed quantities, drawn from the env's seeded generator, and a measurement delay in steps.
+    The reward and the termination always use the true state. Defaults: ideal, as before.
+
     ## Rendering
 
     ``render_mode="rgb_array"``: ``render()`` returns a 640 x 240 RGB frame of the plate, its wake
@@ -205,6 +217,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `start`               | `"lco"`                  | `"lco"` or `"disturbance"`                           |
     | `gust`                | `None`                   | a gust or turbulence (see Disturbances)              |
     | `random_gust`         | `False`                  | draw the gust's seed, phase or timing at each reset  |
+    | `actuator`            | `Actuator()` (ideal)     | lag, rate limit and delay of the moment (see below)  |
+    | `sensors`             | `Sensors()` (exact)      | noise per observed quantity and measurement delay    |
 
     ``reset(seed=..., options=...)`` options: ``reduced_speed``, ``height``, ``gust``, ``initial_state``
     (an :class:`InitialState` with ``|theta| < max_pitch``; it implies, and cannot be combined
@@ -218,7 +232,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     * v0: initial version. Unchanged dynamics since; later releases of v0 added argument checks,
       typed ``NoLimitCycle`` errors, the contact clearance in the LCO start, the warning on a
       step after termination, and the optional ``gust`` (off by default: still air as before);
-      the spec's ``reward_threshold`` (1800) and a faster renderer with a legend (same frames' content).
+      the spec's ``reward_threshold`` (1800), a faster renderer with a legend (same frames' content),
+      and the optional ``actuator`` and ``sensors`` models (ideal by default: the same trajectories).
 
     ## Example
 
@@ -255,6 +270,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         start: str = "lco",
         gust: Gust | None = None,
         random_gust: bool = False,
+        actuator: Actuator | None = None,
+        sensors: Sensors | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -301,6 +318,12 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         # validate the nominal operating point now, not at the first reset
         self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=self.n_elements).reduced_speed
         self.height = Flow(height=height).height
+
+        self.actuator = _check_type("actuator", Actuator() if actuator is None else actuator, Actuator)
+        self.sensors = _check_type("sensors", Sensors() if sensors is None else sensors, Sensors)
+        self._actuator_state = ActuatorState(self.actuator, 2.0 / self.n_elements)
+        self._sensor_state = SensorState(self.sensors, self.observations)  # checks the noise names
+        self._commanded = 0.0
 
         self._scales = [OBSERVATION_SCALES[name] for name in self.observations]
         self._indices = [_VALUE_INDEX[name] for name in self.observations]
@@ -411,9 +434,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             self.sim.run(phase)
         self._termination = None
         self._frames[:] = 0.0
-        self._applied = 0.0
+        self._applied = self._commanded = 0.0
+        self._actuator_state.reset()
         self._measure()
-        self._push_frame()
+        self._push_frame(reset=True)
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info(None)
@@ -437,7 +461,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._termination is not None:
             return None
         value = min(1.0, max(-1.0, value)) if self.control else 0.0
-        self._applied = value * self.max_control_moment
+        self._commanded = value * self.max_control_moment
+        self._applied = self._actuator_state.apply(self._commanded)  # the commanded moment when ideal
         return value
 
     def _after_termination(self) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -496,14 +521,16 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self._gust = (0.0, 0.0)
 
-    def _push_frame(self) -> None:
+    def _push_frame(self, reset: bool = False) -> None:
         frame = self._frames
         if self.history_length > 1:
             frame[:-1] = frame[1:]
         row = frame[-1]
-        values = self._values
-        for i, index in enumerate(self._indices):
-            x = values[index] / self._scales[i]
+        values = [self._values[index] for index in self._indices]
+        if not self.sensors.ideal:  # noise from the env's generator, then the delay line
+            values = self._sensor_state.measure(np.array(values), self.np_random, reset=reset)
+        for i, value in enumerate(values):
+            x = value / self._scales[i]
             # NaN only on a failed step (the episode ends there); inf is clearance without ground
             row[i] = 0.0 if x != x else min(OBSERVATION_BOUND, max(-OBSERVATION_BOUND, x))
 
@@ -518,6 +545,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             "cm": cm,
             "clearance": gap,
             "control_moment": self._applied,
+            "commanded_moment": self._commanded,
             "wake_size": self.sim.wake_size,
             "corrector_iterations": self.sim.last_iterations,
             "reduced_speed": self.sim.flow.reduced_speed,

@@ -1,0 +1,158 @@
+"""Actuator and sensor models of the environment: what the controller's command becomes before it
+reaches the plate, and what the controller sees of the plate.
+
+Both default to ideal (the moment commanded is the moment applied; the observation is the state,
+exactly and at once), which is ``PlateFlutterGround-v0``. Times are in semichords of travel (the
+reduced time ``s``), delays in steps (one step is ``2 / N_el`` semichords).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Actuator", "Sensors", "ActuatorState", "SensorState"]
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """A torque actuator between the action and the plate.
+
+    The command (the action times ``max_control_moment``) is delayed by ``delay`` steps, then
+    followed by a first-order lag ``dM/ds = (M_c - M) / time_constant`` whose rate is limited to
+    ``|dM/ds| <= rate_limit``. Over each step the plate receives the exact mean of the delivered
+    moment for the command held through the step, so the impulse is exact.
+
+    Parameters
+    ----------
+    time_constant
+        Semichords; 0 for no lag.
+    rate_limit
+        Moment coefficient per semichord; ``None`` for no limit.
+    delay
+        Transport delay in steps (0 to 1000).
+    """
+
+    time_constant: float = 0.0
+    rate_limit: float | None = None
+    delay: int = 0
+
+    def __post_init__(self) -> None:
+        if not (_real(self.time_constant) and math.isfinite(self.time_constant) and self.time_constant >= 0):
+            raise ValueError(f"Actuator.time_constant must be >= 0 semichords, got {self.time_constant!r}")
+        if self.rate_limit is not None and not (
+            _real(self.rate_limit) and math.isfinite(self.rate_limit) and self.rate_limit > 0
+        ):
+            raise ValueError(f"Actuator.rate_limit must be positive (or None), got {self.rate_limit!r}")
+        _check_delay("Actuator", self.delay)
+
+    @property
+    def ideal(self) -> bool:
+        return self.time_constant == 0 and self.rate_limit is None and self.delay == 0
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Noisy, delayed measurements of the observed quantities.
+
+    Parameters
+    ----------
+    noise
+        Standard deviation of the zero-mean Gaussian noise added to each named quantity, in its
+        own units (``{"theta": 0.002, "theta_rate": 0.001}``: rad and rad per semichord); names
+        not given are exact. Drawn from the environment's seeded generator.
+    delay
+        Steps between a measurement and the observation that carries it (0 to 1000).
+    """
+
+    noise: Mapping[str, float] = field(default_factory=dict)
+    delay: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.noise, Mapping):
+            raise TypeError(f"Sensors.noise must map names to standard deviations, got {self.noise!r}")
+        for name, sigma in self.noise.items():
+            if not (_real(sigma) and math.isfinite(sigma) and sigma >= 0):
+                raise ValueError(f"Sensors.noise[{name!r}] must be a standard deviation >= 0, got {sigma!r}")
+        object.__setattr__(self, "noise", dict(self.noise))
+        _check_delay("Sensors", self.delay)
+
+    @property
+    def ideal(self) -> bool:
+        return self.delay == 0 and not any(self.noise.values())
+
+
+class ActuatorState:
+    """The actuator's memory over one episode: the delayed commands and the delivered moment.
+
+    Each step solves ``dM/ds = clip((M_c - M) / tau, -r, r)`` exactly for the held command: a ramp
+    at the rate limit while the lag would be faster than it, then the exponential approach.
+    """
+
+    def __init__(self, actuator: Actuator, step: float) -> None:
+        self.actuator, self.step = actuator, step
+        self.reset()
+
+    def reset(self) -> None:
+        self._queue = [0.0] * self.actuator.delay
+        self.moment = 0.0  # delivered at the end of the last step
+
+    def apply(self, command: float) -> float:
+        """Advance one step with ``command`` and return the mean moment delivered over it."""
+        if self._queue:
+            self._queue.append(command)
+            command = self._queue.pop(0)
+        start, step, rate = self.moment, self.step, self.actuator.rate_limit
+        ramp = 0.0 if rate is None else (abs(command - start) - rate * self.actuator.time_constant) / rate
+        if ramp <= 0.0:  # within the rate limit all step long
+            self.moment, mean = self._lag(start, command, step)
+            return mean
+        corner = start + math.copysign(rate * min(ramp, step), command - start)
+        if ramp >= step:  # rate-limited all step long
+            self.moment = corner
+            return 0.5 * (start + corner)
+        self.moment, mean = self._lag(corner, command, step - ramp)
+        return (0.5 * (start + corner) * ramp + mean * (step - ramp)) / step
+
+    def _lag(self, start: float, command: float, duration: float) -> tuple[float, float]:
+        """End value and mean of the first-order lag from ``start`` over ``duration``."""
+        tau = self.actuator.time_constant
+        if tau == 0.0:
+            return command, command
+        decay = math.exp(-duration / tau)
+        return command + (start - command) * decay, command + (start - command) * tau / duration * (1.0 - decay)
+
+
+class SensorState:
+    """The sensors' memory over one episode: the measurements still in transit."""
+
+    def __init__(self, sensors: Sensors, names: tuple[str, ...]) -> None:
+        self.sensors = sensors
+        self._sigma = np.array([sensors.noise.get(name, 0.0) for name in names])
+        unknown = sorted(set(sensors.noise) - set(names))
+        if unknown:
+            raise ValueError(f"Sensors.noise names {unknown}, which are not observed ({list(names)})")
+        self._queue: list[np.ndarray] = []
+
+    def measure(self, values: np.ndarray, rng: np.random.Generator, reset: bool = False) -> np.ndarray:
+        """The observation of ``values`` (true, in their units): noise added, then delayed. At a
+        reset the delay line fills with the first measurement."""
+        measured = values + self._sigma * rng.standard_normal(values.shape) if self._sigma.any() else values.copy()
+        if reset:
+            self._queue = [measured] * (self.sensors.delay + 1)
+        else:
+            self._queue.append(measured)
+            self._queue.pop(0)
+        return self._queue[0]
+
+
+def _check_delay(owner: str, delay: object) -> None:
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 1000:
+        raise ValueError(f"{owner}.delay must be an integer number of steps from 0 to 1000, got {delay!r}")
+
+
+def _real(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))

@@ -1,0 +1,135 @@
+"""Actuator and sensor models against their analytic responses and statistics."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from flutter_env import InitialState
+from flutter_env.envs import PlateFlutterGroundEnv
+from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors
+
+STEP = 0.1  # semichords per step at N_el = 20
+
+
+def delivered(actuator: Actuator, command: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    state = ActuatorState(actuator, STEP)
+    means, ends = [], []
+    for _ in range(steps):
+        means.append(state.apply(command))
+        ends.append(state.moment)
+    return np.array(means), np.array(ends)
+
+
+def test_lag_follows_the_first_order_step_response_and_its_impulse():
+    tau, command = 2.5, 0.08
+    means, ends = delivered(Actuator(time_constant=tau), command, 200)
+    s = STEP * np.arange(1, 201)
+    np.testing.assert_allclose(ends, command * (1 - np.exp(-s / tau)), rtol=1e-12)
+    impulse = command * (s - tau * (1 - np.exp(-s / tau)))  # the integral of the response
+    np.testing.assert_allclose(np.cumsum(means) * STEP, impulse, rtol=1e-12)
+
+
+def test_rate_limit_ramps_linearly_then_holds():
+    rate, command = 0.02, 0.05  # 0.002 a step: 25 steps to the command
+    means, ends = delivered(Actuator(rate_limit=rate), command, 40)
+    np.testing.assert_allclose(ends[:25], rate * STEP * np.arange(1, 26), rtol=1e-12)
+    np.testing.assert_allclose(means[:25], rate * STEP * (np.arange(25) + 0.5), rtol=1e-12)
+    assert np.all(ends[25:] == command) and np.all(means[25:] == command)
+
+
+def test_transport_delay_holds_the_command_back_by_its_steps():
+    means, _ = delivered(Actuator(delay=7), 0.03, 12)
+    assert np.all(means[:7] == 0.0) and np.all(means[7:] == 0.03)
+
+
+def test_lag_with_rate_limit_matches_a_fine_integration_of_the_clipped_lag():
+    tau, rate, command, steps = 1.0, 0.05, 0.1, 30
+    means, ends = delivered(Actuator(time_constant=tau, rate_limit=rate), command, steps)
+    fine = 10000  # explicit Euler sub-steps per step: first-order error below 1e-6
+    m, impulse, reference_ends, reference_impulse = 0.0, 0.0, [], []
+    for _ in range(steps):
+        for _ in range(fine):
+            impulse += m * STEP / fine
+            m += STEP / fine * min(rate, max(-rate, (command - m) / tau))
+        reference_ends.append(m)
+        reference_impulse.append(impulse)
+    np.testing.assert_allclose(ends, reference_ends, atol=1e-6)
+    np.testing.assert_allclose(np.cumsum(means) * STEP, reference_impulse, atol=1e-6)
+    assert ends[5] < 0.5 * command  # the rate limit, not the lag, sets the start (lag alone: 0.045)
+
+
+def test_the_env_applies_what_the_actuator_delivers():
+    env = PlateFlutterGroundEnv(start="disturbance", actuator=Actuator(time_constant=1.0, delay=3))
+    env.reset(seed=0)
+    moments = []
+    for _ in range(10):
+        *_, info = env.step(np.ones(1, dtype=np.float32))
+        assert info["commanded_moment"] == pytest.approx(0.1)
+        moments.append(info["control_moment"])
+    assert moments[:3] == [0.0, 0.0, 0.0] and 0 < moments[3] < moments[-1] < 0.1
+    expected_end = 0.1 * (1 - math.exp(-7 * STEP / 1.0))
+    assert ActuatorState(env.actuator, STEP) is not None and env._actuator_state.moment == pytest.approx(expected_end)
+
+
+def _rest_observations(sensors: Sensors, seed: int, steps: int) -> np.ndarray:
+    env = PlateFlutterGroundEnv(start="disturbance", control=False, sensors=sensors)
+    env.reset(seed=seed, options={"initial_state": InitialState(h=0.0, theta=0.0)})
+    return np.array([env.step(np.zeros(1, dtype=np.float32))[0] for _ in range(steps)])
+
+
+def test_sensor_noise_has_the_stated_spread_only_where_asked_and_is_seeded():
+    sigma = 0.01  # rad on theta (scale 0.25): 0.04 in the observation
+    obs = _rest_observations(Sensors(noise={"theta": sigma}), seed=1, steps=2000)
+    theta = obs[:, 2]
+    assert np.std(theta) == pytest.approx(sigma / 0.25, rel=0.05)
+    assert abs(np.mean(theta)) < 4 * sigma / 0.25 / math.sqrt(theta.size)
+    assert np.all(obs[:, [0, 1, 3]] == 0.0)  # the plate is at rest: exact channels read zero
+    np.testing.assert_array_equal(obs, _rest_observations(Sensors(noise={"theta": sigma}), 1, 2000))
+    assert not np.array_equal(obs, _rest_observations(Sensors(noise={"theta": sigma}), 2, 2000))
+
+
+def test_sensor_delay_shows_the_state_of_that_many_steps_before():
+    def run(sensors):
+        env = PlateFlutterGroundEnv(start="disturbance", sensors=sensors)
+        first, _ = env.reset(seed=4)
+        return np.array([first] + [env.step(np.full(1, 0.3, dtype=np.float32))[0] for _ in range(30)])
+
+    exact, late = run(Sensors()), run(Sensors(delay=4))
+    np.testing.assert_array_equal(late[4:], exact[:-4])
+    assert np.all(late[:5] == exact[0])  # the delay line starts full of the first measurement
+
+
+def test_the_batched_vector_env_matches_single_envs_with_actuator_and_sensors():
+    kwargs = dict(start="disturbance", actuator=Actuator(0.5, 0.05, 2), sensors=Sensors({"theta_rate": 0.01}, 1))
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, max_episode_steps=30, **kwargs)
+    single = [PlateFlutterGroundEnv(**kwargs) for _ in range(2)]
+    obs, _ = envs.reset(seed=8)
+    for i, env in enumerate(single):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=8 + i)[0])
+    actions = np.array([[0.9], [-0.4]], dtype=np.float32)
+    for _ in range(29):
+        obs, rewards, *_ = envs.step(actions)
+        for i, env in enumerate(single):
+            o, r, *_ = env.step(actions[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rewards[i] == r
+    envs.close()
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: Actuator(time_constant=-1.0), "time_constant"),
+        (lambda: Actuator(rate_limit=0.0), "rate_limit"),
+        (lambda: Actuator(delay=True), "delay"),
+        (lambda: Sensors(noise={"theta": -0.1}), "noise"),
+        (lambda: Sensors(delay=2.5), "delay"),
+        (lambda: PlateFlutterGroundEnv(sensors=Sensors(noise={"cn": 0.1})), "not observed"),
+        (lambda: PlateFlutterGroundEnv(actuator="slow"), "actuator"),
+    ],
+)
+def test_bad_models_are_named(make, message):
+    with pytest.raises((TypeError, ValueError), match=message):
+        make()
