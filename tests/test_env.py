@@ -206,8 +206,9 @@ def test_render_follows_a_reset_to_another_height():
         env.reset(seed=0, options={"height": height, "initial_state": InitialState(theta=0.0)})
         frame = env.render()
         assert frame.shape == (240, 640, 3)
-        # the plate is the thick black line around the elastic axis, a fifth of the way across
-        column = frame[:, 120:150].sum(axis=2).min(axis=1)
+        # the plate is the thick black line around the elastic axis, a fifth of the way across,
+        # inside the axes (rows 30-195: no tick labels or title)
+        column = frame[30:195, 120:150].sum(axis=2).min(axis=1)
         plate_rows.append(np.nonzero(column < 60)[0].mean())
     assert plate_rows[1] < plate_rows[0] - 20  # higher above the ground: a smaller row index
     env.close()
