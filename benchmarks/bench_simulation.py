@@ -1,7 +1,7 @@
 """Speed and far-wake accuracy of ``Simulation.step`` (prints figures; not a test).
 
     python benchmarks/bench_simulation.py                 # speed table (about a minute)
-    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut free wake (about an hour)
+    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut wake (16 min, 2 cores)
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
 V = 1.95) or far from the ground (V = 2.15), medians of repeated timed blocks measured side by
@@ -76,7 +76,7 @@ def _signed_percent(x: float, digits: int) -> str:
 
 def accuracy_table() -> str:
     """Markdown: V_c and the LCO pitch amplitude of each far-wake treatment against the uncut
-    free wake (the same protocol for every treatment; the uncut runs take most of an hour)."""
+    free wake (the same protocol for every treatment; the uncut runs take most of its 16 minutes)."""
     treatments = [
         ("**default**: free 4 c, coarsened, 2000 c", WakeSettings()),
         ("free 2 c, coarsened", WakeSettings(free_length=2.0)),

@@ -1,4 +1,4 @@
-"""Shared pieces of the command-line drivers: argument types, standard JSON and progress lines.
+"""Shared pieces of the command-line drivers: argument types and standard JSON.
 
 Each argument type is an ``argparse`` ``type=``: it converts the text or raises
 ``argparse.ArgumentTypeError`` with a message naming what is wrong, before any work starts.
