@@ -1,6 +1,6 @@
 """Speed and far-wake accuracy of ``Simulation.step`` (prints figures; not a test).
 
-    python benchmarks/bench_simulation.py                 # speed table (about a minute)
+    python benchmarks/bench_simulation.py                 # speed table (1 min 27 s, 2 cores)
     python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut wake (16 min, 2 cores)
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
