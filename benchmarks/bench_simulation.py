@@ -20,6 +20,7 @@ from joblib import delayed
 
 from flutter_env import Flow, InitialState, Simulation, WakeSettings
 from flutter_env.analysis import lco_amplitude, zero_crossing
+from flutter_env.cli import signed_percent
 from flutter_env.clusters import run_all
 from flutter_env.params import Turbulence
 from flutter_env.stability import growth_rate_at
@@ -70,10 +71,6 @@ def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, step
     return lco_amplitude(sim.run(steps).theta)[0]
 
 
-def _signed_percent(x: float, digits: int) -> str:
-    return f"{x:+.{digits}%}".replace("-", "−").replace("%", " %")
-
-
 def accuracy_table() -> str:
     """Markdown: V_c and the LCO pitch amplitude of each far-wake treatment against the uncut
     free wake (the same protocol for every treatment; the uncut runs take most of its 16 minutes)."""
@@ -112,10 +109,10 @@ def accuracy_table() -> str:
         cells = []
         for height in speeds:
             speed, _ = found[height, name]
-            cells.append(_signed_percent(speed / found[height, None][0] - 1, 4))
+            cells.append(signed_percent(speed / found[height, None][0] - 1, 4))
         for height in speeds:
             _, amplitude = found[height, name]
-            cells.append(_signed_percent(amplitude / found[height, None][1] - 1, 2))
+            cells.append(signed_percent(amplitude / found[height, None][1] - 1, 2))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from joblib import delayed
 
 from flutter_env import Plate, WakeSettings
+from flutter_env.cli import signed_percent
 from flutter_env.clusters import run_all
 from flutter_env.stability import critical_speed_from_damping, limit_cycle
 from flutter_env.theodorsen import flutter_solution
@@ -42,7 +43,7 @@ def table(found: list[tuple]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for h, n, free, v_c, _, pitch, plunge, steady in found:
-        rel = f"{v_c / v_t - 1:+.2%}".replace("%", " %") if h is None else ""
+        rel = signed_percent(v_c / v_t - 1) if h is None else ""
         flag = "" if steady else " (not steady)"
         height = "∞" if h is None else f"{h:g}"
         lines.append(f"| {height} | {n} | {free:g} c | {v_c:.4f} | {rel} | {pitch:.4f}{flag} | {plunge:.4f} |")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import math
 import re
 import sys
@@ -38,6 +39,7 @@ FIGURES = DOCS / "figures"
 sys.path.insert(0, str(ROOT / "benchmarks"))  # the benchmark scripts' tables are reused here
 
 from flutter_env import Plate  # noqa: E402
+from flutter_env.cli import signed_percent  # noqa: E402
 from flutter_env.progress import duration  # noqa: E402
 
 KINDS = ("checked", "long", "measured")
@@ -94,18 +96,12 @@ class Run:
 
         out = self.out if self.figures else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
         evaluate(["--out", str(out), *(["--plots"] if self.figures else [])])
-        import json
-
         return json.loads((out / "evaluation.json").read_text())
 
 
 def _share(x: float, digits: int = 1) -> str:
     """A fraction as an unsigned percentage, ``"99.7 %"``."""
     return f"{100 * x:.{digits}f} %"
-
-
-def _percent(x: float, digits: int = 2) -> str:
-    return f"{x:+.{digits}%}".replace("-", "−").replace("%", " %")
 
 
 # -- validation.md ---------------------------------------------------------------------------
@@ -115,7 +111,7 @@ def wagner(run: Run) -> str:
     lines = ["| N_el | " + " | ".join(f"s = {s}" for s in WAGNER) + " |", "|---" * (len(WAGNER) + 1) + "|"]
     for n in (10, 20, 40):
         errors = wagner_errors(n)
-        lines.append(f"| {n} | " + " | ".join(_percent(errors[s]) for s in WAGNER) + " |")
+        lines.append(f"| {n} | " + " | ".join(signed_percent(errors[s]) for s in WAGNER) + " |")
     history = fixed_plate(WAGNER_ANGLE, 20).run(2000)
     i1, i2 = np.searchsorted(history.s, [100.0, 200.0])
     s, cl = history.s, history.cn
@@ -123,7 +119,7 @@ def wagner(run: Run) -> str:
     lines.append("")
     lines.append(
         "The steady lift extrapolated from s = 100 and 200 (C_l = C_∞ − B/s) is 2πα "
-        f"{_percent(steady - 1)} (N_el = 20)."
+        f"{signed_percent(steady - 1)} (N_el = 20)."
     )
     return "\n".join(lines)
 
@@ -144,7 +140,7 @@ def harmonic(run: Run) -> str:
         cells = []
         for j in range(4):
             if j % 2 == 0:
-                cells.append(f"{_percent(coarse[j])} / {_percent(fine[j])}")
+                cells.append(f"{signed_percent(coarse[j])} / {signed_percent(fine[j])}")
             else:
                 cells.append(f"{coarse[j]:+.2f} / {fine[j]:+.2f}°".replace("-", "−"))
         lines.append(f"| {kind} | {k:g} | 20 / 40 | " + " | ".join(cells) + " |")
@@ -158,7 +154,7 @@ def ground_effect(run: Run) -> str:
     for h in (0.25, 0.5, 1.0, 2.0):
         coarse, fine = steady_lift_ratio(h, 20), steady_lift_ratio(h, 40)
         theory = LINEAR_IMAGE_THEORY.get(h)
-        extra = f" {theory:.4f} | {_percent(coarse / theory - 1)} |" if theory else " | |"
+        extra = f" {theory:.4f} | {signed_percent(coarse / theory - 1)} |" if theory else " | |"
         lines.append(f"| {h:g} | {coarse:.4f} | {fine:.4f} |{extra}")
     return "\n".join(lines)
 
@@ -228,7 +224,7 @@ def extrapolated(run: Run) -> str:
     for e in entries:
         h = "∞" if e["H"] is None else f"{e['H']:g}"
         coarse, fine = (level["V_c"] for level in e["V_c_levels"])
-        rel = _percent(e["V_c_extrapolated"] / v_t - 1, 3) if e["H"] is None else ""
+        rel = signed_percent(e["V_c_extrapolated"] / v_t - 1, 3) if e["H"] is None else ""
         lines.append(
             f"| {h} | {coarse:.4f} | {fine:.4f} | {e['V_c_extrapolated']:.4f} | ± {e['error_estimate']:.4f} | {rel} |"
         )
@@ -257,7 +253,7 @@ def paper_comparison(run: Run) -> str:
         [
             f"Eq. (12) from the LCOs at V = {eq12_speeds[0]:g} and {eq12_speeds[1]:g} (N_el = 20, pitch amplitudes "
             f"{eq12_cycles[0].pitch_amplitude:.4f} and {eq12_cycles[1].pitch_amplitude:.4f}) gives V_c = {eq12:.4f}, "
-            f"{_percent(eq12 / far - 1)} from the damping crossing ({far:.4f}).",
+            f"{signed_percent(eq12 / far - 1)} from the damping crossing ({far:.4f}).",
             "",
             "| quantity | this project (N_el = 20) | paper | Theodorsen |",
             "|---|---|---|---|",

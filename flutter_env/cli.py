@@ -19,6 +19,7 @@ __all__ = [
     "n_jobs",
     "ordered_pair",
     "to_json",
+    "signed_percent",
 ]
 
 
@@ -106,3 +107,8 @@ def to_json(value, **kwargs) -> str:
     written as ``null``. The drivers use ``null`` for a height of infinity (no ground) and for a
     growth rate too large to fit; their JSON says so under ``"conventions"``."""
     return json.dumps(_finite(value), allow_nan=False, **kwargs)
+
+
+def signed_percent(x: float, digits: int = 2) -> str:
+    """A relative difference as the tables print it: ``"+0.57 %"``, ``"−0.26 %"`` (a true minus)."""
+    return f"{x:+.{digits}%}".replace("-", "−").replace("%", " %")

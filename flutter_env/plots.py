@@ -19,8 +19,7 @@ from joblib import Parallel, delayed
 from flutter_env.analysis import last_cycle
 from flutter_env.params import Flow, InitialState, Plate
 from flutter_env.simulation import History, Simulation, recorded_motion
-from flutter_env.stability import SweepSettings, critical_speeds, imposed_motion_comparison, limit_cycle
-from flutter_env.theodorsen import flutter_solution
+from flutter_env.stability import SweepSettings, boundary_map, imposed_motion_comparison, limit_cycle
 
 __all__ = [
     "onset_figures",
@@ -413,28 +412,31 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         write(fig, "velocity_field")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
-    x0s = X0_VALUES
     heights = [r["H"] for r in found][:2]
     fig, ax = figure(COLUMN_WIDTH, 2.6)
-    settings = SweepSettings(n_elements=n)
-    plates = [Plate(**{**_plate_dict(plate), "x0": x}) for x in x0s]
-    speeds = [critical_speeds(p, heights, settings, n_jobs=n_jobs) for p in plates]
+    x0_map = boundary_map(plate, "x0", list(X0_VALUES), heights, SweepSettings(n_elements=n), n_jobs=n_jobs)
     for j, h in enumerate(heights):
         ax[0, 0].plot(
-            x0s,
-            [fits[j].V_c if j in fits else np.nan for _, _, fits, *_ in speeds],
+            X0_VALUES,
+            _speeds(x0_map["V_c"])[:, j],
             "o-",
             label=f"time domain, {_label(h)}",
         )
-    ax[0, 0].plot(x0s, [flutter_solution(p).V_c for p in plates], "k--", label="Theodorsen")
+    ax[0, 0].plot(X0_VALUES, _speeds(x0_map["theodorsen"]), "k--", label="Theodorsen")
     ax[0, 0].set(
-        xlabel="centre of mass $x_0$ (semichords aft of the elastic axis)",
+        xlabel=PARAMETER_LABELS["x0"],
         ylabel="critical speed $V_c$",
         title="Critical speed against the centre of mass",
     )
     ax[0, 0].legend()
     write(fig, "x0")
     return paths
+
+
+def _speeds(values: list) -> np.ndarray:
+    """A boundary map's critical speeds (nested lists, ``None`` where none was found) as floats,
+    NaN for the gaps (matplotlib leaves them out)."""
+    return np.array(values, dtype=float)
 
 
 PARAMETER_LABELS = {
@@ -452,7 +454,7 @@ def boundary_map_figure(result: dict, path: Path) -> Path:
     against the parameter at each height beside Theodorsen's far-field line, and (with three or
     more finite heights and values) its contours over (parameter, H)."""
     values, heights = result["values"], result["heights"]
-    speeds = np.array([[np.nan if v is None else v for v in row] for row in result["V_c"]], dtype=float)
+    speeds = _speeds(result["V_c"])
     label = PARAMETER_LABELS[result["parameter"]]
     finite = [j for j, h in enumerate(heights) if h is not None]
     contour = len(finite) >= 3 and len(values) >= 3
@@ -460,8 +462,7 @@ def boundary_map_figure(result: dict, path: Path) -> Path:
     ax = axes[0, 0]
     for j, h in enumerate(heights):
         ax.plot(values, speeds[:, j], "o-", label=f"time domain, {_label(h)}")
-    theodorsen = [np.nan if v is None else v for v in result["theodorsen"]]
-    ax.plot(values, theodorsen, "k--", label="Theodorsen (no ground)")
+    ax.plot(values, _speeds(result["theodorsen"]), "k--", label="Theodorsen (no ground)")
     ax.set(xlabel=label, ylabel="critical speed $V_c$", title="Flutter boundary")
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3)
     if contour:
@@ -477,9 +478,3 @@ def boundary_map_figure(result: dict, path: Path) -> Path:
         colorbar.set_label("critical speed $V_c$")
     save(fig, path)
     return Path(path)
-
-
-def _plate_dict(plate: Plate) -> dict:
-    import dataclasses
-
-    return dataclasses.asdict(plate)

@@ -295,11 +295,9 @@ def critical_speeds(plate: Plate, heights: list[float | None], settings: SweepSe
         for i, speeds in pending.items():
             rates = np.array([next(flat) for _ in speeds])
             fine[i], fine_rates[i] = speeds, rates
-            if not (rates.min() < 0 < rates.max()):
-                centre = zero_crossing(speeds, rates).V_c
-                moved[i] = np.linspace(
-                    centre - settings.fine_half_width, centre + settings.fine_half_width, len(speeds)
-                )
+            if not bracketed(rates):
+                centre, half = zero_crossing(speeds, rates).V_c, settings.fine_half_width
+                moved[i] = np.linspace(centre - half, centre + half, len(speeds))
         pending = moved
         if not pending:
             break

@@ -70,7 +70,7 @@ def test_the_env_applies_what_the_actuator_delivers():
         moments.append(info["control_moment"])
     assert moments[:3] == [0.0, 0.0, 0.0] and 0 < moments[3] < moments[-1] < 0.1
     expected_end = 0.1 * (1 - math.exp(-7 * STEP / 1.0))
-    assert ActuatorState(env.actuator, STEP) is not None and env._actuator_state.moment == pytest.approx(expected_end)
+    assert env._actuator_state.moment == pytest.approx(expected_end)
 
 
 def _rest_observations(sensors: Sensors, seed: int, steps: int) -> np.ndarray:
