@@ -2,6 +2,7 @@
 
     python train.py                                  # until the target is met (see README for times)
     python train.py --total-timesteps 20000 --out runs/quick --no-evaluate
+    python train.py --task realistic --out runs/realistic   # a harder tier (flutter_env.envs.tiers)
 
 Writes ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and ``config.json`` to
 ``--out``; evaluations and checkpoints as it goes; TensorBoard logs with ``--tensorboard``.
@@ -27,8 +28,9 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
         import gymnasium as gym
 
         import flutter_env  # noqa: F401
+        from flutter_env.envs.tiers import TIERS
 
-        env = gym.make("PlateFlutterGround-v0", max_episode_steps=max_episode_steps, **config.env_arguments())
+        env = gym.make(TIERS[config.task].id, max_episode_steps=max_episode_steps, **config.env_arguments())
         env.reset(seed=config.seed + rank)
         return env
 
@@ -53,6 +55,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     config.save(out / "config.json")
     log_file = out / "train.log"
+    from flutter_env.envs.tiers import warm_starts
+
+    warm_starts(config.env_arguments(), log_file=log_file if progress else None)  # in parallel, not per reset
 
     def log(line: str) -> None:  # the target checks, on stdout and in the log
         print(line, flush=True)
@@ -81,8 +86,10 @@ def train(
         norm_reward=False,
         training=False,
     )
+    from agents.policies import RestingPolicy
+
     model = PPO(
-        "MlpPolicy",
+        RestingPolicy if config.policy == "resting" else "MlpPolicy",
         venv,
         learning_rate=config.learning_rate,
         n_steps=config.n_steps,
@@ -109,24 +116,33 @@ def train(
             deterministic=True,
         ),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
-        target := TargetCallback(config.target_every, normalize=venv, stop=stop_at_target, log=log),
     ]
+    target = None
+    if config.task == "ideal":  # the target is a cell of the ideal tier
+        target = TargetCallback(config.target_every, normalize=venv, stop=stop_at_target, log=log)
+        callbacks.append(target)
     if progress:
         callbacks.append(ProgressCallback(config.total_timesteps, log_file=log_file))
     model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
-    return out, target.met_at, target.met_steps
+    return out, None if target is None else target.met_at, None if target is None else target.met_steps
 
 
 def main(argv: list[str] | None = None) -> int:
-    defaults = TrainConfig()
+    from flutter_env.envs.tiers import TIERS
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", choices=list(TIERS), default="ideal",
+                        help="the tier to train on (default: ideal, PlateFlutterGround-v0)")  # fmt: skip
+    known, _ = parser.parse_known_args(argv)
+    defaults = TrainConfig.for_task(known.task)
     parser.add_argument(
         "--total-timesteps",
         type=cli.positive_int,
-        help=f"train this long (default: up to {defaults.total_timesteps:,}, stopping once the target is met)",
+        help="train this long (default: up to 1,000,000 steps on the ideal tier, stopping once the target is "
+        "met; 2,000,000 on the others)",
     )
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--vec", choices=("batched", "subproc"), default=defaults.vec,
@@ -165,14 +181,16 @@ def main(argv: list[str] | None = None) -> int:
         config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress,
         stop_at_target=args.total_timesteps is None,
     )  # fmt: skip
-    if met_at is None:
+    if config.task != "ideal":
+        print(f"trained policy written to {out}")
+    elif met_at is None:
         print(f"trained policy written to {out}; the target was not met")
     else:
         print(f"trained policy written to {out}; target met after {met_at:.0f} s ({met_steps:,} steps)")
     if not args.no_evaluate:
         from agents.evaluate import main as evaluate
 
-        evaluate(["--policy", str(out)])
+        evaluate(["--tiers", config.task, "--policy", str(out)])
     return 0
 
 

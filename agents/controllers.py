@@ -1,7 +1,9 @@
-"""Controllers with one interface: ``reset()`` at an episode start, ``predict(obs) -> action``.
+"""Controllers with one interface: ``reset(info)`` at an episode start, ``predict(obs) -> action``.
 
-Every controller sees what the environment shows (the scaled observation of
-``PlateFlutterGroundEnv``, default observation set) and returns an action in [-1, 1].
+Every controller sees what the environment shows: the scaled observation of
+``PlateFlutterGroundEnv`` (its ``observations`` names, newest frame last when stacked) and, at a
+reset, the env's ``info`` (the operating point a scheduled controller reads). It returns an action
+in [-1, 1].
 """
 
 from __future__ import annotations
@@ -11,23 +13,44 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
-from agents.linear_model import LinearModel
+from agents.config import TrainConfig
+from agents.linear_model import OUTPUTS
+from agents.lqg import GainSchedule, LQGDesign
 
-__all__ = ["Controller", "OpenLoop", "VelocityFeedback", "LQG", "PPOController"]
+__all__ = ["Controller", "OpenLoop", "VelocityFeedback", "LQG", "GainScheduledLQG", "PPOController"]
 
 
 class Controller:
-    """Base class: stateless unless a subclass keeps an estimate between steps."""
+    """Base class: stateless unless a subclass keeps an estimate between steps.
+
+    ``observations`` names the env's observed quantities (default: the four states).
+    """
 
     name = "controller"
+    observations: tuple[str, ...] = OUTPUTS
 
-    def reset(self) -> None:
-        """Forget the previous episode."""
+    @property
+    def env_arguments(self) -> dict:
+        """What the controller asks of the env beyond its tier (a PPO policy's stacked history)."""
+        return {}
+
+    def reset(self, info: dict | None = None) -> None:
+        """Forget the previous episode; ``info`` is the env's reset info."""
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    def _newest(self, observation: np.ndarray) -> np.ndarray:
+        """The newest frame of a (possibly stacked) observation."""
+        return np.asarray(observation, dtype=float).reshape(-1)[-len(self.observations) :]
+
+    def _channel(self, name: str) -> int:
+        if name not in self.observations:
+            raise ValueError(
+                f"{type(self).__name__} needs the observation {name!r}; the env observes {self.observations}"
+            )
+        return self.observations.index(name)
 
 
 class OpenLoop(Controller):
@@ -44,61 +67,82 @@ class VelocityFeedback(Controller):
     """``a = -(pitch_gain theta' + plunge_gain h')`` on the scaled rates, clipped to [-1, 1].
 
     A moment opposing the pitch rate adds the damping that flutter removes; the plunge term
-    adds a coupling through the centre-of-mass offset.
+    adds a coupling through the centre-of-mass offset. A zero gain needs no sensor.
     """
 
     pitch_gain: float = 2.0
     plunge_gain: float = 0.0
+    observations: tuple[str, ...] = OUTPUTS
     name: str = "velocity_feedback"
 
+    def __post_init__(self) -> None:
+        self._pitch = self._channel("theta_rate") if self.pitch_gain else None
+        self._plunge = self._channel("h_rate") if self.plunge_gain else None
+
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observation, dtype=float).reshape(-1)
-        action = -(self.pitch_gain * obs[3] + self.plunge_gain * obs[1])
+        obs = self._newest(observation)
+        action = -sum(gain * obs[i] for gain, i in ((self.pitch_gain, self._pitch), (self.plunge_gain, self._plunge))
+                      if i is not None)  # fmt: skip
         return np.array([np.clip(action, -1.0, 1.0)], dtype=np.float32)
 
 
 class LQG(Controller):
-    """LQG: an LQR on an identified linear model with a steady-state Kalman filter for its states.
-
-    The cost per step is ``y' Q y + r u^2`` with ``Q`` weighting the scaled pitch and plunge like
-    the environment's reward; the filter treats the model's error as process noise of size
-    ``process_noise`` and the observation as exact up to ``measurement_noise``.
-    """
+    """An LQG design (:func:`agents.lqg.design_lqg`) run as a current estimator on the measured
+    channels: ``z = z_prior + M (o - C z_prior)``, ``a = clip(-K z)``, the filter fed the clipped
+    action."""
 
     name = "lqg"
 
-    def __init__(
-        self,
-        model: LinearModel,
-        pitch_weight: float = 6.25,
-        plunge_weight: float = 2.0,
-        control_weight: float = 0.1,
-        process_noise: float = 1e-4,
-        measurement_noise: float = 1e-6,
-    ) -> None:
-        a, b, c = model.A, model.B, model.C
-        q_y = np.diag([plunge_weight, 0.0, pitch_weight, 0.0])
-        q = c.T @ q_y @ c
-        p = solve_discrete_are(a, b, q, np.array([[control_weight]]))
-        self.gain = np.linalg.solve(control_weight + b.T @ p @ b, b.T @ p @ a)
-        n = a.shape[0]
-        s = solve_discrete_are(a.T, c.T, process_noise * np.eye(n), measurement_noise * np.eye(c.shape[0]))
-        self.observer = s @ c.T @ np.linalg.inv(c @ s @ c.T + measurement_noise * np.eye(c.shape[0]))
-        self.model = model
+    def __init__(self, design: LQGDesign, observations: tuple[str, ...] = OUTPUTS) -> None:
+        self.observations = tuple(observations)
+        self.design = design
+        self._rows = [self._channel(OUTPUTS[i]) for i in design.measured]
         self.reset()
 
-    def reset(self) -> None:
-        self.state = np.zeros(self.model.A.shape[0])
+    def reset(self, info: dict | None = None) -> None:
+        self.state = np.zeros(self.design.A.shape[0])
+        self.last_action = 0.0
+
+    def estimate(self, observation: np.ndarray, applied: float) -> float:
+        """Update the estimate with the newest observation (``applied``: the last action) and
+        return the unclipped command ``-K z``."""
+        d = self.design
+        o = self._newest(observation)[self._rows]
+        prior = d.A @ self.state + d.B[:, 0] * applied
+        self.state = prior + d.M @ (o - d.C @ prior)
+        return float(-(d.K @ self.state)[0])
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        self.last_action = float(np.clip(self.estimate(observation, self.last_action), -1.0, 1.0))
+        return np.array([self.last_action], dtype=np.float32)
+
+
+class GainScheduledLQG(Controller):
+    """LQG designs over a grid of operating points (:class:`agents.lqg.GainSchedule`): at each
+    reset the designs around the V and H of the env's ``info`` are blended with bilinear weights
+    (each keeps its own estimate, fed the action actually applied)."""
+
+    name = "gain_scheduled_lqg"
+
+    def __init__(self, schedule: GainSchedule, observations: tuple[str, ...] = OUTPUTS) -> None:
+        self.observations = tuple(observations)
+        self.schedule = schedule
+        self._blend: list[tuple[float, LQG]] = []
+        self.last_action = 0.0
+
+    def reset(self, info: dict | None = None) -> None:
+        if info is None or "reduced_speed" not in info or "height" not in info:
+            raise ValueError("GainScheduledLQG.reset needs the env's reset info (its reduced_speed and height)")
+        weights = self.schedule.weights(float(info["reduced_speed"]), info["height"])
+        self._blend = [(w, LQG(self.schedule.designs[i][j], self.observations)) for (i, j), w in weights.items()]
         self.last_action = 0.0
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        y = np.asarray(observation, dtype=float).reshape(-1)[:4]
-        a, b, c = self.model.A, self.model.B, self.model.C
-        prior = a @ self.state + b[:, 0] * self.last_action
-        self.state = prior + self.observer @ (y - c @ prior)
-        action = float(np.clip(-(self.gain @ self.state)[0], -1.0, 1.0))
-        self.last_action = action
-        return np.array([action], dtype=np.float32)
+        if not self._blend:
+            raise RuntimeError("GainScheduledLQG: call reset(info) at the episode start")
+        command = sum(w * lqg.estimate(observation, self.last_action) for w, lqg in self._blend)
+        self.last_action = float(np.clip(command, -1.0, 1.0))
+        return np.array([self.last_action], dtype=np.float32)
 
 
 class PPOController(Controller):
@@ -116,6 +160,8 @@ class PPOController(Controller):
         if not model_file.exists():
             raise FileNotFoundError(f"PPOController: no trained policy at {model_file}; run train.py first")
         self.model = PPO.load(model_file, device="cpu")
+        config = directory / "config.json"
+        self.frames = TrainConfig.load(config).history_length if config.exists() else 1
         self.normalize = None
         stats = directory / "vecnormalize.pkl"
         if stats.exists():
@@ -132,7 +178,16 @@ class PPOController(Controller):
         """A controller of a model being trained, with its training env's normalisation (``None``: none)."""
         controller = cls.__new__(cls)
         controller.directory, controller.model, controller.normalize = None, model, normalize
+        controller.frames = 1
         return controller
+
+    @property
+    def env_arguments(self) -> dict:
+        return {"history_length": self.frames} if self.frames > 1 else {}
+
+    @property
+    def observation_shape(self) -> tuple[int, ...]:
+        return tuple(self.model.observation_space.shape)
 
     def __getstate__(self) -> dict:
         # SB3's unpickled VecNormalize cannot be pickled again: travel as the folder, load on arrival

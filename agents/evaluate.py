@@ -1,17 +1,22 @@
-"""Evaluate controllers on the same seeds and starting LCOs: ``python -m agents.evaluate``.
+"""Benchmark the controllers on every tier: ``python -m agents.evaluate``.
 
-For every controller and every (V, H) of the grid where the open-loop plate settles on a limit
-cycle, each episode starts from the same developed LCO (same seed, same phase) and runs
-``--steps`` steps with the controller. Reported (``--json`` prints one object):
+For each tier (``ideal`` = PlateFlutterGround-v0, ``realistic``, ``disturbed``; see
+:mod:`flutter_env.envs.tiers`) and every (V, H) cell of the grid, every controller plays the same
+``--seeds`` episodes of ``--steps`` steps (same seeds: the same start phases, sensor noise and
+gusts) from the tier's ``"auto"`` start: the developed LCO, or the switch-on state of the growing
+oscillation where the open loop reaches the ground first, or a disturbance where it decays.
+Reported per case (:mod:`agents.metrics`; mean, spread, min and max over the seeds): the episode
+return under the env's reward, RMS pitch and plunge over the fixed window, the oscillation about
+the mean and the static offset over its last 30 semichords, flutter periods to settle (about the
+rest point) and to suppress (``|theta| < 0.01`` for good), RMS and peak moment, saturation and
+ground strikes. Also:
 
-* ``pitch_amplitude``, ``plunge_amplitude``: half the peak-to-peak over the last fifth of the run;
-* ``pitch_reduction``, ``plunge_reduction``: 1 - amplitude / open-loop amplitude;
-* ``time_to_suppress``: semichords (and ``cycles_to_suppress``: open-loop flutter periods) until
-  |theta| stays below 5 % of the open-loop pitch amplitude; ``None`` if it never does;
-* ``rms_moment``, ``peak_moment`` (control moment coefficients), ``saturation`` (fraction of steps
-  at the action bound), ``ground_strike``, ``termination``;
-* per height, ``flutter_speed``: the lowest V of ``--flutter-speeds`` at which the closed loop,
-  started from a 0.05 rad disturbance, no longer returns to rest (|theta| < 0.005 at the end).
+* per tier and height, the closed-loop flutter speed of every controller
+  (:func:`agents.episodes.closed_loop_flutter_speed`, to 0.01, up to V = 4; it switches gusts
+  off, so the disturbed tier's would be the realistic tier's and is not run again);
+* the held-out set :data:`HELD_OUT` (operating points, plates and seeds that training never draws)
+  on the realistic and disturbed tiers;
+* the gain-scheduled LQG's loop margins at its design points.
 """
 
 from __future__ import annotations
@@ -19,298 +24,316 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from joblib import delayed
 
-from agents.controllers import LQG, Controller, OpenLoop, PPOController, VelocityFeedback
-from agents.linear_model import identify
-from flutter_env import InitialState, cli
+from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PPOController, VelocityFeedback
+from agents.episodes import closed_loop_flutter_speed, run_episode
+from agents.linear_model import OUTPUTS, identify
+from agents.lqg import GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
+from agents.metrics import episode_metrics, summarize
+from flutter_env import Plate, cli
 from flutter_env.analysis import period_in_samples
 from flutter_env.clusters import run_all
-from flutter_env.envs import PlateFlutterGroundEnv
-from flutter_env.envs.lco_cache import NoLimitCycle
-from flutter_env.plots import PAGE_WIDTH, figure, save, styled
+from flutter_env.envs.tiers import TIERS
 from flutter_env.progress import duration
+from flutter_env.registration import MAX_EPISODE_STEPS
 
-__all__ = ["build_controllers", "episode_metrics", "evaluate_grid", "main", "DESIGN_POINT", "VELOCITY_GAINS"]
+__all__ = [
+    "build_controllers",
+    "evaluate_cell",
+    "evaluate_tiers",
+    "main",
+    "DESIGN_POINT",
+    "VELOCITY_GAINS",
+    "HELD_OUT",
+    "HeldOutCase",
+    "SCHEDULE_WEIGHTS",
+]
 
-DESIGN_POINT = (1.95, 0.5)  # (V, H) where the LQG's model is identified and the gains were tuned
+DESIGN_POINT = (1.95, 0.5)  # (V, H) where the single-point LQG's model is identified and the gains were tuned
 VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_velocity_feedback()
+# The gain-scheduled LQG's control weight: with the reward's 0.1 the linear design saturates the
+# lagging, rate-limited actuator from a switch-on state and strikes the ground at V = 2.3,
+# H = 0.25; 1.0 keeps it on the plate over the realistic envelope (docs/control.md, its design).
+SCHEDULE_WEIGHTS = LQGWeights(control_weight=1.0)
+# Pulse-response length of the schedule's identifications: about 2.5 flutter periods. Longer
+# records let a strongly growing mode swamp the Hankel matrix (at V = 2.1, H = 0.25 a
+# 1000-step record gives a spurious second unstable pair; 200 and 400 steps agree).
+SCHEDULE_LENGTH = 400
 DEFAULT_POLICY = Path(__file__).parent / "policy"
-# An episode must span several flutter cycles (about 150 steps each) for amplitudes and periods
+# An episode must span several flutter cycles (about 150 steps each) for periods and the tail
 MIN_STEPS = 600
+DEFAULT_SPEEDS = (1.95, 2.25)
+DEFAULT_HEIGHTS = (0.3, 0.6, None)
+FLUTTER_HEIGHTS = (None, 1.0, 0.5, 0.25)
 
+
+@dataclass(frozen=True)
+class HeldOutCase:
+    """One test case training never draws: training draws V on a 0.01 grid, H on a 0.05 grid,
+    the Table 1 plate and seeds from 0; these lie between the grid points, three use other
+    plates, and the seeds start at 1000."""
+
+    reduced_speed: float
+    height: float | None
+    plate: Plate
+    seed: int
+
+
+HELD_OUT = (
+    HeldOutCase(2.005, 0.475, Plate(), 1000),
+    HeldOutCase(2.255, 0.325, Plate(), 1001),
+    HeldOutCase(2.375, 0.875, Plate(), 1002),
+    HeldOutCase(2.145, None, Plate(), 1003),
+    HeldOutCase(1.965, 0.275, Plate(), 1004),
+    HeldOutCase(2.195, 0.625, Plate(mu=25.0), 1005),
+    HeldOutCase(2.085, 0.425, Plate(x0=0.25), 1006),
+    HeldOutCase(2.315, 0.775, Plate(sigma=0.5), 1007),
+)
 
 # What evaluation.json's nulls mean (standard JSON has no Infinity).
 CONVENTIONS = {
-    "cycles_to_suppress": "null: the pitch never stays below 5 % of the open-loop amplitude",
-    "time_to_suppress": "null: as cycles_to_suppress",
-    "flutter_speed": "null: the closed loop returns to rest at every speed of the grid",
+    "H": "null: free air (no ground)",
+    "cycles_to_suppress": "null: |theta| never stays below 0.01 rad to the end (or the episode ended early); "
+    "in a summary, mean/std/min/max over the episodes where it does, 'never' counts the others",
+    "cycles_to_settle": "null: as cycles_to_suppress, for |theta - rest pitch|",
+    "flutter_speed": "null: the closed loop still damps the disturbance at V = 4",
 }
 
 
-def build_controllers(policy: Path | None) -> dict[str, Controller]:
-    """The baselines, and the PPO policy when ``policy`` holds one."""
+def policy_directory(tier: str) -> Path:
+    """Where the committed PPO policy of a tier lives (``agents/policy`` for the ideal tier)."""
+    return DEFAULT_POLICY if tier == "ideal" else Path(__file__).parent / f"policy-{tier}"
+
+
+def build_controllers(
+    tier: str, policy: Path | None = None, schedule: GainSchedule | None = None
+) -> dict[str, Controller]:
+    """The baselines of a tier, and its PPO policy when ``policy`` holds one (``schedule``: the
+    gain-scheduled LQG's designs when already built for the same actuator and sensors).
+
+    The velocity feedback and the single-point LQG are reference rows designed for the ideal
+    plant; they sense what the tier measures (no plunge rate outside the ideal tier: the
+    velocity feedback drops that term). The gain-scheduled LQG is designed with the tier's
+    actuator and sensors in the loop.
+    """
+    settings = TIERS[tier].settings
+    observations = tuple(settings.get("observations", OUTPUTS))
+    measured = tuple(name for name in observations if name in OUTPUTS)
+    pitch_gain, plunge_gain = VELOCITY_GAINS
     controllers: dict[str, Controller] = {
         "open_loop": OpenLoop(),
-        "velocity_feedback": VelocityFeedback(*VELOCITY_GAINS),
-        "lqg": LQG(identify(*DESIGN_POINT, length=1000)),
+        "velocity_feedback": VelocityFeedback(
+            pitch_gain, plunge_gain if "h_rate" in observations else 0.0, observations
+        ),
+        "lqg": LQG(design_lqg(identify(*DESIGN_POINT, length=1000), measured=measured), observations),
+        "gain_scheduled_lqg": GainScheduledLQG(schedule or tier_schedule(tier), observations),
     }
     if policy is not None and (Path(policy) / "model.zip").exists():
-        controllers["ppo"] = PPOController(policy)
+        ppo = PPOController(policy)
+        frames = len(observations) * ppo.frames
+        if ppo.observation_shape != (frames,):
+            raise ValueError(
+                f"the PPO policy in {policy} takes observations of shape {ppo.observation_shape}; the {tier} tier "
+                f"gives ({frames},) with its history: train one with `python train.py --task {tier}`"
+            )
+        controllers["ppo"] = ppo
     return controllers
 
 
-def run_episode(
-    controller: Controller,
-    v: float,
-    h: float,
-    seed: int,
+def tier_schedule(tier: str, n_jobs: int = 1) -> GainSchedule:
+    """The gain-scheduled LQG's designs for a tier's actuator, sensors and measured channels."""
+    settings = TIERS[tier].settings
+    observations = tuple(settings.get("observations", OUTPUTS))
+    measured = tuple(name for name in observations if name in OUTPUTS)
+    return build_schedule(
+        settings.get("actuator"),
+        settings.get("sensors"),
+        measured,
+        weights=SCHEDULE_WEIGHTS,
+        length=SCHEDULE_LENGTH,
+        n_jobs=n_jobs,
+    )
+
+
+def evaluate_cell(
+    controllers: dict[str, Controller],
+    tier: str,
+    reduced_speed: float,
+    height: float | None,
+    seeds: list[int],
     steps: int,
-    start: str = "lco",
-    initial: InitialState | None = None,
-) -> dict:
-    """One controlled episode; the raw histories."""
-    env = PlateFlutterGroundEnv(reduced_speed=v, height=h, start=start)
-    options = {"initial_state": initial} if initial is not None else None
-    obs, info = env.reset(seed=seed, options=options)
-    controller.reset()
-    theta, plunge, moment, saturated = [info["theta"]], [info["h"]], [], 0
-    termination = None
-    for _ in range(steps):
-        action = controller.predict(obs)
-        obs, _, terminated, _, info = env.step(action)
-        theta.append(info["theta"])
-        plunge.append(info["h"])
-        moment.append(info["control_moment"])
-        saturated += abs(float(action[0])) >= 0.999
-        if terminated:
-            termination = info["termination"]
-            break
-    return {
-        "theta": np.array(theta),
-        "h": np.array(plunge),
-        "moment": np.array(moment),
-        "saturated": saturated,
-        "termination": termination,
-        "n_elements": env.n_elements,
-    }
-
-
-def _amplitude(x: np.ndarray) -> float:
-    tail = x[-max(len(x) // 5, 2) :]
-    return 0.5 * float(tail.max() - tail.min())
-
-
-def episode_metrics(run: dict, reference_pitch: float, reference_plunge: float, period: float) -> dict:
-    """Metrics of one episode against the open-loop LCO (amplitudes and period in semichords)."""
-    theta, moment = run["theta"], run["moment"]
-    ds = 2.0 / run["n_elements"]
-    above = np.nonzero(np.abs(theta) >= 0.05 * reference_pitch)[0]
-    suppressed = above.size == 0 or above[-1] < len(theta) - 1 - max(int(period / ds), 1)
-    time = (0.0 if above.size == 0 else (above[-1] + 1) * ds) if suppressed and run["termination"] is None else None
-    pitch, plunge = _amplitude(theta), _amplitude(run["h"])
-    return {
-        "pitch_amplitude": pitch,
-        "plunge_amplitude": plunge,
-        "pitch_reduction": 1.0 - pitch / reference_pitch,
-        "plunge_reduction": 1.0 - plunge / reference_plunge,
-        "time_to_suppress": time,
-        "cycles_to_suppress": None if time is None else time / period,
-        "rms_moment": float(np.sqrt(np.mean(moment**2))) if moment.size else 0.0,
-        "peak_moment": float(np.max(np.abs(moment))) if moment.size else 0.0,
-        "saturation": run["saturated"] / max(moment.size, 1),
-        "ground_strike": run["termination"] == "ground",
-        "termination": run["termination"],
-    }
-
-
-def _cell(controllers: dict[str, Controller], v: float, h: float, seed: int, steps: int) -> list[dict]:
-    """All controllers from the same developed LCO; where the open-loop motion reaches the ground
-    before a cycle forms (or its cycle ends the episode), from the same 0.05 rad disturbance."""
-    start, initial = "lco", None
-    try:
-        reference = run_episode(OpenLoop(), v, h, seed, steps)
-    except NoLimitCycle as missing:
-        if missing.reason == "decays":  # stable open loop: nothing to suppress
-            return [{"V": v, "H": h, "controller": name, "skipped": str(missing)} for name in controllers]
-        reference = None  # the growing motion fails before a cycle forms: start from a disturbance
-    if reference is None or reference["termination"] is not None:
-        start, initial = "disturbance", InitialState(theta=0.05)
-        reference = run_episode(OpenLoop(), v, h, seed, steps, start=start, initial=initial)
-    if reference["termination"] is None:
-        ref_pitch, ref_plunge = _amplitude(reference["theta"]), _amplitude(reference["h"])
-    else:  # measure against the open-loop motion up to its end
-        ref_pitch = 0.5 * float(np.ptp(reference["theta"]))
-        ref_plunge = 0.5 * float(np.ptp(reference["h"]))
-    period = period_in_samples(reference["theta"]) * 2.0 / reference["n_elements"]
+    plate: Plate | None = None,
+) -> list[dict]:
+    """Every controller over the same seeds at one operating point; one row per controller with
+    its per-seed metrics and their summary. Cycles are counted in the open loop's period (of the
+    start cycle, or measured on its decaying motion after a disturbance start)."""
+    runs = {name: [run_episode(c, tier, reduced_speed, height, seed, steps, plate, start="auto") for seed in seeds]
+            for name, c in controllers.items()}  # fmt: skip
+    reference = runs["open_loop"][0]
+    samples = reference["period"] or period_in_samples(reference["theta"])
+    period = samples * 2.0 / reference["n_elements"]
     rows = []
-    for name, controller in controllers.items():
-        run = (
-            reference
-            if name == "open_loop"
-            else run_episode(controller, v, h, seed, steps, start=start, initial=initial)
-        )
+    for name, episodes in runs.items():
+        metrics = [episode_metrics(run, steps, period) for run in episodes]
+        for seed, m in zip(seeds, metrics):
+            m["seed"] = seed
         rows.append(
             {
+                "tier": tier,
                 "controller": name,
-                "V": v,
-                "H": h,
-                "start": start,
-                "open_loop_pitch_amplitude": ref_pitch,
+                "V": reduced_speed,
+                "H": height,
+                "start": reference["start"],
                 "open_loop_period": period,
-                **episode_metrics(run, ref_pitch, ref_plunge, period),
+                "episodes": metrics,
+                "summary": summarize([{k: v for k, v in m.items() if k != "seed"} for m in metrics]),
             }
         )
     return rows
 
 
-def _returns_to_rest(controller: Controller, v: float, h: float, steps: int) -> bool:
-    run = run_episode(controller, v, h, 0, steps, start="disturbance", initial=InitialState(theta=0.05))
-    return run["termination"] is None and float(np.max(np.abs(run["theta"][-max(len(run["theta"]) // 5, 2) :]))) < 0.005
-
-
-def closed_loop_flutter_speed(controller: Controller, h: float, speeds: list[float], steps: int) -> float | None:
-    """Lowest speed of ``speeds`` (ascending) at which the closed loop does not return to rest."""
-    for v in speeds:
-        if not _returns_to_rest(controller, v, h, steps):
-            return v
-    return None
-
-
-def evaluate_grid(
-    controllers: dict[str, Controller],
+def evaluate_tiers(
+    controllers: dict[str, dict[str, Controller]],
     speeds: list[float],
-    heights: list[float],
+    heights: list[float | None],
+    seeds: list[int],
     steps: int,
-    flutter_speeds: list[float],
-    seed: int = 0,
+    flutter_heights: list[float | None],
+    held_out: bool,
     n_jobs: int = -1,
     log_file: Path | None = None,
-) -> dict:
-    """Every controller at every (V, H) from its start, and each one's closed-loop flutter speed
-    per height; progress on stderr (a bar in a terminal, lines elsewhere) and in ``log_file``."""
-    grid = [delayed(_cell)(controllers, v, h, seed, steps) for h in heights for v in speeds]
-    cells = run_all(grid, n_jobs, "evaluation grid", unit="cell", log_file=log_file)
-    cases = [row for cell in cells for row in cell]
-    jobs = [(name, h) for h in heights for name in controllers]
-    searches = [delayed(closed_loop_flutter_speed)(controllers[name], h, flutter_speeds, steps) for name, h in jobs]
-    found = run_all(searches, n_jobs, "closed-loop flutter speeds", unit="search", log_file=log_file)
-    flutter = [{"controller": name, "H": h, "flutter_speed": v} for (name, h), v in zip(jobs, found)]
-    return {
-        "cases": cases,
-        "flutter_speeds": flutter,
-        "steps": steps,
-        "seed": seed,
-        "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]},
-        "velocity_gains": {"pitch": VELOCITY_GAINS[0], "plunge": VELOCITY_GAINS[1]},
-    }
+) -> dict[str, dict]:
+    """The grid, the closed-loop flutter speeds and the held-out set of every tier of
+    ``controllers`` (tier -> its controllers), all in one pool of workers so that none waits
+    for another tier's stragglers. The held-out set is for the tiers other than ideal; the
+    flutter search switches gusts off, so it is not run again for the disturbed tier."""
+    jobs: list[tuple[str, str, object]] = []  # (tier, part, key), longest kinds first for the pool
+    calls = []
+    for tier, mine in controllers.items():
+        for h in heights:
+            for v in speeds:
+                jobs.append((tier, "cases", None))
+                calls.append(delayed(evaluate_cell)(mine, tier, v, h, seeds, steps))
+    for tier, mine in controllers.items():
+        for h in flutter_heights if tier != "disturbed" else ():
+            for name in mine:
+                jobs.append((tier, "flutter_speeds", (name, h)))
+                calls.append(delayed(closed_loop_flutter_speed)(mine[name], tier, h))
+    for tier, mine in controllers.items():
+        for case in HELD_OUT if held_out and tier != "ideal" else ():
+            jobs.append((tier, "held_out", case))
+            calls.append(delayed(evaluate_cell)(mine, tier, case.reduced_speed, case.height, [case.seed], steps,
+                                                case.plate))  # fmt: skip
+    found = run_all(calls, n_jobs, "benchmark", unit="job", log_file=log_file)
+    result = {tier: {"cases": [], "flutter_speeds": []} for tier in controllers}
+    for (tier, part, key), value in zip(jobs, found):
+        if part == "flutter_speeds":
+            result[tier][part].append({"controller": key[0], "H": key[1], "flutter_speed": value})
+        elif part == "cases":
+            result[tier][part] += value
+        else:
+            result[tier].setdefault(part, []).extend({**row, "plate": _plate_changes(key.plate)} for row in value)
+    return result
+
+
+def _plate_changes(plate: Plate) -> dict:
+    """The plate's differences from Table 1 (empty for the Table 1 plate)."""
+    default = Plate()
+    return {k: v for k, v in vars(plate).items() if v != getattr(default, k)}
+
+
+def margins(schedule: GainSchedule) -> list[dict]:
+    """Loop margins of a gain-scheduled LQG at each design point of its schedule."""
+    rows = []
+    for i, v in enumerate(schedule.speeds):
+        for j, g in enumerate(schedule.inverse_heights):
+            m = loop_margins(schedule.designs[i][j])
+            rows.append({"V": v, "H": None if g == 0 else 1.0 / g, **m._asdict()})
+    return rows
 
 
 def tune_velocity_feedback(
     pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=(-4.0, -2.0, -1.0, 0.0), steps: int = 2000
 ):
-    """Grid search of the velocity-feedback gains at the design point: smallest final pitch
-    amplitude, ties broken by the lower RMS moment. Returns ``(pitch_gain, plunge_gain, table)``."""
-    v, h = DESIGN_POINT
+    """Grid search of the velocity-feedback gains at the design point of the ideal tier: smallest
+    final pitch oscillation, ties broken by the lower RMS moment. Returns ``(pitch_gain,
+    plunge_gain, table)``."""
     table = []
     for kp in pitch_gains:
         for kh in plunge_gains:
-            run = run_episode(VelocityFeedback(kp, kh), v, h, 0, steps)
-            table.append((kp, kh, _amplitude(run["theta"]), float(np.sqrt(np.mean(run["moment"] ** 2)))))
+            run = run_episode(VelocityFeedback(kp, kh), "ideal", *DESIGN_POINT, 0, steps)
+            m = episode_metrics(run, steps, 15.0)
+            table.append((kp, kh, m["pitch_oscillation"], m["rms_moment"]))
     best = min(table, key=lambda row: (round(row[2], 4), row[3]))
     return best[0], best[1], table
 
 
+def _mean(summary: dict, key: str) -> str:
+    value = summary[key]["mean"]
+    return "-" if value is None else f"{value:.3g}" if abs(value) < 10 else f"{value:.0f}"
+
+
 def _print_table(result: dict) -> None:
-    print(
-        f"{'controller':18s} {'V':>5s} {'H':>4s} {'start':>11s} {'pitch red.':>10s} {'plunge red.':>11s} "
-        f"{'cycles':>7s} {'rms M':>7s} {'peak M':>7s} {'sat.':>5s}  end"
-    )
-    for c in result["cases"]:
-        if "skipped" in c:
-            continue
-        cycles = "-" if c["cycles_to_suppress"] is None else f"{c['cycles_to_suppress']:.1f}"
+    for tier, part in result["tiers"].items():
+        print(f"\n{tier} tier ({TIERS[tier].id}), means over {result['seeds']} seeds:")
         print(
-            f"{c['controller']:18s} {c['V']:5.2f} {c['H']:4.1f} {c['start']:>11s} "
-            f"{c['pitch_reduction']:10.1%} {c['plunge_reduction']:11.1%} {cycles:>7s} "
-            f"{c['rms_moment']:7.4f} {c['peak_moment']:7.4f} {c['saturation']:5.2f}  {c['termination'] or ''}"
+            f"{'controller':19s} {'V':>5s} {'H':>5s} {'start':>11s} {'return':>7s} {'rms θ':>7s} {'osc. θ':>7s} "
+            f"{'offset':>8s} {'cycles':>6s} {'never':>5s} {'rms M':>7s} {'sat.':>5s} {'strikes':>7s}"
         )
-    skipped = sorted({(c["V"], c["H"], c["skipped"].split(";")[0]) for c in result["cases"] if "skipped" in c})
-    for v, h, reason in skipped:
-        print(f"skipped (V = {v:g}, H = {h:g}): {reason}")
-    print("closed-loop flutter speed (lowest V that no longer returns to rest):")
-    for f in result["flutter_speeds"]:
-        found = "> grid" if f["flutter_speed"] is None else f["flutter_speed"]
-        print(f"  {f['controller']:18s} H = {f['H']:g}: {found}")
-
-
-@styled
-def _plots(result: dict, controllers: dict[str, Controller], out: Path) -> None:
-    v, h = DESIGN_POINT
-    fig, grid = figure(PAGE_WIDTH, 5.0, 3, 1, sharex=True)
-    axes = grid[:, 0]
-    for name, controller in controllers.items():
-        run = run_episode(controller, v, h, 0, result["steps"])
-        s = np.arange(len(run["theta"])) * 2.0 / run["n_elements"]
-        axes[0].plot(s, run["theta"], lw=0.8, label=name)
-        axes[1].plot(s, run["h"], lw=0.8, label=name)
-        axes[2].plot(s[1:], run["moment"], lw=0.8, label=name)
-    axes[0].set(ylabel=r"pitch $\theta$ (rad)", title=f"Control from a developed LCO, V = {v}, H = {h} c")
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncols=len(controllers))
-    axes[1].set(ylabel="plunge $h$ (chords)")
-    axes[2].set(ylabel="control moment $C_m$", xlabel="reduced time $s$ (semichords)")
-    save(fig, out / "control_histories.png")
-
-    names = [n for n in controllers if n != "open_loop"]
-    cases = [c for c in result["cases"] if "skipped" not in c]
-    skipped = {(c["V"], c["H"]): c["skipped"].split(";")[0] for c in result["cases"] if "skipped" in c}
-    speeds = sorted({c["V"] for c in result["cases"]})
-    heights = sorted({c["H"] for c in result["cases"]})
-    fig, grid = figure(PAGE_WIDTH, 2.4, 1, len(names), sharey=True)
-    axes = grid[0]
-    for ax, name in zip(axes, names):
-        ax.grid(False)
-        values = np.full((len(heights), len(speeds)), np.nan)
-        for c in cases:
-            if c["controller"] == name:
-                values[heights.index(c["H"]), speeds.index(c["V"])] = 100 * c["pitch_reduction"]
-        image = ax.imshow(values, origin="lower", vmin=0, vmax=100, cmap="viridis", aspect="auto")
-        ax.set_xticks(range(len(speeds)), [f"{x:g}" for x in speeds])
-        ax.set_yticks(range(len(heights)), [f"{x:g}" for x in heights])
-        ax.set(title=name, xlabel="reduced speed $V$")
-        for (i, j), value in np.ndenumerate(values):
-            if math.isfinite(value):
-                text, colour = f"{value:.1f}", "white" if value < 60 else "black"
-            else:
-                text, colour = "no\nLCO", "gray"  # the open loop settles on no cycle there: no case to run
-            ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour)
-    axes[0].set_ylabel("height $H$ (chords)")
-    colorbar = fig.colorbar(image, ax=list(axes))
-    colorbar.set_label("pitch-amplitude reduction (%)")
-    if skipped:
-        fig.suptitle("Pitch-amplitude reduction from the developed LCO (no LCO: the open loop decays, not run)")
-    save(fig, out / "reduction_maps.png")
+        for c in part["cases"]:
+            s = c["summary"]
+            height = "free" if c["H"] is None else f"{c['H']:g}"
+            print(
+                f"{c['controller']:19s} {c['V']:5.2f} {height:>5s} {c['start']:>11s} {_mean(s, 'return'):>7s} "
+                f"{s['rms_pitch']['mean']:7.4f} {s['pitch_oscillation']['mean']:7.4f} "
+                f"{s['pitch_offset']['mean']:+8.4f} "
+                f"{_mean(s, 'cycles_to_suppress'):>6s} {s['cycles_to_suppress']['never']:5d} "
+                f"{s['rms_moment']['mean']:7.4f} {s['saturation']['mean']:5.2f} {s['ground_strikes']:7d}"
+            )
+        print("closed-loop flutter speed (lowest V whose oscillation no longer decays; '> 4': none up to 4):")
+        for f in part["flutter_speeds"]:
+            height = "free air" if f["H"] is None else f"H = {f['H']:g}"
+            print(
+                f"  {f['controller']:19s} {height:>9s}: {'> 4' if f['flutter_speed'] is None else f['flutter_speed']}"
+            )
+        if "held_out" in part:
+            print("held-out set: mean return (suppressed / ground strikes) over its cases")
+            for name in dict.fromkeys(r["controller"] for r in part["held_out"]):
+                mine = [r["summary"] for r in part["held_out"] if r["controller"] == name]
+                mean = math.fsum(s["return"]["mean"] for s in mine) / len(mine)
+                print(
+                    f"  {name:19s} {mean:7.0f} ({sum(s['suppressed'] for s in mine)}/{len(mine)} suppressed, "
+                    f"{sum(s['ground_strikes'] for s in mine)} strikes)"
+                )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m agents.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--tiers", nargs="+", choices=list(TIERS), default=list(TIERS))
     parser.add_argument(
-        "--policy", type=Path, default=DEFAULT_POLICY, help="folder with model.zip (default: the committed policy)"
+        "--policy",
+        type=Path,
+        help="folder with a PPO model.zip for every tier evaluated (default: the committed "
+        "policy of each tier: agents/policy, agents/policy-realistic, ...; none: no PPO row)",
     )
-    parser.add_argument("--speeds", type=cli.speed, nargs="+", default=[1.9, 1.95, 2.0, 2.1, 2.2])
-    parser.add_argument("--heights", type=cli.positive_float, nargs="+", default=[0.3, 0.5, 1.0])
+    parser.add_argument("--speeds", type=cli.speed, nargs="+", default=list(DEFAULT_SPEEDS))
     parser.add_argument(
-        "--steps", type=cli.positive_int, default=3000, help="steps per episode (150 steps ~ one flutter cycle)"
+        "--heights", type=cli.height, nargs="+", default=list(DEFAULT_HEIGHTS), help="chords; 'inf' for free air"
     )
     parser.add_argument(
-        "--flutter-speeds", type=cli.speed, nargs="+", default=[round(1.9 + 0.05 * i, 2) for i in range(15)]
+        "--seeds", type=cli.positive_int, default=5, help="episodes (start phases, noise, gusts) per cell"
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--steps", type=cli.positive_int, default=MAX_EPISODE_STEPS, help="steps per episode (150 ~ one flutter cycle)"
+    )
+    parser.add_argument("--flutter-heights", type=cli.height, nargs="*", default=list(FLUTTER_HEIGHTS))
+    parser.add_argument("--no-held-out", action="store_true", help="skip the held-out set")
     parser.add_argument("--jobs", type=cli.n_jobs, default=-1)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plots", action="store_true", help="write figures to --out")
@@ -318,24 +341,36 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.steps < MIN_STEPS:
         parser.error(f"--steps must be at least {MIN_STEPS} (the metrics need several flutter cycles)")
-    if not (args.policy / "model.zip").exists():
+    if args.policy is not None and not (args.policy / "model.zip").exists():
         parser.error(f"--policy {args.policy}: no model.zip there (train one with train.py)")
     start = time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
-    controllers = build_controllers(args.policy)
-    result = evaluate_grid(
+    seeds = list(range(args.seeds))
+    result: dict = {"tiers": {}, "steps": args.steps, "seeds": args.seeds, "conventions": CONVENTIONS,
+                    "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]}}  # fmt: skip
+    controllers, schedules = {}, {}
+    for tier in args.tiers:
+        settings = TIERS[tier].settings
+        loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations"))  # what the design sees
+        schedules[loop] = schedules.get(loop) or tier_schedule(tier, args.jobs)
+        controllers[tier] = build_controllers(tier, args.policy or policy_directory(tier), schedules[loop])
+    result["tiers"] = evaluate_tiers(
         controllers,
         args.speeds,
         args.heights,
+        seeds,
         args.steps,
-        sorted(args.flutter_speeds),
-        seed=args.seed,
+        args.flutter_heights,
+        held_out=not args.no_held_out,
         n_jobs=args.jobs,
         log_file=args.out / "evaluate.log",
     )
-    result["conventions"] = CONVENTIONS
+    for tier in args.tiers:
+        result["tiers"][tier]["margins"] = margins(controllers[tier]["gain_scheduled_lqg"].schedule)
     if args.plots:
-        _plots(result, controllers, args.out)
+        from agents.figures import evaluation_figures
+
+        evaluation_figures(result, controllers, args.out)
     (args.out / "evaluation.json").write_text(cli.to_json(result, indent=2))
     if args.json:
         print(cli.to_json(result))

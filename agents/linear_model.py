@@ -16,9 +16,10 @@ import numpy as np
 from flutter_env import Flow, InitialState, Plate, Simulation
 from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES
 
-__all__ = ["LinearModel", "identify"]
+__all__ = ["LinearModel", "identify", "OUTPUTS"]
 
-_STATE_SCALES = np.array([OBSERVATION_SCALES[k] for k in ("h", "h_rate", "theta", "theta_rate")])
+OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # the model's outputs, in the env's observation order
+_STATE_SCALES = np.array([OBSERVATION_SCALES[k] for k in OUTPUTS])
 
 
 @dataclass(frozen=True)
@@ -69,8 +70,9 @@ def identify(
         outputs.append(np.array(sim.state) / _STATE_SCALES)
     markov = np.array(outputs) / pulse  # y_{k+1} per unit action at step k: Y_1, Y_2, ...
     p, m = markov.shape[1], length // 2 - 1
-    h0 = np.block([[markov[i + j][:, None] for j in range(m)] for i in range(m)])
-    h1 = np.block([[markov[i + j + 1][:, None] for j in range(m)] for i in range(m)])
+    lags = np.add.outer(np.arange(m), np.arange(m))  # block (i, j) of the Hankel matrix is Y_{i+j}
+    h0 = markov[lags].transpose(0, 2, 1).reshape(m * p, m)
+    h1 = markov[lags + 1].transpose(0, 2, 1).reshape(m * p, m)
     u, s, vt = np.linalg.svd(h0, full_matrices=False)
     u, s, vt = u[:, :order], s[:order], vt[:order]
     root = np.sqrt(s)

@@ -14,8 +14,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.controllers import Controller, OpenLoop, PPOController
-from agents.evaluate import DESIGN_POINT, _amplitude, episode_metrics, run_episode
-from flutter_env.analysis import period_in_samples
+from agents.episodes import run_episode
+from agents.evaluate import DESIGN_POINT
 
 __all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
 
@@ -34,32 +34,41 @@ class TargetResult:
     ground_strike: bool
 
 
+def _amplitude(x: np.ndarray) -> float:
+    """Half the peak-to-peak over the last fifth of a history."""
+    tail = x[-max(len(x) // 5, 2) :]
+    return 0.5 * float(tail.max() - tail.min())
+
+
 class _Reference:
     """The open-loop run of the target episode (computed once)."""
 
     def __init__(self, seed: int) -> None:
-        run = run_episode(OpenLoop(), *DESIGN_POINT, seed, TARGET_STEPS)
-        self.pitch, self.plunge = _amplitude(run["theta"]), _amplitude(run["h"])
-        samples = period_in_samples(run["theta"])
-        self.period = samples * 2.0 / run["n_elements"]
-        self.period_steps = int(round(samples))
+        run = run_episode(OpenLoop(), "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
+        self.pitch = _amplitude(run["theta"])
+        self.period_steps = int(run["period"])  # the developed LCO's
+        self.ds = 2.0 / run["n_elements"]
 
 
 def meets_target(controller: Controller, seed: int = 0, reference: _Reference | None = None) -> TargetResult:
     """Run the target episode with ``controller`` and judge it."""
     reference = reference or _Reference(seed)
-    run = run_episode(controller, *DESIGN_POINT, seed, TARGET_STEPS)
-    metrics = episode_metrics(run, reference.pitch, reference.plunge, reference.period)
-    rest = float(np.max(np.abs(run["theta"][-reference.period_steps :])))
-    cycles = metrics["cycles_to_suppress"]
+    run = run_episode(controller, "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
+    theta = run["theta"]
+    above = np.nonzero(np.abs(theta) >= (1.0 - TARGET_REDUCTION) * reference.pitch)[0]
+    struck = run["termination"] is not None
+    held = above.size == 0 or above[-1] < len(theta) - 1 - reference.period_steps  # below for the last period
+    cycles = None if struck or not held else (0.0 if above.size == 0 else (above[-1] + 1) / reference.period_steps)
+    reduction = 1.0 - _amplitude(theta) / reference.pitch
+    rest = float(np.max(np.abs(theta[-reference.period_steps :])))
     met = (
-        metrics["pitch_reduction"] >= TARGET_REDUCTION
+        reduction >= TARGET_REDUCTION
         and cycles is not None
         and cycles <= TARGET_CYCLES
-        and not metrics["ground_strike"]
+        and not struck
         and rest <= REST_PITCH
     )
-    return TargetResult(bool(met), metrics["pitch_reduction"], cycles, rest, metrics["ground_strike"])
+    return TargetResult(bool(met), reduction, cycles, rest, run["termination"] == "ground")
 
 
 class TargetCallback(BaseCallback):

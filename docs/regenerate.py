@@ -95,7 +95,9 @@ class Run:
         from agents.evaluate import main as evaluate
 
         out = self.out if self.figures else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
+        self.evaluation_load, began = _load(), time.perf_counter()
         evaluate(["--out", str(out), *(["--plots"] if self.figures else [])])
+        self.evaluation_seconds = time.perf_counter() - began
         return json.loads((out / "evaluation.json").read_text())
 
 
@@ -416,7 +418,10 @@ def x0_table(run: Run) -> str:
 
 
 # -- control.md ------------------------------------------------------------------------------
-NAMES = {"velocity_feedback": "velocity feedback", "lqg": "LQG", "ppo": "PPO", "open_loop": "open loop"}
+from agents.figures import NAMES as CONTROLLER_NAMES  # noqa: E402
+
+NAMES = {**CONTROLLER_NAMES, "bang_bang": "bang-bang (probe)", "constant_moment": "constant moment (probe)",
+         "biased_loop": "biased loop (probe)"}  # fmt: skip
 
 
 def identified_model(run: Run) -> str:
@@ -433,71 +438,213 @@ def identified_model(run: Run) -> str:
     ).replace("-0.", "−0.")
 
 
-def control_target(run: Run) -> str:
-    result = run.evaluation
-    v, h = result["design_point"]["V"], result["design_point"]["H"]
-    cases = [c for c in result["cases"] if c["V"] == v and c["H"] == h and "skipped" not in c]
-    open_loop = next(c for c in cases if c["controller"] == "open_loop")
+def _height(h: float | None) -> str:
+    return "free air" if h is None else f"{h:g}"
+
+
+SPECTRA = {"von_karman": "von Kármán", "dryden": "Dryden"}
+
+
+def tiers_table(run: Run) -> str:
+    from flutter_env.envs.tiers import TIERS
+
     lines = [
-        f"Target cell, **H = {h:g}, V = {v:g}, from the developed LCO** (open-loop pitch "
-        f"{open_loop['pitch_amplitude']:.3f} rad, plunge {open_loop['plunge_amplitude']:.3f} c):",
+        "| tier | id | actuator (lag, rate limit, delay) | measured (noise), delay | V | H | air |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, tier in TIERS.items():
+        env = tier.settings
+        actuator, sensors = env.get("actuator"), env.get("sensors")
+        act = "ideal"
+        if actuator is not None:
+            unit = "semichord" if actuator.time_constant == 1 else "semichords"
+            act = f"{actuator.time_constant:g} {unit}, {actuator.rate_limit:g} per semichord, {actuator.delay} steps"
+        names = env.get("observations", ("h", "h_rate", "theta", "theta_rate"))
+        noise = {} if sensors is None else sensors.noise
+        measured = ", ".join(f"{n} ({noise[n]:g})" if n in noise else n for n in names)
+        measured += f"; {0 if sensors is None else sensors.delay} steps"
+        speeds = env.get("speed_range")
+        heights = env.get("height_range")
+        v = "1.95" if speeds is None else f"{speeds[0]:g}–{speeds[1]:g}"
+        h = "0.5" if heights is None else f"{heights[0]:g}–{heights[1]:g}"
+        if env.get("free_air_probability"):
+            h += f", free air {env['free_air_probability']:.0%}"
+        gust = env.get("gust")
+        air = "still"
+        if gust is not None:
+            air = f"{SPECTRA[gust.spectrum]} turbulence, σ_w/U = {gust.intensity:g}, L = {gust.scale_length:g} c"
+        lines.append(f"| {name} | `{tier.id}` | {act} | {measured} | {v} | {h} | {air} |")
+    return "\n".join(lines)
+
+
+def gaming_probes(run: Run) -> str:
+    from agents.controllers import GainScheduledLQG, OpenLoop
+    from agents.evaluate import DESIGN_POINT, evaluate_cell, tier_schedule
+    from agents.probes import probes
+
+    controllers = {"open_loop": OpenLoop(), "gain_scheduled_lqg": GainScheduledLQG(tier_schedule("ideal")), **probes()}
+    rows = evaluate_cell(controllers, "ideal", *DESIGN_POINT, list(range(5)), 2000)
+    v, h = DESIGN_POINT
+    lines = [
+        f"Ideal tier, V = {v:g}, H = {h:g}, from the developed LCO, seeds 0–4 (means):",
         "",
-        "| controller | pitch reduction | plunge reduction | cycles to < 5 % | RMS moment | peak moment | saturated "
-        "| ground strike |",
+        "| controller | return | suppressed | pitch oscillation (rad) | static offset (rad) | cycles to settle "
+        "| RMS moment | saturated |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for c in cases:
-        if c["controller"] == "open_loop":
+    for row in rows:
+        s = row["summary"]
+        settle = s["cycles_to_settle"]
+        settled = "never" if settle["mean"] is None else f"{settle['mean']:.1f}"
+        lines.append(
+            f"| {NAMES[row['controller']]} | {s['return']['mean']:.0f} | {s['suppressed']}/{s['episodes']} | "
+            f"{s['pitch_oscillation']['mean']:.4f} | {s['pitch_offset']['mean']:+.4f} | {settled} | "
+            f"{s['rms_moment']['mean']:.4f} | {_share(s['saturation']['mean'], 0)} |"
+        )
+    return "\n".join(lines).replace("+-", "−").replace("| -", "| −")
+
+
+def tier_results(run: Run) -> str:
+    result = run.evaluation
+    blocks = []
+    for tier, part in result["tiers"].items():
+        cells = list(dict.fromkeys((c["V"], c["H"]) for c in part["cases"]))
+        lines = [
+            f"**{tier}** ({len(cells)} cells: V ∈ {{{', '.join(f'{v:g}' for v in sorted({c[0] for c in cells}))}}} × "
+            f"H ∈ {{{', '.join(_height(h) for h in dict.fromkeys(c[1] for c in cells))}}}, "
+            f"{result['seeds']} seeds each):",
+            "",
+            "| controller | mean return | worst cell | suppressed | cycles to suppress | ended early "
+            "| worst offset (rad) | RMS moment | saturated |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name in dict.fromkeys(c["controller"] for c in part["cases"]):
+            mine = [c["summary"] for c in part["cases"] if c["controller"] == name]
+            episodes = [e for c in part["cases"] if c["controller"] == name for e in c["episodes"]]
+            returns = [s["return"]["mean"] for s in mine]
+            cycles = [e["cycles_to_suppress"] for e in episodes if e["cycles_to_suppress"] is not None]
+            cycles_text = "–" if not cycles else f"{np.mean(cycles):.1f} (max {max(cycles):.1f})"
+            held = [abs(e["pitch_offset"]) for e in episodes if not e["terminated"]]
+            lines.append(
+                f"| {NAMES[name]} | {np.mean(returns):.0f} | {min(returns):.0f} | "
+                f"{sum(e['suppressed'] for e in episodes)}/{len(episodes)} | {cycles_text} | "
+                f"{sum(e['terminated'] for e in episodes)} | {max(held, default=math.nan):.4f} | "
+                f"{np.mean([e['rms_moment'] for e in episodes]):.4f} | "
+                f"{_share(float(np.mean([e['saturation'] for e in episodes])), 0)} |"
+            )
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
+
+
+def flutter_speeds(run: Run) -> str:
+    result = run.evaluation
+    blocks = []
+    for tier, part in result["tiers"].items():
+        rows = part["flutter_speeds"]
+        if not rows:
             continue
-        cycles = "never" if c["cycles_to_suppress"] is None else f"{c['cycles_to_suppress']:.1f}"
-        lines.append(
-            f"| {NAMES[c['controller']]} | {_share(c['pitch_reduction'])} | {_share(c['plunge_reduction'])} | "
-            f"{cycles} | {c['rms_moment']:.4f} | {c['peak_moment']:.3f} | {_share(c['saturation'], 0)} | "
-            f"{'yes' if c['ground_strike'] else 'no'} |"
-        )
-    return "\n".join(lines)
+        names = list(dict.fromkeys(r["controller"] for r in rows))
+        lines = [f"| {tier}: H | " + " | ".join(NAMES[n] for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+        for h in dict.fromkeys(r["H"] for r in rows):
+            found = {r["controller"]: r["flutter_speed"] for r in rows if r["H"] == h}
+            lines.append(
+                f"| {_height(h)} | "
+                + " | ".join("> 4" if found[n] is None else f"{found[n]:.2f}" for n in names)
+                + " |"
+            )
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
 
 
-def control_grid(run: Run) -> str:
+def held_out(run: Run) -> str:
+    from agents.evaluate import HELD_OUT
+
     result = run.evaluation
-    cases = [c for c in result["cases"] if "skipped" not in c and c["controller"] != "open_loop"]
-    speeds = sorted({c["V"] for c in result["cases"]})
-    heights = sorted({c["H"] for c in result["cases"]})
+    cases = ", ".join(
+        f"({c.reduced_speed:g}, {_height(c.height)}"
+        + "".join(f", {k} = {v:g}" for k, v in vars(c.plate).items() if v != getattr(Plate(), k))
+        + f", seed {c.seed})"
+        for c in HELD_OUT
+    )
+    lines = [f"The cases (V, H, plate changes from Table 1, seed): {cases}.", ""]
+    for tier, part in result["tiers"].items():
+        if "held_out" not in part:
+            continue
+        lines += [f"| {tier} | mean return | worst case | suppressed | ended early |", "|---|---|---|---|---|"]
+        for name in dict.fromkeys(r["controller"] for r in part["held_out"]):
+            mine = [r["episodes"][0] for r in part["held_out"] if r["controller"] == name]
+            returns = [e["return"] for e in mine]
+            lines.append(
+                f"| {NAMES[name]} | {np.mean(returns):.0f} | {min(returns):.0f} | "
+                f"{sum(e['suppressed'] for e in mine)}/{len(mine)} | {sum(e['terminated'] for e in mine)} |"
+            )
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
+def lqg_margins(run: Run) -> str:
+    result = run.evaluation
+    rows = result["tiers"]["realistic"]["margins"]
+    heights = list(dict.fromkeys(r["H"] for r in rows))
     lines = [
-        f"Over the grid V ∈ {{{', '.join(f'{v:g}' for v in speeds)}}} × "
-        f"H ∈ {{{', '.join(f'{h:g}' for h in heights)}}}:",
-        "",
-        "| controller | least pitch reduction | cycles to < 5 % (range) | RMS moment (range) | ground strikes |",
-        "|---|---|---|---|---|",
+        "| V | " + " | ".join(f"H = {_height(h)}" for h in heights) + " |",
+        "|---" * (len(heights) + 1) + "|",
     ]
-    for name in dict.fromkeys(c["controller"] for c in cases):
-        mine = [c for c in cases if c["controller"] == name]
-        cycles = [c["cycles_to_suppress"] for c in mine if c["cycles_to_suppress"] is not None]
-        never = sum(c["cycles_to_suppress"] is None for c in mine)
-        moments = [c["rms_moment"] for c in mine]
-        span = f"{min(cycles):.1f}–{max(cycles):.1f}" + (f" ({never} never)" if never else "")
-        lines.append(
-            f"| {NAMES[name]} | {_share(min(c['pitch_reduction'] for c in mine))} | {span} | "
-            f"{min(moments):.4f}–{max(moments):.4f} | {sum(bool(c['ground_strike']) for c in mine)} |"
-        )
-    skipped = sorted({(c["V"], c["H"]) for c in result["cases"] if "skipped" in c}, key=lambda x: (x[1], x[0]))
-    lines += ["", "Cells where the open loop settles on no cycle (nothing to suppress, skipped): "]
-    lines[-1] += ", ".join(f"V = {v:g} at H = {h:g}" for v, h in skipped) + "."
-    return "\n".join(lines)
-
-
-def control_flutter(run: Run) -> str:
-    result = run.evaluation
-    names = list(dict.fromkeys(f["controller"] for f in result["flutter_speeds"]))
-    heights = sorted({f["H"] for f in result["flutter_speeds"]})
-    lines = ["| H | " + " | ".join(NAMES[n] for n in names) + " |", "|---" * (len(names) + 1) + "|"]
-    for h in heights:
+    for v in dict.fromkeys(r["V"] for r in rows):
         cells = []
-        for name in names:
-            v = next(f["flutter_speed"] for f in result["flutter_speeds"] if f["controller"] == name and f["H"] == h)
-            cells.append("> grid" if v is None else f"{v:g}")
-        lines.append(f"| {h:g} | " + " | ".join(cells) + " |")
+        for h in heights:
+            m = next(r for r in rows if r["V"] == v and r["H"] == h)
+            cells.append(f"{m['gain_lower']:.2f}–{m['gain_upper']:.2f}, {m['phase']:.0f}°, {m['delay']:.2f}")
+        lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+# Cells of the realistic tier where the gain-scheduled LQG's design choices were compared
+DESIGN_CELLS = ((2.2, 0.5), (2.4, 0.5), (2.1, 0.25), (2.3, 0.25), (2.4, 1.0), (2.4, None))
+
+
+def schedule_design(run: Run) -> str:
+    from agents.controllers import LQG
+    from agents.episodes import run_episode
+    from agents.evaluate import SCHEDULE_LENGTH
+    from agents.linear_model import identify
+    from agents.lqg import LQGWeights, design_lqg
+    from flutter_env.envs.tiers import TIERS
+
+    unstable = {}
+    for length in (200, SCHEDULE_LENGTH, 1000):
+        model = identify(2.1, 0.25, length=length)
+        unstable[length] = (int(np.sum(np.abs(np.linalg.eigvals(model.A)) > 1)), model.growth_rate)
+    settings = TIERS["realistic"].settings
+    measured = settings["observations"]
+    lines = [
+        "Unstable eigenvalues and growth rate (per semichord) of the model identified at V = 2.1, H = 0.25 from "
+        "pulse responses of " + ", ".join(f"{n} steps: {k}, {g:+.4f}" for n, (k, g) in unstable.items()) + ".",
+        "",
+        "Returns of the LQG designed at each cell itself (realistic tier, seed 0, 2000 steps; G: ended early), "
+        "by control weight:",
+        "",
+        "| control weight | " + " | ".join(f"V = {v:g}, {_height(h)}" for v, h in DESIGN_CELLS) + " |",
+        "|---" * (len(DESIGN_CELLS) + 1) + "|",
+    ]
+    models = {cell: identify(*cell, length=SCHEDULE_LENGTH) for cell in DESIGN_CELLS}
+    for weight in (0.1, 1.0):
+        cells = []
+        for cell in DESIGN_CELLS:
+            design = design_lqg(models[cell], settings["actuator"], settings["sensors"], measured,
+                                LQGWeights(control_weight=weight))  # fmt: skip
+            episode = run_episode(LQG(design, measured), "realistic", *cell, 0, 2000)
+            cells.append(f"{np.sum(episode['rewards']):.0f}" + (" G" if episode["termination"] else ""))
+        lines.append(f"| {weight:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def evaluate_time(run: Run) -> str:
+    seconds = run.evaluation_seconds
+    return (
+        f"`python -m agents.evaluate --plots` took {duration(seconds)} here ({time.strftime('%Y-%m-%d')}, "
+        f"{run.evaluation_load}, LCO cache warm)."
+    )
 
 
 BLOCKS = [
@@ -517,9 +664,14 @@ BLOCKS = [
     Block("work_per_cycle", "validation.md", "checked", work_per_cycle),
     Block("x0", "validation.md", "checked", x0_table),
     Block("identified_model", "control.md", "checked", identified_model),
-    Block("control_target", "control.md", "checked", control_target),
-    Block("control_grid", "control.md", "checked", control_grid),
-    Block("control_flutter", "control.md", "checked", control_flutter),
+    Block("tiers", "control.md", "checked", tiers_table),
+    Block("gaming_probes", "control.md", "checked", gaming_probes),
+    Block("tier_results", "control.md", "checked", tier_results),
+    Block("flutter_speeds", "control.md", "checked", flutter_speeds),
+    Block("held_out", "control.md", "checked", held_out),
+    Block("lqg_margins", "control.md", "checked", lqg_margins),
+    Block("schedule_design", "control.md", "checked", schedule_design),
+    Block("evaluate_time", "control.md", "measured", evaluate_time),
 ]
 
 

@@ -8,26 +8,41 @@ from __future__ import annotations
 
 import gymnasium
 
-__all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLD", "register"]
+__all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLD", "TIER_IDS", "register"]
 
 # Time limit of the registered ids: about 13 flutter cycles near the ground at N_el = 20
 # (150 steps a cycle), long enough to see a controller suppress the LCO and hold the plate.
 MAX_EPISODE_STEPS = 2000
 # The return that counts as solved over one default episode (from the developed LCO at V = 1.95,
-# H = 0.5): below every controller of the evaluation that suppresses the LCO (seeds 0-4: velocity
-# feedback 1,808-1,825, LQG 1,886-1,898, the committed PPO 1,880-1,891) and 6 times the open loop's
-# 277-286. A slow test checks both sides (tests/test_agents.py).
+# H = 0.5): below every controller of the evaluation that suppresses the LCO, above the open loop
+# (about 280) and the gaming probes of agents/probes.py (docs/control.md lists their returns). A
+# slow test checks both sides (tests/test_agents.py). The harder tiers set none: what counts as
+# solved there is what the benchmark is for.
 REWARD_THRESHOLD = 1800.0
 
 
+# The harder tiers (flutter_env.envs.tiers): id -> module attribute of its entry points.
+TIER_IDS = {
+    "PlateFlutterGroundRealistic-v0": "realistic",
+    "PlateFlutterGroundDisturbed-v0": "disturbed",
+}
+
+
 def register() -> None:
-    """Register ``PlateFlutterGround-v0`` (once; a repeated call changes nothing)."""
-    if "PlateFlutterGround-v0" in gymnasium.registry:
-        return
-    gymnasium.register(
-        id="PlateFlutterGround-v0",
-        entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
-        vector_entry_point="flutter_env.envs.vector:PlateFlutterGroundVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-        reward_threshold=REWARD_THRESHOLD,
-    )
+    """Register ``PlateFlutterGround-v0`` and the tiers (once; a repeated call changes nothing)."""
+    if "PlateFlutterGround-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="PlateFlutterGround-v0",
+            entry_point="flutter_env.envs.plate_flutter_ground:PlateFlutterGroundEnv",
+            vector_entry_point="flutter_env.envs.vector:PlateFlutterGroundVectorEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+            reward_threshold=REWARD_THRESHOLD,
+        )
+    for env_id, name in TIER_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id,
+                entry_point=f"flutter_env.envs.tiers:{name}",
+                vector_entry_point=f"flutter_env.envs.tiers:{name}_vector",
+                max_episode_steps=MAX_EPISODE_STEPS,
+            )

@@ -9,8 +9,11 @@ import pytest
 from conftest import assert_usage_error
 
 from agents.controllers import LQG, OpenLoop, PPOController, VelocityFeedback
-from agents.evaluate import DEFAULT_POLICY, DESIGN_POINT, _cell, episode_metrics
+from agents.evaluate import DEFAULT_POLICY, DESIGN_POINT, evaluate_cell
 from agents.linear_model import identify
+from agents.lqg import design_lqg
+from agents.metrics import episode_metrics
+from agents.probes import probes
 from flutter_env.analysis import zero_crossing
 from flutter_env.stability import critical_speed_from_damping
 
@@ -34,7 +37,7 @@ def test_identified_model_reproduces_the_flutter_speed(design_model):
 
 
 def test_controllers_obey_the_action_bounds(design_model, rng):
-    controllers = [OpenLoop(), VelocityFeedback(2.0, -4.0), LQG(design_model)]
+    controllers = [OpenLoop(), VelocityFeedback(2.0, -4.0), LQG(design_lqg(design_model))]
     if (DEFAULT_POLICY / "model.zip").exists():
         controllers.append(PPOController(DEFAULT_POLICY))
     for controller in controllers:
@@ -44,34 +47,56 @@ def test_controllers_obey_the_action_bounds(design_model, rng):
             assert action.shape == (1,) and action.dtype == np.float32 and -1.0 <= action[0] <= 1.0
 
 
-def test_metrics_on_a_synthetic_decay():
-    n, steps = 20, 3000
-    s = np.arange(steps + 1) * 2.0 / n
-    theta = 0.2 * np.exp(-0.02 * s) * np.sin(0.4 * s)
-    run = {
+def _synthetic_run(theta: np.ndarray, n: int = 20) -> dict:
+    steps = len(theta) - 1
+    return {
         "theta": theta,
         "h": 0.5 * theta,
         "moment": np.full(steps, 0.05),
-        "saturated": 300,
+        "command": np.r_[np.ones(steps // 10), np.zeros(steps - steps // 10)],
+        "rewards": np.full(steps, 0.5),
         "termination": None,
         "n_elements": n,
     }
-    m = episode_metrics(run, reference_pitch=0.2, reference_plunge=0.1, period=2 * np.pi / 0.4)
-    # |theta| < 0.05 * 0.2 once 0.2 exp(-0.02 s) < 0.01: s > 150, within one period of samples
-    assert 140 < m["time_to_suppress"] < 151
-    assert m["pitch_reduction"] > 0.99 and m["plunge_reduction"] > 0.99
-    assert m["rms_moment"] == pytest.approx(0.05) and m["saturation"] == pytest.approx(0.1)
-    assert not m["ground_strike"]
+
+
+def test_metrics_on_a_synthetic_decay():
+    steps, period = 3000, 2 * np.pi / 0.4
+    s = np.arange(steps + 1) * 0.1
+    m = episode_metrics(_synthetic_run(0.2 * np.exp(-0.02 * s) * np.sin(0.4 * s)), steps, period)
+    # |theta| < 0.01 for good once 0.2 exp(-0.02 s) < 0.01: s > 149.8, within a quarter period of samples
+    assert 149.8 - period / 4 < m["cycles_to_suppress"] * period < 149.9
+    assert m["cycles_to_settle"] == m["cycles_to_suppress"]
+    assert m["pitch_oscillation"] < 1e-3 and abs(m["pitch_offset"]) < 1e-3
+    assert m["return"] == pytest.approx(1500.0) and m["rms_moment"] == pytest.approx(0.05)
+    assert m["saturation"] == pytest.approx(0.1) and m["suppressed"] and not m["ground_strike"]
+
+
+def test_metrics_keep_a_static_offset_apart_from_the_oscillation():
+    steps, period = 3000, 2 * np.pi / 0.4
+    s = np.arange(steps + 1) * 0.1
+    m = episode_metrics(_synthetic_run(0.03 + 0.2 * np.exp(-0.02 * s) * np.sin(0.4 * s)), steps, period)
+    assert m["pitch_offset"] == pytest.approx(0.03, abs=1e-4) and m["pitch_oscillation"] < 1e-3
+    assert m["cycles_to_settle"] is not None and m["cycles_to_suppress"] is None and not m["suppressed"]
+    assert m["rms_pitch"] > 0.03
+
+
+def test_an_early_end_keeps_its_last_state_for_the_rest_of_the_window():
+    steps = 2000
+    theta = np.linspace(0.0, 0.3, 101)  # the plate reached the ground after 100 steps
+    run = {**_synthetic_run(theta), "termination": "ground"}
+    m = episode_metrics(run, steps, 15.0)
+    assert m["rms_pitch"] > 0.29 and m["ground_strike"] and m["terminated"] and not m["suppressed"]
+    assert m["cycles_to_suppress"] is None and m["return"] == pytest.approx(50.0)
 
 
 def test_lqg_suppresses_the_design_lco(design_model):
-    rows = {
-        r["controller"]: r for r in _cell({"open_loop": OpenLoop(), "lqg": LQG(design_model)}, *DESIGN_POINT, 0, 2500)
-    }
-    # the reference is the developed LCO (0.23 rad near the ground), not a small disturbance
-    assert rows["open_loop"]["start"] == "lco" and rows["open_loop"]["open_loop_pitch_amplitude"] > 0.2
-    lqg = rows["lqg"]
-    assert lqg["pitch_reduction"] > 0.95 and lqg["cycles_to_suppress"] < 5
+    controllers = {"open_loop": OpenLoop(), "lqg": LQG(design_lqg(design_model))}
+    rows = {r["controller"]: r for r in evaluate_cell(controllers, "ideal", *DESIGN_POINT, [0], 2500)}
+    # the start is the developed LCO (0.23 rad near the ground), not a small disturbance
+    assert rows["open_loop"]["start"] == "lco" and rows["open_loop"]["summary"]["rms_pitch"]["mean"] > 0.1
+    lqg = rows["lqg"]["episodes"][0]
+    assert lqg["suppressed"] and lqg["cycles_to_suppress"] < 5
     assert 0.0 < lqg["rms_moment"] and lqg["saturation"] < 0.5  # a smooth loop, not bang-bang
 
 
@@ -122,7 +147,7 @@ def test_committed_policy_holds_a_disturbed_plate():
     assert thetas["ppo"] < 0.01 < thetas["open_loop"]
 
 
-def test_only_a_decaying_open_loop_skips_a_cell(monkeypatch):
+def test_a_cache_error_is_not_taken_for_a_missing_cycle(monkeypatch):
     import agents.evaluate as evaluate
 
     def broken(*args, **kwargs):
@@ -130,7 +155,7 @@ def test_only_a_decaying_open_loop_skips_a_cell(monkeypatch):
 
     monkeypatch.setattr("flutter_env.envs.plate_flutter_ground.developed_lco", broken)
     with pytest.raises(ValueError, match="cache error"):
-        evaluate._cell({"open_loop": OpenLoop()}, 1.95, 0.5, 0, 200)
+        evaluate.evaluate_cell({"open_loop": OpenLoop()}, "ideal", 1.95, 0.5, [0], 200)
 
 
 def test_ppo_controller_travels_to_worker_processes():
@@ -149,12 +174,10 @@ def test_missing_policy_tells_what_to_do(tmp_path):
 
 @pytest.mark.slow
 def test_committed_ppo_policy_meets_the_near_ground_target():
-    rows = {
-        r["controller"]: r
-        for r in _cell({"open_loop": OpenLoop(), "ppo": PPOController(DEFAULT_POLICY)}, 1.95, 0.5, 0, 3000)
-    }
-    ppo = rows["ppo"]
-    assert ppo["pitch_reduction"] >= 0.95
+    controllers = {"open_loop": OpenLoop(), "ppo": PPOController(DEFAULT_POLICY)}
+    rows = {r["controller"]: r for r in evaluate_cell(controllers, "ideal", 1.95, 0.5, [0], 3000)}
+    ppo, open_loop = rows["ppo"]["episodes"][0], rows["open_loop"]["episodes"][0]
+    assert ppo["pitch_oscillation"] <= 0.05 * open_loop["pitch_oscillation"]
     assert ppo["cycles_to_suppress"] is not None and ppo["cycles_to_suppress"] <= 10
     assert not ppo["ground_strike"] and ppo["saturation"] < 0.5
 
@@ -168,6 +191,8 @@ def test_committed_ppo_policy_meets_the_near_ground_target():
         (["--heights", "0.5", "x"], "not a number"),
         (["--speeds", "-1"], "--speeds"),
         (["--jobs", "0"], "--jobs"),
+        (["--tiers", "hard"], "--tiers"),
+        (["--seeds", "0"], "--seeds"),
     ],
 )
 def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
@@ -215,42 +240,16 @@ def test_training_with_one_seed_gives_the_same_model_bits(tmp_path, monkeypatch)
         assert torch.equal(a, b)
 
 
-class ConstantMoment:
-    """A full constant moment with no sensing: a gaming probe for the solved threshold."""
-
-    def reset(self) -> None:
-        pass
-
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        return np.ones(1, dtype=np.float32)
-
-
-class BangBang:
-    """Always saturated, switching on the sign of one observation (2: pitch, 3: pitch rate): a
-    gaming probe; on pitch it holds the plate near zero while paying the full action cost."""
-
-    def __init__(self, index: int) -> None:
-        self.index = index
-
-    def reset(self) -> None:
-        pass
-
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        return -np.sign(observation[self.index : self.index + 1]).astype(np.float32)
-
-
 @pytest.mark.slow
 def test_reward_threshold_separates_suppression_from_the_open_loop_and_gaming_probes(design_model):
     import gymnasium as gym
 
     threshold = gym.spec("PlateFlutterGround-v0").reward_threshold
     controllers = {
-        "lqg": LQG(design_model),
+        "lqg": LQG(design_lqg(design_model)),
         "ppo": PPOController(DEFAULT_POLICY),
         "open_loop": OpenLoop(),
-        "constant": ConstantMoment(),
-        "bang_bang_pitch": BangBang(2),
-        "bang_bang_rate": BangBang(3),
+        **probes(),
     }
     returns = {}
     for name, controller in controllers.items():
@@ -302,3 +301,20 @@ def test_rllib_ppo_trains_a_few_iterations_locally(tmp_path, capsys):
     assert [line.split(":")[1].split(",")[0].strip() for line in lines] == ["400 steps", "800 steps"]
     assert all("mean episode return" in line and "nan" not in line for line in lines)
     assert any(out.iterdir())  # the checkpoint
+
+
+def test_resting_policy_commands_no_moment_at_rest():
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.policies import RestingPolicy
+    from flutter_env.envs import PlateFlutterGroundEnv
+
+    env = PlateFlutterGroundEnv(start="disturbance", observations=("h", "theta", "theta_rate"), history_length=2)
+    model = PPO(RestingPolicy, env, n_steps=64, batch_size=64, seed=0, device="cpu")
+    with torch.no_grad():
+        for layer in model.policy.action_net.parameters():
+            layer.add_(0.5)  # a bias an ordinary MLP would turn into a moment at rest
+    rest, _ = model.predict(np.zeros(6, dtype=np.float32), deterministic=True)
+    moved, _ = model.predict(np.full(6, 0.3, dtype=np.float32), deterministic=True)
+    assert rest[0] == 0.0 and moved[0] != 0.0

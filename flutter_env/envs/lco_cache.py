@@ -1,4 +1,10 @@
-"""Developed limit cycles, computed once per parameter set and cached on disk.
+"""Developed limit cycles and switch-on states, computed once per parameter set and cached on disk.
+
+A *developed LCO* is the open-loop cycle the plate settles on. Where the growing open-loop motion
+reaches the ground before a cycle forms, a *switch-on state* is the developed growing
+oscillation instead: the state one flutter period before the pitch first passes
+:data:`SWITCH_ON_PITCH` (or before the plate reaches the ground, if that comes first), so that a
+controller switched on there meets a large, still-growing oscillation, not a small disturbance.
 
 The cache lives under ``$FLUTTER_ENV_CACHE`` or the user's cache directory
 (``platformdirs.user_cache_dir("flutter_env")``), one ``.npz`` file per parameter set, keyed by
@@ -18,6 +24,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import tempfile
 import warnings
@@ -33,7 +40,16 @@ from flutter_env.simulation import Simulation, SimulationError
 from flutter_env.stability import SettleCriteria, settle
 from flutter_env.state import Snapshot, state_arrays, state_from_arrays
 
-__all__ = ["cache_directory", "developed_lco", "DevelopedLCO", "NoLimitCycle", "LCO_CRITERIA", "CACHE_FORMAT"]
+__all__ = [
+    "cache_directory",
+    "developed_lco",
+    "switch_on_state",
+    "DevelopedLCO",
+    "NoLimitCycle",
+    "LCO_CRITERIA",
+    "SWITCH_ON_PITCH",
+    "CACHE_FORMAT",
+]
 
 # Layout of the files; bump when it changes (old files are then moved aside and recomputed).
 CACHE_FORMAT = 2
@@ -43,6 +59,10 @@ LCO_CRITERIA = SettleCriteria(chunk=400.0, max_length=20000.0, tolerance=2e-3, r
 # The open-loop run starts from this pitch disturbance (rad); the cycle it settles on does not
 # depend on it for the supercritical onsets of the model.
 START_PITCH = 0.05
+# The growing oscillation is "developed" once its pitch reaches this (rad): about the near-ground
+# LCO amplitude at V = 1.95, H = 0.5 (0.23 rad), so switch-on and LCO starts ask for the same
+# authority; the controller is switched on one period before it.
+SWITCH_ON_PITCH = 0.2
 
 
 class NoLimitCycle(ValueError):
@@ -62,7 +82,8 @@ class NoLimitCycle(ValueError):
 
 
 class DevelopedLCO(NamedTuple):
-    """A developed limit cycle: the state at its end, its pitch amplitude (rad) and period (steps)."""
+    """A developed limit cycle (or switch-on state): the state at its end, its pitch amplitude
+    (rad; for a switch-on state the largest |theta| of the period before it) and period (steps)."""
 
     snapshot: Snapshot
     pitch_amplitude: float
@@ -79,7 +100,7 @@ def cache_directory() -> Path:
     return Path(user_cache_dir("flutter_env"))
 
 
-def _key(sim: Simulation) -> str:
+def _key(sim: Simulation, kind: str) -> str:
     from flutter_env import __version__
 
     settings = {
@@ -90,6 +111,8 @@ def _key(sim: Simulation) -> str:
         "contact_clearance": sim.contact_clearance,
         "criteria": dataclasses.asdict(LCO_CRITERIA),
     }
+    if kind != "lco":  # LCO keys stay as they were before switch-on states existed
+        settings.update(kind=kind, switch_on_pitch=SWITCH_ON_PITCH)
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -113,14 +136,53 @@ def developed_lco(
     NoLimitCycle
         If the motion decays to rest, reaches the ground, fails or forms no steady cycle.
     """
-    flow = Flow(
-        reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH)
-    )
-    sim = Simulation(plate, flow, wake=wake, solver=solver, contact_clearance=contact_clearance)
+    return _cached("lco", plate, reduced_speed, height, n_elements, wake, solver, contact_clearance)
+
+
+def switch_on_state(
+    plate: Plate,
+    reduced_speed: float,
+    height: float | None,
+    n_elements: int,
+    wake: WakeSettings,
+    solver: SolverSettings,
+    contact_clearance: float | None = None,
+) -> DevelopedLCO:
+    """Run open loop from a small pitch disturbance until ``|theta|`` first passes
+    :data:`SWITCH_ON_PITCH` or the plate reaches the ground, and return the state one flutter
+    period earlier (cached like :func:`developed_lco`).
+
+    Raises
+    ------
+    NoLimitCycle
+        ``"decays"`` if the motion decays to rest, ``"unsteady"`` if it neither passes the pitch nor
+        reaches the ground within the maximum length (it settles on a smaller cycle: use
+        :func:`developed_lco`), ``"failed"`` if the model fails or too few oscillations precede the end.
+    """
+    return _cached("switch-on", plate, reduced_speed, height, n_elements, wake, solver, contact_clearance)
+
+
+def _cached(
+    kind: str,
+    plate: Plate,
+    reduced_speed: float,
+    height: float | None,
+    n_elements: int,
+    wake: WakeSettings,
+    solver: SolverSettings,
+    contact_clearance: float | None,
+) -> DevelopedLCO:
+    def start() -> Simulation:
+        flow = Flow(
+            reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH)
+        )
+        return Simulation(plate, flow, wake=wake, solver=solver, contact_clearance=contact_clearance)
+
+    sim = start()
     directory = cache_directory()
-    key = _key(sim)
-    path = directory / f"lco-{key}.npz"
-    none_path = directory / f"lco-{key}.none.json"
+    key = _key(sim, kind)
+    path = directory / f"{kind}-{key}.npz"
+    none_path = directory / f"{kind}-{key}.none.json"
     known = _load_none(none_path)
     if known is not None:
         raise known
@@ -129,13 +191,55 @@ def developed_lco(
         if cached is not None:
             return cached
     try:
-        result = _compute(sim, reduced_speed, height)
+        result = _compute(sim, reduced_speed, height) if kind == "lco" else _switch_on(start, reduced_speed, height)
     except NoLimitCycle as missing:
         entry = {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}
         _write(none_path, lambda handle: handle.write(json.dumps(entry).encode()))
         raise
     _write(path, lambda handle: _save(handle, result))
     return result
+
+
+def _switch_on(start, reduced_speed: float, height: float | None) -> DevelopedLCO:
+    """The switch-on state: a first run finds where the growing motion ends (the pitch passes
+    :data:`SWITCH_ON_PITCH`, or the plate reaches the ground), a second identical run stops one
+    period before that and takes the snapshot."""
+    where = f"V = {reduced_speed}, H = {height}"
+    sim = start()
+    per_semichord = sim.n_elements / 2.0
+    chunk = int(round(LCO_CRITERIA.chunk * per_semichord))
+    max_steps = math.ceil(LCO_CRITERIA.max_length * per_semichord)
+    end = None
+    try:
+        while end is None:
+            theta = sim.run(chunk).theta
+            passed = np.nonzero(np.abs(theta) >= SWITCH_ON_PITCH)[0]
+            if passed.size:
+                end = int(passed[0])
+            elif np.max(np.abs(theta[-chunk:])) < LCO_CRITERIA.rest_amplitude:
+                raise NoLimitCycle("decays", f"no switch-on state at {where}: the motion decays")
+            elif sim.step_count >= max_steps:
+                raise NoLimitCycle(
+                    "unsteady",
+                    f"no switch-on state at {where}: |theta| stays below {SWITCH_ON_PITCH} rad within "
+                    f"{LCO_CRITERIA.max_length:g} semichords without reaching the ground (start from the LCO)",
+                )
+    except SimulationError as err:
+        if err.cause != "ground":
+            raise NoLimitCycle("failed", f"the open-loop motion at {where} fails ({err})") from err
+        theta = sim.history.theta
+        passed = np.nonzero(np.abs(theta) >= SWITCH_ON_PITCH)[0]
+        end = int(passed[0]) if passed.size else len(theta) - 1
+    try:
+        period = int(round(period_in_samples(theta[max(0, end - chunk) : end])))
+    except ValueError as err:
+        raise NoLimitCycle("failed", f"no switch-on state at {where}: too few oscillations before {err}") from err
+    if end - period < 1:
+        raise NoLimitCycle("failed", f"no switch-on state at {where}: the motion ends within its first period")
+    sim = start()
+    history = sim.run(end - period)
+    amplitude = float(np.max(np.abs(history.theta[-period:])))
+    return DevelopedLCO(sim.snapshot(), amplitude, period)
 
 
 def _compute(sim: Simulation, reduced_speed: float, height: float | None) -> DevelopedLCO:

@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
-from flutter_env.envs.lco_cache import developed_lco
+from flutter_env.envs.lco_cache import NoLimitCycle, developed_lco, switch_on_state
 from flutter_env.params import (
     GUST_TYPES,
     Flow,
@@ -50,6 +50,7 @@ OBSERVATION_SCALES = {
 }
 OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
 _OPTIONS = {"reduced_speed", "height", "initial_state", "start", "gust"}
+STARTS = ("lco", "switch_on", "auto", "disturbance")
 # A random discrete gust (random_gust=True) arrives at a uniformly drawn reduced time within this
 # many semichords of the episode start: well inside the default 2000-step (200-semichord) episode.
 RANDOM_GUST_WINDOW = 100.0
@@ -162,10 +163,28 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     :mod:`flutter_env.envs.lco_cache`), restored and advanced open loop by a random fraction of a
     cycle. Where the open loop has no cycle (it decays, or reaches within ``contact_clearance`` of
     the ground before it settles) ``reset`` raises :class:`~flutter_env.envs.lco_cache.NoLimitCycle`,
-    whose ``reason`` says which. ``start="disturbance"``: the plate at rest but for a random pitch ``|theta_0|`` in
-    [0.01, 0.05] rad and plunge ``|h_0| <= 0.01`` chords (the paper's start), with a fresh wake.
-    ``V`` and ``H`` are drawn uniformly from ``speed_range`` / ``height_range`` when given, on a grid of
-    ``0.01`` in V and ``0.05`` in H (so LCO starts share cached cycles).
+    whose ``reason`` says which. ``start="switch_on"``: the developed *growing* oscillation, one
+    flutter period before its pitch first passes 0.2 rad (or before it reaches the ground), advanced
+    by a random fraction of that period: the controller is switched on in a large oscillation
+    where no cycle forms. ``start="auto"``: the LCO where one exists within ``max_pitch``, else the
+    switch-on state, else (the open loop decays) a disturbance. ``start="disturbance"``: the
+    plate at rest but for a random pitch ``|theta_0|`` in [0.01, 0.05] rad and plunge
+    ``|h_0| <= 0.01`` chords (the paper's start), with a fresh wake. ``info["start"]`` names the
+    start taken and ``info["cycle_steps"]`` the period of its cycle in steps (``None`` after a
+    disturbance). ``V`` and ``H`` are drawn uniformly from ``speed_range`` / ``height_range`` when
+    given, on a grid of ``draw_grid`` (default 0.01 in V, 0.05 in H; starts share cached cycles); with
+    ``free_air_probability`` a draw is free air (no ground) instead.
+
+    ## Task tiers
+
+    | Id                               | Actuator, sensors                | Envelope, air                  |
+    |----------------------------------|----------------------------------|--------------------------------|
+    | `PlateFlutterGround-v0`          | ideal; the four states, exact    | V = 1.95, H = 0.5; still       |
+    | `PlateFlutterGroundRealistic-v0` | lagging; h, theta, theta', noisy | V 1.9-2.4, H 0.25-1 or free   |
+    | `PlateFlutterGroundDisturbed-v0` | as realistic                     | as realistic; turbulence       |
+
+    :mod:`flutter_env.envs.tiers` gives the values and why each is physically reasonable; any
+    argument given to ``gymnasium.make`` overrides the tier's.
 
     ## Disturbances
 
@@ -214,7 +233,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `contact_clearance`   | `0.5 / n_elements`       | gap in chords that counts as touching the ground     |
     | `speed_range`         | `None`                   | `(V_min, V_max)` drawn at each reset                 |
     | `height_range`        | `None`                   | `(H_min, H_max)` drawn at each reset                 |
-    | `start`               | `"lco"`                  | `"lco"` or `"disturbance"`                           |
+    | `free_air_probability`| `0.0`                    | chance that a reset draws free air instead of H      |
+    | `draw_grid`           | `(0.01, 0.05)`           | grid steps of the drawn V and H                      |
+    | `start`               | `"lco"`                  | `"lco"`, `"switch_on"`, `"auto"` or `"disturbance"`  |
     | `gust`                | `None`                   | a gust or turbulence (see Disturbances)              |
     | `random_gust`         | `False`                  | draw the gust's seed, phase or timing at each reset  |
     | `actuator`            | `Actuator()` (ideal)     | lag, rate limit and delay of the moment (see below)  |
@@ -233,7 +254,11 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
       typed ``NoLimitCycle`` errors, the contact clearance in the LCO start, the warning on a
       step after termination, and the optional ``gust`` (off by default: still air as before);
       the spec's ``reward_threshold`` (1800), a faster renderer with a legend (same frames' content),
-      and the optional ``actuator`` and ``sensors`` models (ideal by default: the same trajectories).
+      and the optional ``actuator`` and ``sensors`` models (ideal by default: the same trajectories);
+      the ``"switch_on"`` and ``"auto"`` starts, ``free_air_probability``, ``draw_grid``, and ``info["start"]`` /
+      ``info["cycle_steps"]`` (defaults unchanged).
+    * ``PlateFlutterGroundRealistic-v0``, ``PlateFlutterGroundDisturbed-v0``: the first release of
+      the realistic and disturbed tiers.
 
     ## Example
 
@@ -267,6 +292,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         contact_clearance: float | None = None,
         speed_range: tuple[float, float] | None = None,
         height_range: tuple[float, float] | None = None,
+        free_air_probability: float = 0.0,
+        draw_grid: tuple[float, float] = (0.01, 0.05),
         start: str = "lco",
         gust: Gust | None = None,
         random_gust: bool = False,
@@ -308,6 +335,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.contact_clearance = resolve_contact_clearance(contact_clearance, self.n_elements)
         self.speed_range = self._check_range("speed_range", speed_range, 0.0)
         self.height_range = self._check_range("height_range", height_range, 0.0)
+        if not (_is_real(free_air_probability) and 0.0 <= free_air_probability <= 1.0):
+            raise ValueError(f"free_air_probability must lie in [0, 1], got {free_air_probability!r}")
+        self.free_air_probability = float(free_air_probability)
+        self.draw_grid = self._check_range("draw_grid", draw_grid, 0.0)
         self.start = self._check_start(start)
         self.gust = self._check_gust(gust)
         if not isinstance(random_gust, (bool, np.bool_)):
@@ -335,6 +366,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._frames = np.zeros((self.history_length, len(self.observations)))
         self._renderer = None
         self._termination: str | None = None
+        self._start_kind: str | None = None  # the start the last reset chose
+        self._cycle_steps: int | None = None  # steps per cycle of the start state (None: a disturbance)
 
     # -- validation helpers ------------------------------------------------------------------
     @staticmethod
@@ -378,9 +411,30 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @staticmethod
     def _check_start(start: str) -> str:
-        if not isinstance(start, str) or start not in ("lco", "disturbance"):
-            raise ValueError(f"start must be 'lco' or 'disturbance', got {start!r}")
+        if not isinstance(start, str) or start not in STARTS:
+            raise ValueError(f"start must be one of {list(STARTS)}, got {start!r}")
         return start
+
+    def _developed_start(self, start: str, flow: Flow):
+        """The cached state to start from (``None``: a disturbance start) and the start it is.
+
+        ``"auto"`` takes the developed LCO where there is one within ``max_pitch``, the switch-on
+        state where the growing motion reaches the ground (or fails, forms no steady cycle, or
+        settles on a cycle beyond ``max_pitch``) first, and a disturbance where the open loop decays.
+        """
+        args = (self.plate, flow.reduced_speed, flow.height, self.n_elements, self.wake, self.solver)
+        if start == "lco":
+            return developed_lco(*args, contact_clearance=self.contact_clearance), start
+        if start == "switch_on":
+            return switch_on_state(*args, contact_clearance=self.contact_clearance), start
+        try:
+            lco = developed_lco(*args, contact_clearance=self.contact_clearance)
+            if lco.pitch_amplitude < self.max_pitch:
+                return lco, "lco"
+        except NoLimitCycle as missing:
+            if missing.reason == "decays":
+                return None, "disturbance"
+        return switch_on_state(*args, contact_clearance=self.contact_clearance), "switch_on"
 
     # -- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
@@ -389,8 +443,13 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         unknown = set(options) - _OPTIONS
         if unknown:
             raise ValueError(f"reset: unknown option(s) {sorted(unknown)}; valid options are {sorted(_OPTIONS)}")
-        speed = options.get("reduced_speed", self._draw(self.speed_range, self.reduced_speed, 0.01))
-        height = options.get("height", self._draw(self.height_range, self.height, 0.05))
+        speed = options.get("reduced_speed", self._draw(self.speed_range, self.reduced_speed, self.draw_grid[0]))
+        if "height" in options:
+            height = options["height"]
+        elif self.free_air_probability > 0 and self.np_random.uniform() < self.free_air_probability:
+            height = None
+        else:
+            height = self._draw(self.height_range, self.height, self.draw_grid[1])
         initial = options.get("initial_state")
         if initial is not None and not isinstance(initial, InitialState):
             raise ValueError(f"reset: initial_state must be an InitialState, got {type(initial).__name__}")
@@ -402,22 +461,16 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"reset: initial_state.theta = {initial.theta!r} is beyond max_pitch = {self.max_pitch} rad "
                 "(the episode would end at once)"
             )
-        if start == "disturbance" and initial is None:
-            theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
-            initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
         gust = self._check_gust(options.get("gust", self.gust))
         flow = Flow(reduced_speed=speed, height=height, n_elements=self.n_elements, initial=initial or InitialState())
         lco, phase, offset = None, 0, 0.0
-        if start == "lco":
-            lco = developed_lco(
-                self.plate,
-                flow.reduced_speed,
-                flow.height,
-                self.n_elements,
-                self.wake,
-                self.solver,
-                contact_clearance=self.contact_clearance,
-            )
+        if start != "disturbance":
+            lco, start = self._developed_start(start, flow)
+        if start == "disturbance" and initial is None:
+            theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
+            initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
+            flow = dataclasses.replace(flow, initial=initial)
+        if lco is not None:
             phase = int(self.np_random.integers(0, lco.period))  # a random phase of the cycle
             offset = (int(lco.snapshot.state.integrator.step[0]) + phase) * 2.0 / self.n_elements
         flow = dataclasses.replace(flow, gust=self._episode_gust(gust, offset))
@@ -433,6 +486,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             self.sim.restore(lco.snapshot)
             self.sim.run(phase)
         self._termination = None
+        self._start_kind = start
+        self._cycle_steps = None if lco is None else lco.period
         self._frames[:] = 0.0
         self._applied = self._commanded = 0.0
         self._actuator_state.reset()
@@ -506,8 +561,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     def _draw(self, bounds: tuple[float, float] | None, nominal: float | None, grid: float) -> float | None:
         if bounds is None:
             return nominal
-        value = self.np_random.uniform(*bounds)
-        return float(min(max(round(value / grid) * grid, bounds[0]), bounds[1]))
+        return on_grid(self.np_random.uniform(*bounds), grid, bounds)
 
     def _measure(self) -> None:
         """Read the quantities the observation, reward and info are made of, once per step."""
@@ -541,6 +595,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         h, _, theta, _, cn, cm, gap = self._values
         return {
             "termination": cause,
+            "start": self._start_kind,
+            "cycle_steps": self._cycle_steps,
             "cn": cn,
             "cm": cm,
             "clearance": gap,
@@ -581,6 +637,12 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         state = self.__dict__.copy()
         state["_renderer"] = None  # figures do not travel to subprocesses
         return state
+
+
+def on_grid(value: float, grid: float, bounds: tuple[float, float]) -> float:
+    """``value`` moved to the nearest multiple of ``grid`` within ``bounds`` (rounded to 10
+    decimals, so that 0.3 is 0.3, not 0.30000000000000004: the LCO cache's keys are the values)."""
+    return float(min(max(round(round(value / grid) * grid, 10), bounds[0]), bounds[1]))
 
 
 def _is_real(value: object) -> bool:

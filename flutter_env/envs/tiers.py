@@ -1,0 +1,168 @@
+"""Task tiers of the benchmark: the registered ids beyond ``PlateFlutterGround-v0``.
+
+| Tier        | Id                               | Actuator and sensors                              |
+|-------------|----------------------------------|---------------------------------------------------|
+| `ideal`     | `PlateFlutterGround-v0`          | ideal; h, h', theta, theta' exact                 |
+| `realistic` | `PlateFlutterGroundRealistic-v0` | lag 1, rate 0.05, delay 3; h, theta, theta' noisy, delay 2 |
+| `disturbed` | `PlateFlutterGroundDisturbed-v0` | as realistic                                      |
+
+| Tier        | Envelope                                                  | Air                    |
+|-------------|-----------------------------------------------------------|------------------------|
+| `ideal`     | V = 1.95, H = 0.5 (or the ranges given)                   | still                  |
+| `realistic` | V in [1.9, 2.4], H in [0.25, 1] or free air (1 in 5)      | still                  |
+| `disturbed` | as realistic                                              | von Karman turbulence  |
+
+Each tier is a set of :class:`~flutter_env.envs.plate_flutter_ground.PlateFlutterGroundEnv`
+arguments; a keyword given to ``gymnasium.make`` overrides the tier's value. Why each value is
+physically reasonable (the flutter frequency near the ground is about 0.42 rad per semichord, a
+period of 15 semichords):
+
+* actuator lag ``time_constant = 1`` semichord: a bandwidth of 2.4 times the flutter frequency
+  (23 degrees of phase lag there), the low end of what aeroelastic wind-tunnel actuators have;
+* ``rate_limit = 0.05`` per semichord: a full-authority (0.1) sinusoid at the flutter frequency
+  needs 0.042, so full authority is just available at flutter, and a bang-bang swing takes 4
+  semichords (a quarter period);
+* ``delay = 3`` actuator steps and 2 sensor steps (0.3 and 0.2 semichords; 12 degrees together at
+  the flutter frequency): computation, transport and filter latency;
+* sensors: plunge and pitch (position transducers) and pitch rate (a rate gyro), with noise of
+  0.002 chords, 0.002 rad (0.11 degrees) and 0.001 rad per semichord, about 1 % of the LCO's
+  amplitudes; the plunge rate is not measured;
+* envelope: from the near-ground onset (V_c = 1.73 at H = 0.25) past the free-air one (2.09) to
+  2.4, 15 % above it, where the plate goes from no flutter (V = 1.9, H = 1) to a motion that
+  strikes the ground within two cycles; free air in a fifth of the episodes; V and H drawn on
+  a grid of 0.05 (187 starts to compute and cache, against 867 on the ideal tier's 0.01 x 0.05);
+* turbulence (``disturbed``): von Karman, ``sigma_w / U = 0.01`` (0.6 degrees RMS gust angle,
+  moderate turbulence) with an integral scale of 4 chords, of the order of the flight height as
+  near the ground, and a new realisation at every reset. Starts are ``"auto"``: the developed
+  LCO, or the switch-on state where the open loop reaches the ground first, or a disturbance
+  where it decays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from flutter_env.envs.actuation import Actuator, Sensors
+from flutter_env.envs.plate_flutter_ground import PlateFlutterGroundEnv, on_grid
+from flutter_env.params import Turbulence
+
+__all__ = [
+    "TIERS",
+    "Tier",
+    "make_tier",
+    "envelope_cells",
+    "warm_starts",
+    "realistic",
+    "disturbed",
+    "realistic_vector",
+    "disturbed_vector",
+]
+
+# See the module docstring for why each value is reasonable.
+_REALISTIC = {
+    "actuator": Actuator(time_constant=1.0, rate_limit=0.05, delay=3),
+    "sensors": Sensors(noise={"h": 0.002, "theta": 0.002, "theta_rate": 0.001}, delay=2),
+    "observations": ("h", "theta", "theta_rate"),
+    "speed_range": (1.9, 2.4),
+    "height_range": (0.25, 1.0),
+    "free_air_probability": 0.2,
+    "draw_grid": (0.05, 0.05),
+    "start": "auto",
+}
+_DISTURBED = {
+    **_REALISTIC,
+    "gust": Turbulence(intensity=0.01, scale_length=4.0, spectrum="von_karman"),
+    "random_gust": True,
+}
+
+
+@dataclass(frozen=True)
+class Tier:
+    """One task tier: its Gymnasium id and the environment arguments that define it."""
+
+    name: str
+    id: str
+    settings: dict[str, Any]
+
+    def arguments(self, **overrides: Any) -> dict[str, Any]:
+        """The tier's environment arguments with ``overrides`` applied."""
+        return {**self.settings, **overrides}
+
+
+TIERS = {
+    "ideal": Tier("ideal", "PlateFlutterGround-v0", {}),
+    "realistic": Tier("realistic", "PlateFlutterGroundRealistic-v0", _REALISTIC),
+    "disturbed": Tier("disturbed", "PlateFlutterGroundDisturbed-v0", _DISTURBED),
+}
+
+
+def make_tier(name: str, **overrides: Any) -> PlateFlutterGroundEnv:
+    """The tier's environment (without the time limit ``gymnasium.make`` adds)."""
+    if name not in TIERS:
+        raise ValueError(f"unknown tier {name!r}; choose from {list(TIERS)}")
+    return PlateFlutterGroundEnv(**TIERS[name].arguments(**overrides))
+
+
+def realistic(**kwargs: Any) -> PlateFlutterGroundEnv:
+    """Entry point of ``PlateFlutterGroundRealistic-v0``."""
+    return make_tier("realistic", **kwargs)
+
+
+def disturbed(**kwargs: Any) -> PlateFlutterGroundEnv:
+    """Entry point of ``PlateFlutterGroundDisturbed-v0``."""
+    return make_tier("disturbed", **kwargs)
+
+
+def _vector(name: str, num_envs: int, **kwargs: Any):
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+
+    return PlateFlutterGroundVectorEnv(num_envs, **TIERS[name].arguments(**kwargs))
+
+
+def realistic_vector(num_envs: int = 1, **kwargs: Any):
+    """Vector entry point of ``PlateFlutterGroundRealistic-v0`` (the batched vector env)."""
+    return _vector("realistic", num_envs, **kwargs)
+
+
+def disturbed_vector(num_envs: int = 1, **kwargs: Any):
+    """Vector entry point of ``PlateFlutterGroundDisturbed-v0`` (the batched vector env)."""
+    return _vector("disturbed", num_envs, **kwargs)
+
+
+def envelope_cells(arguments: dict[str, Any]) -> list[tuple[float, float | None]]:
+    """Every (V, H) the resets of an env made with ``arguments`` can draw (H ``None``: free air)."""
+    env = PlateFlutterGroundEnv(**arguments)
+    speeds, heights = [env.reduced_speed], [env.height]
+    if env.speed_range is not None:
+        (v0, v1), dv = env.speed_range, env.draw_grid[0]
+        speeds = sorted({on_grid(v0 + k * dv, dv, (v0, v1)) for k in range(round((v1 - v0) / dv) + 1)})
+    if env.height_range is not None:
+        (h0, h1), dh = env.height_range, env.draw_grid[1]
+        heights = sorted({on_grid(h0 + k * dh, dh, (h0, h1)) for k in range(round((h1 - h0) / dh) + 1)})
+    heights += [None] if env.free_air_probability > 0 and None not in heights else []
+    return [(v, h) for v in speeds for h in heights]
+
+
+def warm_starts(arguments: dict[str, Any], n_jobs: int = -1, log_file=None) -> int:
+    """Compute and cache the start of every cell an env made with ``arguments`` can draw
+    (:func:`envelope_cells`), in parallel, so that training does not wait for them one reset at
+    a time; returns the number of cells."""
+    from joblib import delayed
+
+    from flutter_env.clusters import run_all
+
+    cells = envelope_cells(arguments)
+    jobs = [delayed(_start)(arguments, v, h) for v, h in cells]
+    run_all(jobs, n_jobs, "starts of the envelope", unit="start", log_file=log_file)
+    return len(cells)
+
+
+def _start(arguments: dict[str, Any], reduced_speed: float, height: float | None) -> str:
+    from flutter_env.envs.lco_cache import NoLimitCycle
+
+    env = PlateFlutterGroundEnv(**{**arguments, "gust": None, "random_gust": False})
+    try:
+        return env.reset(seed=0, options={"reduced_speed": reduced_speed, "height": height})[1]["start"]
+    except NoLimitCycle as missing:  # an LCO start where there is none: the reset will say so
+        return missing.reason
