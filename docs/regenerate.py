@@ -36,7 +36,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 FIGURES = DOCS / "figures"
-sys.path.insert(0, str(ROOT / "benchmarks"))  # the benchmark scripts' tables are reused here
+# The benchmark scripts' tables are reused here, imported as benchmarks.NAME: a name that worker
+# processes started before this script changed sys.path (joblib reuses its workers) import too.
+sys.path.insert(0, str(ROOT))
 
 from flutter_env import Plate  # noqa: E402
 from flutter_env.cli import signed_percent  # noqa: E402
@@ -208,7 +210,7 @@ def theodorsen_point(run: Run) -> str:
 
 
 def convergence(run: Run) -> str:
-    import convergence as study
+    from benchmarks import convergence as study
 
     return study.table(study.rows())
 
@@ -277,13 +279,13 @@ def paper_comparison(run: Run) -> str:
 
 
 def far_wake(run: Run) -> str:
-    import bench_simulation
+    from benchmarks import bench_simulation
 
     return bench_simulation.accuracy_table()
 
 
 def speed(run: Run) -> str:
-    import bench_simulation
+    from benchmarks import bench_simulation
 
     load = _load()  # before the measurement, which loads the machine itself
     return bench_simulation.speed_table() + f"\n\n(measured {time.strftime('%Y-%m-%d')}, {load})"
@@ -297,7 +299,7 @@ def _load() -> str:
 
 
 def gust_tables(run: Run) -> str:
-    import gust_validation
+    from benchmarks import gust_validation
 
     parts = [
         "**Küssner** (sharp-edged gust, front at the leading edge at s = 0), C_l / (2π w_g/U) − ψ(s):",

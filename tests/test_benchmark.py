@@ -277,12 +277,15 @@ def test_committed_ideal_policy_rests_at_zero_pitch_wherever_it_holds_the_plate(
 
 
 @pytest.mark.slow
-def test_committed_realistic_policy_suppresses_every_held_out_case():
+@pytest.mark.parametrize("tier", ["realistic", "disturbed"])
+def test_committed_tier_policy_suppresses_every_held_out_case(tier):
     from agents.controllers import PPOController
     from agents.evaluate import policy_directory
 
-    ppo = PPOController(policy_directory("realistic"))
+    ppo = PPOController(policy_directory(tier))
     for case in HELD_OUT:
-        run = run_episode(ppo, "realistic", case.reduced_speed, case.height, case.seed, 2000, case.plate, start="auto")
+        run = run_episode(ppo, tier, case.reduced_speed, case.height, case.seed, 2000, case.plate, start="auto")
         m = episode_metrics(run, 2000, 15.0)
-        assert m["suppressed"] and abs(m["pitch_offset"]) <= 0.0005, (case, m["pitch_offset"])
+        assert m["suppressed"], case
+        if tier == "realistic":  # in still air it rests at zero pitch (turbulence keeps moving it)
+            assert abs(m["pitch_offset"]) <= 0.0005, (case, m["pitch_offset"])

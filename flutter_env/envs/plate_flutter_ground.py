@@ -256,7 +256,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
       the spec's ``reward_threshold`` (1800), a faster renderer with a legend (same frames' content),
       and the optional ``actuator`` and ``sensors`` models (ideal by default: the same trajectories);
       the ``"switch_on"`` and ``"auto"`` starts, ``free_air_probability``, ``draw_grid``, and ``info["start"]`` /
-      ``info["cycle_steps"]`` (defaults unchanged).
+      ``info["cycle_steps"]`` (defaults unchanged); drawn V and H are rounded to their grid exactly
+      (0.3, not 0.30000000000000004).
     * ``PlateFlutterGroundRealistic-v0``, ``PlateFlutterGroundDisturbed-v0``: the first release of
       the realistic and disturbed tiers.
 
