@@ -49,6 +49,7 @@ def run_episode(
     seed: int,
     steps: int,
     plate: Plate | None = None,
+    initial: InitialState | None = None,
     **overrides,
 ) -> dict:
     """One episode of ``steps`` steps (fewer if it terminates) from the tier's start at this point.
@@ -56,10 +57,12 @@ def run_episode(
     Returns the histories ``theta``, ``h`` (``steps + 1`` samples from the start), ``moment``
     (delivered), ``command`` (actions) and ``rewards`` (one per step), with ``termination``,
     ``start`` (the start the env chose), ``period`` (steps per cycle of the start state; ``None``
-    after a disturbance start) and ``n_elements``.
+    after a disturbance start) and ``n_elements``. ``initial``: start from this disturbance instead.
     """
     env = make_tier(tier, plate=plate, **{**controller.env_arguments, **overrides})
     options = {"reduced_speed": reduced_speed, "height": height}
+    if initial is not None:
+        options["initial_state"] = initial
     obs, info = env.reset(seed=seed, options=options)
     controller.reset(info)
     theta, plunge, moment, command, rewards = [info["theta"]], [info["h"]], [], [], []
@@ -93,19 +96,12 @@ def oscillation_decays(
 ) -> bool:
     """Whether the closed loop damps a pitch disturbance (:class:`FlutterSearch`): no
     termination, and the oscillation about the mean over the last steps is smaller than early on."""
-    env = make_tier(tier, plate=plate, gust=None, random_gust=False, start="disturbance", **controller.env_arguments)
-    options = {"reduced_speed": reduced_speed, "height": height, "initial_state": InitialState(theta=SEARCH.pitch)}
-    obs, info = env.reset(seed=0, options=options)
-    controller.reset(info)
-    theta = [info["theta"]]
-    for _ in range(SEARCH.steps):
-        obs, _, terminated, _, info = env.step(controller.predict(obs))
-        theta.append(info["theta"])
-        if terminated:
-            return False
-    theta = np.array(theta)
+    run = run_episode(controller, tier, reduced_speed, height, 0, SEARCH.steps, plate,
+                      InitialState(theta=SEARCH.pitch), gust=None, random_gust=False)  # fmt: skip
+    if run["termination"] is not None:
+        return False
     first, last = SEARCH.early
-    return bool(np.ptp(theta[-SEARCH.late :]) < np.ptp(theta[first:last]))
+    return bool(np.ptp(run["theta"][-SEARCH.late :]) < np.ptp(run["theta"][first:last]))
 
 
 def closed_loop_flutter_speed(

@@ -120,9 +120,7 @@ def build_controllers(
     velocity feedback drops that term). The gain-scheduled LQG is designed with the tier's
     actuator and sensors in the loop.
     """
-    settings = TIERS[tier].settings
-    observations = tuple(settings.get("observations", OUTPUTS))
-    measured = tuple(name for name in observations if name in OUTPUTS)
+    observations, measured = _channels(tier)
     pitch_gain, plunge_gain = VELOCITY_GAINS
     controllers: dict[str, Controller] = {
         "open_loop": OpenLoop(),
@@ -144,15 +142,19 @@ def build_controllers(
     return controllers
 
 
+def _channels(tier: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """What a tier observes, and which of it the identified models output (the LQGs' channels)."""
+    observations = tuple(TIERS[tier].settings.get("observations", OUTPUTS))
+    return observations, tuple(name for name in observations if name in OUTPUTS)
+
+
 def tier_schedule(tier: str, n_jobs: int = 1) -> GainSchedule:
     """The gain-scheduled LQG's designs for a tier's actuator, sensors and measured channels."""
     settings = TIERS[tier].settings
-    observations = tuple(settings.get("observations", OUTPUTS))
-    measured = tuple(name for name in observations if name in OUTPUTS)
     return build_schedule(
         settings.get("actuator"),
         settings.get("sensors"),
-        measured,
+        _channels(tier)[1],
         weights=SCHEDULE_WEIGHTS,
         length=SCHEDULE_LENGTH,
         n_jobs=n_jobs,
@@ -179,6 +181,7 @@ def evaluate_cell(
     rows = []
     for name, episodes in runs.items():
         metrics = [episode_metrics(run, steps, period) for run in episodes]
+        summary = summarize(metrics)
         for seed, m in zip(seeds, metrics):
             m["seed"] = seed
         rows.append(
@@ -190,7 +193,7 @@ def evaluate_cell(
                 "start": reference["start"],
                 "open_loop_period": period,
                 "episodes": metrics,
-                "summary": summarize([{k: v for k, v in m.items() if k != "seed"} for m in metrics]),
+                "summary": summary,
             }
         )
     return rows

@@ -37,7 +37,7 @@ def evaluation_figures(result: dict, controllers: dict[str, dict[str, Controller
     _histories(result, controllers, paths[0])
     _returns(result, paths[1])
     _flutter_map(result, paths[2])
-    scheduled = next((c["gain_scheduled_lqg"] for t, c in controllers.items() if t == "realistic"), None)
+    scheduled = controllers.get("realistic", {}).get("gain_scheduled_lqg")
     if scheduled is not None:
         paths.append(out / "lqg_loop.png")
         _loop(scheduled, paths[-1])

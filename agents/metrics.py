@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["episode_metrics", "summarize", "SUPPRESSED_PITCH", "TAIL_SEMICHORDS", "SATURATED"]
+__all__ = ["episode_metrics", "summarize", "cycles_below", "SUPPRESSED_PITCH", "TAIL_SEMICHORDS", "SATURATED"]
 
 # |theta| below this counts as suppressed: 0.57 degrees, 4 % of the 0.23 rad near-ground LCO and
 # 5 times the realistic tier's pitch-sensor noise, so a well-held noisy plate still counts.
@@ -47,6 +47,8 @@ def episode_metrics(run: dict, steps: int, period: float) -> dict:
     offset = float(np.mean(theta[-tail:]))
     struck = run["termination"] is not None
     command = np.asarray(run["command"])
+    settle = None if struck else cycles_below(theta - offset, SUPPRESSED_PITCH, tail, ds, period)
+    suppress = None if struck else cycles_below(theta, SUPPRESSED_PITCH, tail, ds, period)
     return {
         "return": float(np.sum(run["rewards"])),
         "rms_pitch": _rms(theta),
@@ -55,15 +57,15 @@ def episode_metrics(run: dict, steps: int, period: float) -> dict:
         "pitch_offset": offset,
         "plunge_oscillation": 0.5 * float(np.ptp(plunge[-tail:])),
         "plunge_offset": float(np.mean(plunge[-tail:])),
-        "cycles_to_settle": None if struck else _cycles_below(theta - offset, tail, ds, period),
-        "cycles_to_suppress": None if struck else _cycles_below(theta, tail, ds, period),
+        "cycles_to_settle": settle,
+        "cycles_to_suppress": suppress,
         "rms_moment": _rms(moment),
         "peak_moment": float(np.max(np.abs(moment))) if moment.size else 0.0,
         "saturation": float(np.mean(np.abs(command) >= SATURATED)) if command.size else 0.0,
         "ground_strike": run["termination"] == "ground",
         "terminated": struck,
         "termination": run["termination"],
-        "suppressed": not struck and _cycles_below(theta, tail, ds, period) is not None,
+        "suppressed": suppress is not None,
     }
 
 
@@ -76,15 +78,15 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else 0.0
 
 
-def _cycles_below(x: np.ndarray, tail: int, ds: float, period: float) -> float | None:
-    """Flutter periods until ``|x|`` stays below :data:`SUPPRESSED_PITCH`; ``None`` unless it stays
-    there through the whole tail."""
-    above = np.nonzero(np.abs(x) >= SUPPRESSED_PITCH)[0]
+def cycles_below(x: np.ndarray, threshold: float, hold: int, step: float, period: float) -> float | None:
+    """Periods until ``|x|`` stays below ``threshold`` (samples ``step`` apart, ``period`` in the
+    same unit); ``None`` unless it stays there through the last ``hold`` samples."""
+    above = np.nonzero(np.abs(x) >= threshold)[0]
     if above.size == 0:
         return 0.0
-    if above[-1] >= len(x) - tail:
+    if above[-1] >= len(x) - hold:
         return None
-    return (above[-1] + 1) * ds / period
+    return (above[-1] + 1) * step / period
 
 
 def summarize(episodes: list[dict]) -> dict:

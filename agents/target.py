@@ -16,6 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.controllers import Controller, OpenLoop, PPOController
 from agents.episodes import run_episode
 from agents.evaluate import DESIGN_POINT
+from agents.metrics import cycles_below
 
 __all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
 
@@ -47,7 +48,6 @@ class _Reference:
         run = run_episode(OpenLoop(), "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
         self.pitch = _amplitude(run["theta"])
         self.period_steps = int(run["period"])  # the developed LCO's
-        self.ds = 2.0 / run["n_elements"]
 
 
 def meets_target(controller: Controller, seed: int = 0, reference: _Reference | None = None) -> TargetResult:
@@ -55,10 +55,10 @@ def meets_target(controller: Controller, seed: int = 0, reference: _Reference | 
     reference = reference or _Reference(seed)
     run = run_episode(controller, "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
     theta = run["theta"]
-    above = np.nonzero(np.abs(theta) >= (1.0 - TARGET_REDUCTION) * reference.pitch)[0]
     struck = run["termination"] is not None
-    held = above.size == 0 or above[-1] < len(theta) - 1 - reference.period_steps  # below for the last period
-    cycles = None if struck or not held else (0.0 if above.size == 0 else (above[-1] + 1) / reference.period_steps)
+    threshold = (1.0 - TARGET_REDUCTION) * reference.pitch
+    # below the threshold for the last period (and the step that ends it)
+    cycles = None if struck else cycles_below(theta, threshold, reference.period_steps + 1, 1.0, reference.period_steps)
     reduction = 1.0 - _amplitude(theta) / reference.pitch
     rest = float(np.max(np.abs(theta[-reference.period_steps :])))
     met = (
