@@ -1,4 +1,5 @@
-"""Speed of ``Simulation.step`` in two source trees, measured side by side (prints figures).
+"""Speed of ``Simulation.step`` and of the batched vector env in two source trees, measured side
+by side (prints figures).
 
     python benchmarks/bench_revisions.py OLD_TREE [NEW_TREE] [--rounds 7]
 
@@ -6,8 +7,9 @@ Each tree is a checkout of this repository (``git worktree add /tmp/old main`` m
 ``NEW_TREE`` defaults to this one). Every round runs each tree once, in alternating order, in a
 fresh subprocess that imports that tree's ``flutter_env``, compiles, warms up 3000 steps and
 times blocks of 1000 steps in a developed near-ground LCO (V = 1.95, H = 0.5) and far from the
-ground (V = 2.15). The table gives the medians over rounds and the ratio new/old, so a shared,
-noisy machine affects both alike.
+ground (V = 2.15), then blocks of 75 steps of the batched vector env (16 plates, 2 threads, random
+actions, from its default LCO starts). The table gives the medians over rounds and the ratio
+new/old, so a shared, noisy machine affects both alike.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 _PROBE = r"""
-import json, time
+import json, os, time
 import numpy as np
 from flutter_env import Flow, InitialState, Simulation
 out = {}
@@ -36,6 +38,20 @@ for name, flow in (("ground", Flow(reduced_speed=1.95, height=0.5)),
         sim.run(1000)
         times.append(time.perf_counter() - start)
     out[name] = 1000 / float(np.median(times))
+from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+vec = PlateFlutterGroundVectorEnv(num_envs=16, num_threads=min(2, os.cpu_count() or 1))
+vec.reset(seed=0)
+rng = np.random.default_rng(0)
+for _ in range(50):
+    vec.step(rng.uniform(-1, 1, (16, 1)))
+times = []
+for _ in range(5):
+    start = time.perf_counter()
+    for _ in range(75):
+        vec.step(rng.uniform(-1, 1, (16, 1)))
+    times.append(time.perf_counter() - start)
+out["batched"] = 16 * 75 / float(np.median(times))
+vec.close()
 print(json.dumps(out))
 """
 
@@ -65,9 +81,9 @@ def main(argv: list[str] | None = None) -> int:
         for which in order:
             results[which].append(measure(getattr(args, which)))
         print(f"round {k + 1}/{args.rounds} done", file=sys.stderr, flush=True)
-    print(f"Simulation.step, steps/s, median of {args.rounds} alternating rounds (each a median of 5 blocks)")
+    print(f"steps/s, median of {args.rounds} alternating rounds (each a median of 5 blocks)")
     print(f"{'case':10s} {'old':>10s} {'new':>10s} {'new/old':>8s}")
-    for case in ("ground", "far"):
+    for case in ("ground", "far", "batched"):
         old = float(np.median([r[case] for r in results["old"]]))
         new = float(np.median([r[case] for r in results["new"]]))
         print(f"{case:10s} {old:10,.0f} {new:10,.0f} {new / old:8.3f}")

@@ -260,14 +260,14 @@ class Simulation:
         :class:`~flutter_env.batch.SimulationBatch`).
         """
         self.last_iterations = iterations
-        self._record(control)
+        h, _, theta, _ = self._record(control)
         if status != coupled.OK:
             self._fail(self._error(status))
-        if self.clearance <= self.contact_clearance:
+        gap = clearance(self.plate, self.flow.height, h, theta)
+        if gap <= self.contact_clearance:
             self._fail(
                 SimulationError(
-                    "ground",
-                    f"the plate reached the ground at step {self.step_count} (clearance {self.clearance:.4g} c)",
+                    "ground", f"the plate reached the ground at step {self.step_count} (clearance {gap:.4g} c)"
                 )
             )
         wake = self._state.wake
@@ -309,7 +309,8 @@ class Simulation:
             return SimulationError("wake_ground", f"a wake vortex was driven through the ground at step {level}")
         return SimulationError("unknown", f"step {level} failed with status {status}")
 
-    def _record(self, control: float) -> None:
+    def _record(self, control: float) -> tuple[float, float, float, float]:
+        """Append the present level to the history; return its ``(h, h_rate, theta, theta_rate)``."""
         if not self.record_history:
             self._n_hist = 0  # keep only the present level
         if self._n_hist == self._hist.shape[1]:
@@ -318,6 +319,7 @@ class Simulation:
         loads = self._state.loads
         self._hist[:, self._n_hist] = (self.reduced_time, h, hr, th, thr, loads[0], loads[1], control)
         self._n_hist += 1
+        return h, hr, th, thr
 
     # -- state access ---------------------------------------------------------------------
     @property

@@ -146,27 +146,23 @@ class Work(NamedTuple):
     """Scratch arrays of one step (no state; contents are meaningless between steps)."""
 
     s_bound: np.ndarray  # (N,) bound-vortex stations from the leading edge
-    s_control: np.ndarray  # (N,) control-point stations
+    s_points: np.ndarray  # (2 N,) stations of the control points, then of the bound vortices
     s_shed: np.ndarray  # (1,) station of the shed vortex
     matrix: np.ndarray  # (N + 1, N + 1) influence matrix with Kelvin's row
     rhs: np.ndarray  # (N + 1,)
     vortex_x: np.ndarray  # (N + 1,) bound vortices then the shed vortex
     vortex_z: np.ndarray  # (N + 1,)
-    control_x: np.ndarray  # (N,) control points
-    control_z: np.ndarray  # (N,)
-    bound_u: np.ndarray  # (N,) induced velocity at the bound vortices
-    bound_w: np.ndarray  # (N,)
-    control_u: np.ndarray  # (N,) induced velocity at the control points
-    control_w: np.ndarray  # (N,)
-    unit_u: np.ndarray  # (N,) velocity of one unit vortex at the control points
-    unit_w: np.ndarray  # (N,)
+    # the plate's points as one set of targets (one pass over the wake serves both):
+    points_x: np.ndarray  # (2 N,) control points, then bound vortices
+    points_z: np.ndarray  # (2 N,)
+    points_u: np.ndarray  # (2 N,) induced velocity there
+    points_w: np.ndarray  # (2 N,)
     source_x: np.ndarray  # (N + 2 + capacity,) vortices that convect the wake
     source_z: np.ndarray
     source_gamma: np.ndarray
     target_u: np.ndarray  # (N + 2 + capacity,) their induced velocity
     target_w: np.ndarray
     close: np.ndarray  # (N + 2 + capacity,) bool: points within a vortex core (induced_velocity's scratch)
-    unit: np.ndarray  # (1,) a unit circulation
     zero: np.ndarray  # (1,) zero (the residual vortex's dipole)
     far_extra: np.ndarray  # (FAR_FIELD_ORDER,) complex: the residual vortex's far-field terms
     kinematics: np.ndarray  # (4,) plate kinematics of an iterate
@@ -288,18 +284,14 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
     n = config.n_elements
     return Work(
         s_bound=np.arange(n) + 0.25,
-        s_control=np.arange(n) + 0.75,
+        s_points=np.concatenate([np.arange(n) + 0.75, np.arange(n) + 0.25]),
         s_shed=np.array([n + SHED_OFFSET]),
         matrix=np.zeros((n + 1, n + 1)),
         rhs=np.zeros(n + 1),
         vortex_x=np.zeros(n + 1),
         vortex_z=np.zeros(n + 1),
-        **{
-            name: np.zeros(n)
-            for name in ("control_x", "control_z", "bound_u", "bound_w", "control_u", "control_w", "unit_u", "unit_w")
-        },
+        **{name: np.zeros(2 * n) for name in ("points_x", "points_z", "points_u", "points_w")},
         **_capacity_arrays(config, capacity),
-        unit=np.ones(1),
         zero=np.zeros(1),
         far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
         **{

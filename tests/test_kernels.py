@@ -7,6 +7,7 @@ from flutter_env.aero.kernels import (
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
+    normal_influence,
     pair_velocity,
     vortex_velocity,
 )
@@ -58,6 +59,25 @@ def test_cored_kernel_is_used_wherever_points_come_close(rng):
                 wr[i] += dw
         np.testing.assert_allclose(u, ur, rtol=1e-11, atol=1e-11)
         np.testing.assert_allclose(w, wr, rtol=1e-11, atol=1e-11)
+
+
+def test_influence_matrix_is_the_induced_velocity_of_unit_vortices_bit_for_bit(rng):
+    # the solver's matrix kernel repeats induced_velocity's arithmetic: equal to the last bit,
+    # close pairs (inside the core) and a point on a vortex included
+    n, m = 21, 20
+    xv, zv = rng.uniform(0, 3, n), rng.uniform(0.05, 1, n)
+    x, z = rng.uniform(0, 3, m), rng.uniform(0.0, 1, m)
+    x[0], z[0] = xv[3], zv[3]
+    nx, nz = math.sin(0.1), math.cos(0.1)
+    for ground in (False, True):
+        matrix = np.zeros((m, n))
+        normal_influence(x, z, xv, zv, n, 0.2, ground, nx, nz, matrix)
+        for j in range(n):
+            u, w = np.zeros(m), np.zeros(m)
+            induced_velocity(x, z, xv[j : j + 1], zv[j : j + 1], np.ones(1), 1, 0.2, ground, u, w)
+            np.testing.assert_array_equal(matrix[:, j], u * nx + w * nz)
+        # a point on vortex 3 gets nothing from it, only from its image
+        assert (matrix[0, 3] != 0.0) if ground else (matrix[0, 3] == 0.0)
 
 
 def test_vortices_as_their_own_targets_conserve_linear_impulse(rng):

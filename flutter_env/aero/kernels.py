@@ -18,6 +18,7 @@ __all__ = [
     "vortex_velocity",
     "pair_velocity",
     "induced_velocity",
+    "normal_influence",
     "dipole_velocity",
     "far_field_coefficients",
     "far_field_velocity",
@@ -88,20 +89,26 @@ def induced_velocity(
     for j in range(n_vortices):
         xj, zj = xv[j], zv[j]
         gk = gamma[j] / _TWO_PI
-        for i in range(n_points):
-            dx = x[i] - xj
-            dz = z[i] - zj
-            r2 = dx * dx + dz * dz
-            k = gk / r2 if r2 > 0.0 else 0.0
-            u[i] += k * dz
-            w[i] -= k * dx
-            close[i] |= r2 < cut2
-        if ground:
+        if ground:  # vortex and image in one pass, added in that order at every point
             for i in range(n_points):
                 dx = x[i] - xj
-                dz = z[i] + zj
+                dz = z[i] - zj
+                dzi = z[i] + zj
                 r2 = dx * dx + dz * dz
-                k = -gk / r2 if r2 > 0.0 else 0.0
+                r2i = dx * dx + dzi * dzi
+                k = gk / r2 if r2 > 0.0 else 0.0
+                ki = -gk / r2i if r2i > 0.0 else 0.0
+                u[i] += k * dz
+                w[i] -= k * dx
+                u[i] += ki * dzi
+                w[i] -= ki * dx
+                close[i] |= (r2 < cut2) | (r2i < cut2)
+        else:
+            for i in range(n_points):
+                dx = x[i] - xj
+                dz = z[i] - zj
+                r2 = dx * dx + dz * dz
+                k = gk / r2 if r2 > 0.0 else 0.0
                 u[i] += k * dz
                 w[i] -= k * dx
                 close[i] |= r2 < cut2
@@ -120,6 +127,56 @@ def induced_velocity(
                     k = g / (_TWO_PI * r2) * math.exp(-r2 / core2)
                     u[i] -= k * dz
                     w[i] += k * dx
+
+
+@njit(cache=True)
+def normal_influence(
+    x: np.ndarray,
+    z: np.ndarray,
+    xv: np.ndarray,
+    zv: np.ndarray,
+    n_vortices: int,
+    core: float,
+    ground: bool,
+    nx: float,
+    nz: float,
+    matrix: np.ndarray,
+) -> None:
+    """``matrix[i, j]``: the velocity along ``(nx, nz)`` at point i of a unit vortex j (and image).
+
+    The arithmetic of :func:`induced_velocity` with ``gamma = 1``, column by column, without its
+    per-call set-up: the influence matrix is rebuilt at every corrector iterate.
+    """
+    core2 = core * core
+    cut2 = _CORE_CUTOFF2 * core2
+    gk = 1.0 / _TWO_PI
+    for j in range(n_vortices):
+        xj, zj = xv[j], zv[j]
+        for i in range(x.shape[0]):
+            dx = x[i] - xj
+            dz = z[i] - zj
+            r2 = dx * dx + dz * dz
+            k = gk / r2 if r2 > 0.0 else 0.0
+            u = k * dz
+            w = -(k * dx)
+            near = r2 < cut2
+            if ground:
+                dzi = z[i] + zj
+                r2i = dx * dx + dzi * dzi
+                ki = -gk / r2i if r2i > 0.0 else 0.0
+                u += ki * dzi
+                w -= ki * dx
+                near |= r2i < cut2
+            if near:
+                for image in range(2 if ground else 1):
+                    g = -1.0 if image else 1.0
+                    dzc = z[i] + zj if image else z[i] - zj
+                    r2c = dx * dx + dzc * dzc
+                    if 0.0 < r2c < cut2:
+                        kc = g / (_TWO_PI * r2c) * math.exp(-r2c / core2)
+                        u -= kc * dzc
+                        w += kc * dx
+            matrix[i, j] = u * nx + w * nz
 
 
 @njit(cache=True)

@@ -30,6 +30,7 @@ from flutter_env.aero.kernels import (
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
+    normal_influence,
 )
 from flutter_env.state import Config, FarWake, Wake, Work
 
@@ -106,49 +107,38 @@ def solve_plate(
     first_free = n_wake - n_free
 
     xv, zv = work.vortex_x, work.vortex_z
-    xb, zb = xv[:n], zv[:n]
-    xc, zc = work.control_x, work.control_z
-    ub, wb, uc, wc = work.bound_u, work.bound_w, work.control_u, work.control_w
-    plate_points(config, z_ea, theta, work.s_bound, xb, zb)
-    plate_points(config, z_ea, theta, work.s_control, xc, zc)
+    xp, zp, pu, pw = work.points_x, work.points_z, work.points_u, work.points_w
+    plate_points(config, z_ea, theta, work.s_points, xp, zp)
+    xv[:n] = xp[n:]  # the bound vortices are sources too
+    zv[:n] = zp[n:]
     plate_points(config, z_ea, theta, work.s_shed, xv[n:], zv[n:])
+    xc, zc, uc, wc = xp[:n], zp[:n], pu[:n], pw[:n]
+    xb, zb, ub, wb = xp[n:], zp[n:], pu[n:], pw[n:]
 
-    # wake-induced velocity at control points and bound vortices
-    ub[:] = 0.0
-    wb[:] = 0.0
-    uc[:] = 0.0
-    wc[:] = 0.0
-    free_x = wake.x[first_free:n_wake]
-    free_z = wake.z[first_free:n_wake]
-    free_g = wake.gamma[first_free:n_wake]
+    # wake-induced velocity at the control points and bound vortices
+    pu[:] = 0.0
+    pw[:] = 0.0
     close = work.close
-    induced_velocity(xc, zc, free_x, free_z, free_g, n_free, core, ground, uc, wc, close)
-    induced_velocity(xb, zb, free_x, free_z, free_g, n_free, core, ground, ub, wb, close)
+    induced_velocity(
+        xp, zp, wake.x[first_free:n_wake], wake.z[first_free:n_wake], wake.gamma[first_free:n_wake],
+        n_free, core, ground, pu, pw, close,
+    )  # fmt: skip
     if first_free > 0 or far.n_merged[0] > 0:
-        far_field_velocity(xc, zc, far.centre[0], far.centre[1], far.coefficients, uc, wc)
-        far_field_velocity(xb, zb, far.centre[0], far.centre[1], far.coefficients, ub, wb)
+        far_field_velocity(xp, zp, far.centre[0], far.centre[1], far.coefficients, pu, pw)
     if config.gust.on:  # the gust enters the no-flow condition and the Kutta-Joukowski loads alike
-        add_gust(config.gust, xc, zc, time, uc, wc)
-        add_gust(config.gust, xb, zb, time, ub, wb)
+        add_gust(config.gust, xp, zp, time, pu, pw)
 
     # Neumann condition at the control points: no flow through the moving plate
     c, sn = math.cos(theta), math.sin(theta)
     nx, nz = sn, c
     matrix, rhs = work.matrix, work.rhs
     for i in range(n):
-        xi = work.s_control[i] - config.s_elastic_axis
+        xi = work.s_points[i] - config.s_elastic_axis
         up = -xi * sn * theta_rate
         wp = -h_rate - xi * c * theta_rate
         rhs[i] = -((1.0 + uc[i] - up) * nx + (wc[i] - wp) * nz)
     # influence of unit bound and shed vortices (with images) on the control points' normal velocity
-    du, dw = work.unit_u, work.unit_w
-    unit = work.unit
-    for j in range(n + 1):
-        du[:] = 0.0
-        dw[:] = 0.0
-        induced_velocity(xc, zc, xv[j : j + 1], zv[j : j + 1], unit, 1, core, ground, du, dw, close)
-        for i in range(n):
-            matrix[i, j] = du[i] * nx + dw[i] * nz
+    normal_influence(xc, zc, xv, zv, n + 1, core, ground, nx, nz, matrix)
     # Kelvin: bound + shed circulation cancels that of the wake and the residual vortex
     matrix[n, :] = 1.0
     if not (_all_finite(rhs, n) and math.isfinite(theta)):

@@ -26,6 +26,7 @@ from flutter_env.params import (
     SolverSettings,
     Turbulence,
     WakeSettings,
+    clearance,
 )
 from flutter_env.registration import MAX_EPISODE_STEPS
 from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
@@ -499,7 +500,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info(None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        value = self._begin(action)
+        value = self._begin(self._action_value(action))
         if value is None:
             return self._after_termination()
         error = None
@@ -509,11 +510,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             error = err
         return self._conclude(value, error)
 
-    def _begin(self, action: np.ndarray) -> float | None:
-        """Check the action and set the moment to apply; ``None`` after termination."""
+    def _begin(self, value: float) -> float | None:
+        """Set the moment to apply for a checked action value; ``None`` after termination."""
         if self.sim is None:
             raise RuntimeError("PlateFlutterGroundEnv: call reset() before step()")
-        value = self._action_value(action)
         if self._termination is not None:
             return None
         value = min(1.0, max(-1.0, value)) if self.control else 0.0
@@ -568,7 +568,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         """Read the quantities the observation, reward and info are made of, once per step."""
         sim = self.sim
         h, h_rate, theta, theta_rate = sim.state
-        self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, sim.clearance)
+        gap = clearance(sim.plate, sim.flow.height, h, theta)
+        self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, gap)
         if sim.config.gust.on:  # the gust at the elastic axis, per U
             height = 0.0 if sim.flow.height is None else sim.flow.height
             u, w = sim.gust_velocity(np.zeros(1), np.array([height - h]))

@@ -84,7 +84,7 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         ``(obs, reward, terminated, truncated, info)``, or ``None`` for an inactive plate.
         ``actions`` are checked for every plate first (see :meth:`step`)."""
         actions = self._checked_actions(actions)
-        values = [env._begin(actions[i]) if active[i] else None for i, env in enumerate(self.envs)]
+        values = [env._begin(float(actions[i, 0])) if active[i] else None for i, env in enumerate(self.envs)]
         stepping = np.array([v is not None for v in values])
         controls = np.array([env._applied if stepping[i] else 0.0 for i, env in enumerate(self.envs)])
         errors = self.batch.step([env.sim for env in self.envs], controls, stepping)
