@@ -86,24 +86,12 @@ def train(
         norm_reward=False,
         training=False,
     )
-    from agents.policies import RestingPolicy
-
     model = PPO(
-        RestingPolicy if config.policy == "resting" else "MlpPolicy",
-        venv,
-        learning_rate=config.learning_rate,
-        n_steps=config.n_steps,
-        batch_size=config.batch_size,
-        n_epochs=config.n_epochs,
-        gamma=config.gamma,
-        gae_lambda=config.gae_lambda,
-        clip_range=config.clip_range,
-        ent_coef=config.ent_coef,
-        policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
+        env=venv,
         seed=config.seed,
-        device="cpu",
         verbose=0,
         tensorboard_log=str(out / "tensorboard") if tensorboard else None,
+        **config.ppo_arguments(),
     )
     every = max(config.eval_every // config.n_envs, 1)
     callbacks = [

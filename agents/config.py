@@ -101,6 +101,24 @@ class TrainConfig:
             **self.env_kwargs,
         }
 
+    def ppo_arguments(self) -> dict:
+        """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""
+        from agents.policies import RestingPolicy
+
+        return {
+            "policy": RestingPolicy if self.policy == "resting" else "MlpPolicy",
+            "learning_rate": self.learning_rate,
+            "n_steps": self.n_steps,
+            "batch_size": self.batch_size,
+            "n_epochs": self.n_epochs,
+            "gamma": self.gamma,
+            "gae_lambda": self.gae_lambda,
+            "clip_range": self.clip_range,
+            "ent_coef": self.ent_coef,
+            "policy_kwargs": {"net_arch": list(self.net_arch), "log_std_init": self.log_std_init},
+            "device": "cpu",
+        }
+
     def save(self, path: Path) -> None:
         path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
 

@@ -291,6 +291,25 @@ def speed(run: Run) -> str:
     return bench_simulation.speed_table() + f"\n\n(measured {time.strftime('%Y-%m-%d')}, {load})"
 
 
+def throughput(run: Run) -> str:
+    from benchmarks import bench_vector
+
+    load = _load()
+    rows = list(bench_vector.throughput_rows())
+    rates = {label: (env, ppo) for label, env, ppo in rows}
+    lines = ["| case | env steps/s | PPO steps/s, end to end |", "|---|---|---|"]
+    lines += [f"| {label} | {env:,.0f} | {ppo:,.0f} |" for label, env, ppo in rows]
+    one, two = rates["batched, 16 plates, 1 thread"], rates.get("batched, 16 plates, 2 threads")
+    subproc = rates["SB3 SubprocVecEnv, 2 workers"]
+    if two is not None:
+        lines += [
+            "",
+            f"Batched, 16 plates: 2 threads over 1 thread {two[0] / one[0]:.2f}×; over SubprocVecEnv "
+            f"{two[0] / subproc[0]:.2f}× (env) and {two[1] / subproc[1]:.2f}× (PPO).",
+        ]
+    return "\n".join(lines) + f"\n\n(measured {time.strftime('%Y-%m-%d')}, {load})"
+
+
 def _load() -> str:
     import os
 
@@ -660,6 +679,7 @@ BLOCKS = [
     Block("paper_comparison", "validation.md", "checked", paper_comparison),
     Block("far_wake", "validation.md", "long", far_wake),
     Block("speed", "validation.md", "measured", speed),
+    Block("throughput", "validation.md", "measured", throughput),
     Block("gust_tables", "validation.md", "checked", gust_tables),
     Block("onset_time", "validation.md", "measured", onset_time),
     Block("onset_sweep", "validation.md", "checked", onset_sweep),

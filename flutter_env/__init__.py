@@ -4,16 +4,21 @@ The physics (2-D unsteady vortex-lattice method with ground images and a free wa
 a plunge-pitch plate by an iterated Hamming predictor-corrector) follows Nuhait & Mook,
 J. Aircraft 47(2), 2010.
 
-Importing the package registers the Gymnasium ids and nothing else; the names below are loaded
-on first use, so that ``python -m flutter_env.theodorsen`` (or any module run as a script) does
-not find itself imported before it runs.
+Importing the package registers the Gymnasium ids and points numba's cache at a folder keyed by
+the package's sources (:mod:`flutter_env.numba_cache`), and nothing else; the names below are
+loaded on first use, so that ``python -m flutter_env.theodorsen`` (or any module run as a script)
+does not find itself imported before it runs.
 """
 
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
+from flutter_env.numba_cache import use_source_keyed_cache
 from flutter_env.registration import register
+
+use_source_keyed_cache(Path(__file__).parent)  # before any compiled module is imported
 
 __all__ = [
     "Plate",

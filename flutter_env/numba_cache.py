@@ -1,0 +1,63 @@
+"""Where numba keeps the package's compiled functions: one folder per version of the sources.
+
+numba checks a cached function against its own file's time stamp only. A caller cached in one
+file keeps the machine code of the callees it was compiled with, so after an update of a callee
+in another file it would load and run the old code (seen here: ``coupled.step`` kept a replaced
+``advance_wake`` and gave the old trajectories). Keying the whole cache by a hash of every
+source file of the package makes any change recompile everything once, and two checkouts of
+different versions (``benchmarks/bench_revisions.py``) keep their own caches side by side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["source_digest", "cache_folder", "use_source_keyed_cache"]
+
+# enough hex digits that two versions of the sources never share a folder by chance
+DIGEST_LENGTH = 16
+
+
+def source_digest(root: Path) -> str:
+    """Hash of every ``.py`` file under ``root``: their paths relative to it and their bytes."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:DIGEST_LENGTH]
+
+
+def cache_folder(root: Path, base: str | os.PathLike | None = None) -> Path:
+    """The cache folder of the sources under ``root``: ``base`` (default ``$NUMBA_CACHE_DIR`` or
+    the user's cache directory) / ``numba-<digest>``, or ``base`` itself if it is that folder
+    (a child process inherits the setting of :func:`use_source_keyed_cache`)."""
+    name = f"numba-{source_digest(root)}"
+    if base is None:
+        base = os.environ.get("NUMBA_CACHE_DIR")
+    if not base:
+        from platformdirs import user_cache_dir
+
+        base = user_cache_dir("flutter_env")
+    base = Path(base)
+    return base if base.name == name else base / name
+
+
+def use_source_keyed_cache(root: Path) -> Path:
+    """Point numba's cache at :func:`cache_folder`, for this process and its children.
+
+    Must run before the modules with ``@njit(cache=True)`` are imported: numba picks a
+    function's cache folder when it is decorated. Sets ``NUMBA_CACHE_DIR`` (which numba reads
+    when it is first imported, without importing it here) and, if numba is already imported,
+    ``numba.config.CACHE_DIR``. Where the folder cannot be written numba falls back to its own
+    choice (``__pycache__`` beside the sources).
+    """
+    folder = cache_folder(root)
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    numba = sys.modules.get("numba")
+    if numba is not None:  # its configuration was read when it was imported
+        numba.config.CACHE_DIR = str(folder)
+    return folder

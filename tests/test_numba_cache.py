@@ -1,0 +1,73 @@
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+from flutter_env.numba_cache import cache_folder
+
+CALLER = """
+from numba import njit
+
+from pkg.callee import value
+
+
+@njit(cache=True)
+def caller():
+    return value() + 10
+"""
+CALLEE = """
+from numba import njit
+
+
+@njit(cache=True)
+def value():
+    return {value}
+"""
+RUN = """
+import sys
+from pathlib import Path
+
+sys.path.insert(0, {folder!r})
+from flutter_env.numba_cache import use_source_keyed_cache
+
+use_source_keyed_cache(Path({folder!r}) / "pkg")
+from pkg.caller import caller
+
+print(caller())
+"""
+
+
+def _write_package(folder: Path, value: int) -> None:
+    package = folder / "pkg"
+    package.mkdir(exist_ok=True)
+    (package / "__init__.py").write_text("")
+    (package / "caller.py").write_text(CALLER)
+    (package / "callee.py").write_text(CALLEE.format(value=value))
+
+
+def _run(folder: Path, cache: Path) -> str:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    script = textwrap.dedent(RUN.format(folder=str(folder)))
+    return subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout
+
+
+def test_a_changed_callee_in_another_file_is_recompiled_into_its_cached_caller(tmp_path):
+    # numba checks a cached function against its own file only: with its own cache beside the
+    # sources, the second run loads the caller compiled with the old callee and prints 11 again
+    # (seen with numba 0.68.1)
+    _write_package(tmp_path, 1)
+    assert _run(tmp_path, tmp_path / "cache").strip() == "11"
+    _write_package(tmp_path, 2)
+    assert _run(tmp_path, tmp_path / "cache").strip() == "12"
+
+
+def test_cache_folder_follows_the_sources_and_is_not_nested_again(tmp_path):
+    _write_package(tmp_path, 1)
+    root = tmp_path / "pkg"
+    first = cache_folder(root, tmp_path / "base")
+    assert first == cache_folder(root, tmp_path / "base")
+    assert first.parent == tmp_path / "base" and first.name.startswith("numba-")
+    assert cache_folder(root, first) == first  # a child process inherits the folder itself
+    (root / "callee.py").write_text(CALLEE.format(value=3))
+    assert cache_folder(root, tmp_path / "base") != first
