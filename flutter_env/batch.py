@@ -4,9 +4,10 @@ parallel over plates on threads (the batched vector env's engine; nothing of RL 
 The plates' configurations, states and work areas live in numba typed Lists that persist between
 steps (passing them costs 3 us; unboxing 16 plates' NamedTuples afresh cost 110 us a step, all of
 it under the GIL), and a slot is replaced only when its plate's objects change (a reset, a grown
-wake). The plates are split into one contiguous share per thread; each share is one compiled call
-that releases the GIL for its whole duration (numba's parallel loops take only arrays and
-scalars, not the typed states, so the threads are Python's, each running machine code).
+wake). On threads, the plates are split into contiguous chunks, two per thread; each chunk is one
+compiled call that releases the GIL for its whole duration (numba's parallel loops take only
+arrays and scalars, not the typed states, so the threads are Python's, each running machine
+code), and the calling thread finishes each chunk's plates while the workers compute the rest.
 
 Each plate keeps its own state, wake, histories and failures: the compiled kernel is the same
 :func:`flutter_env.coupled.step` the single simulation calls, and the Python around it is the
@@ -17,7 +18,7 @@ takes exactly the trajectory, to the bit, that it takes alone.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -28,6 +29,10 @@ from flutter_env import coupled
 from flutter_env.simulation import Simulation, SimulationError
 
 __all__ = ["SimulationBatch", "step_batch"]
+
+# chunks of plates per thread: with more than one, the calling thread finishes the first chunks'
+# plates while the workers compute the rest (measured in benchmarks/bench_vector.py)
+CHUNKS_PER_THREAD = 2
 
 
 @njit(cache=True, nogil=True)
@@ -71,8 +76,11 @@ class SimulationBatch:
         self._stored: list[tuple] = []  # the Python objects each slot holds
         self._setters: tuple | None = None
         self._pool: ThreadPoolExecutor | None = None
-        bounds = np.linspace(0, size, num_threads + 1).round().astype(int)
-        self._shares = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        # with threads, more chunks than threads: the calling thread finishes each chunk's plates
+        # (the Python around the physics) while the workers compute the rest
+        chunks = 1 if num_threads == 1 else CHUNKS_PER_THREAD * num_threads
+        bounds = np.linspace(0, size, chunks + 1).round().astype(int)
+        self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -106,14 +114,20 @@ class SimulationBatch:
             self._pool = None
 
     def step(
-        self, simulations: Sequence[Simulation], controls: np.ndarray, active: np.ndarray | None = None
+        self,
+        simulations: Sequence[Simulation],
+        controls: np.ndarray,
+        active: np.ndarray | None = None,
+        on_finish: Callable[[int, SimulationError | None], None] | None = None,
     ) -> list[SimulationError | None]:
         """Advance each active simulation one step with its control moment.
 
         ``controls`` (shape ``(size,)``) are control moment coefficients; ``active`` (bool,
         ``(size,)``, default all) says which plates step. Every control is checked before any
         plate moves. Returns, per plate, the ``SimulationError`` its step raised (the plate is
-        then halted, as after a failed :meth:`Simulation.step`) or ``None``.
+        then halted, as after a failed :meth:`Simulation.step`) or ``None``. ``on_finish(i,
+        error)`` is called for each active plate as soon as its step is recorded, in the calling
+        thread, while other plates may still be computing (it must not touch them).
         """
         if len(simulations) != self.size:
             raise ValueError(f"SimulationBatch.step: {len(simulations)} simulations for a batch of {self.size}")
@@ -128,22 +142,28 @@ class SimulationBatch:
         args = (configs, states, works, checked, active, self._status, self._iterations)
         if self._kernel is None:
             self._kernel = coupled.compiled(step_batch, *args, 0, self.size)
-        if len(self._shares) > 1 and self._pool is None:
-            self._pool = ThreadPoolExecutor(len(self._shares) - 1, thread_name_prefix="flutter-batch")
-        others = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._shares[1:]]
-        first = self._shares[0]
-        self._kernel(*args, *first)  # the calling thread takes the first share ...
-        errors = [self._finish(simulations[i], i, checked, active) for i in range(*first)]
-        for done, (a, b) in zip(others, self._shares[1:]):  # ... and finishes it while the rest run
+        if len(self._chunks) == 1:
+            self._kernel(*args, 0, self.size)
+            return [self._finish(simulations[i], i, checked, active, on_finish) for i in range(self.size)]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="flutter-batch")
+        running = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._chunks]
+        errors: list[SimulationError | None] = []
+        for done, (a, b) in zip(running, self._chunks):
             done.result()
-            errors += [self._finish(simulations[i], i, checked, active) for i in range(a, b)]
+            errors += [self._finish(simulations[i], i, checked, active, on_finish) for i in range(a, b)]
         return errors
 
-    def _finish(self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray) -> SimulationError | None:
+    def _finish(
+        self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray, on_finish
+    ) -> SimulationError | None:
         if not active[i]:
             return None
+        error = None
         try:
             sim._end_step(float(checked[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
-            return err
-        return None
+            error = err
+        if on_finish is not None:
+            on_finish(i, error)
+        return error

@@ -9,6 +9,7 @@ follows the single env seeded with ``s + i`` bit for bit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -79,23 +80,31 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._ended[:] = False
         return np.stack(observations), infos
 
-    def advance(self, actions: np.ndarray, active: np.ndarray) -> list[tuple | None]:
+    def advance(
+        self, actions: np.ndarray, active: np.ndarray, on_result: Callable[[int, tuple], None] | None = None
+    ) -> list[tuple | None]:
         """Step the ``active`` plates one step together; per plate the single env's
         ``(obs, reward, terminated, truncated, info)``, or ``None`` for an inactive plate.
-        ``actions`` are checked for every plate first (see :meth:`step`)."""
+        ``actions`` are checked for every plate first (see :meth:`step`). ``on_result(i,
+        result)`` is called for each active plate as soon as its result is ready, while other
+        plates may still be computing (it may reset plate ``i``, not the others)."""
         actions = self._checked_actions(actions)
         values = [env._begin(float(actions[i, 0])) if active[i] else None for i, env in enumerate(self.envs)]
         stepping = np.array([v is not None for v in values])
         controls = np.array([env._applied if stepping[i] else 0.0 for i, env in enumerate(self.envs)])
-        errors = self.batch.step([env.sim for env in self.envs], controls, stepping)
-        results: list[tuple | None] = []
+        results: list[tuple | None] = [None] * self.num_envs
+
+        def conclude(i: int, error) -> None:
+            results[i] = self.envs[i]._conclude(values[i], error)
+            if on_result is not None:
+                on_result(i, results[i])
+
+        self.batch.step([env.sim for env in self.envs], controls, stepping, on_finish=conclude)
         for i, env in enumerate(self.envs):
-            if not active[i]:
-                results.append(None)
-            elif values[i] is None:  # stepped after termination: the single env's warning and reply
-                results.append(env._after_termination())
-            else:
-                results.append(env._conclude(values[i], errors[i]))
+            if active[i] and not stepping[i]:  # stepped after termination: the single env's warning and reply
+                results[i] = env._after_termination()
+                if on_result is not None:
+                    on_result(i, results[i])
         return results
 
     def step(self, actions: np.ndarray):
@@ -181,13 +190,14 @@ def _sb3_class():
             self._actions = actions
 
         def step_wait(self):
-            results = self.vector_env.advance(self._actions, np.ones(self.num_envs, dtype=bool))
             observations = np.empty((self.num_envs, *self.observation_space.shape), dtype=np.float32)
             rewards = np.zeros(self.num_envs, dtype=np.float32)
             dones = np.zeros(self.num_envs, dtype=bool)
-            infos = []
+            infos: list[dict] = [{} for _ in range(self.num_envs)]
             limit = self.vector_env.max_episode_steps
-            for i, (obs, reward, terminated, _, info) in enumerate(results):
+
+            def record(i: int, result: tuple) -> None:  # as each plate's result arrives
+                obs, reward, terminated, _, info = result
                 self._steps[i] += 1
                 truncated = not terminated and self._steps[i] >= limit
                 info = dict(info)
@@ -197,7 +207,9 @@ def _sb3_class():
                     obs, self.reset_infos[i] = self.vector_env.envs[i].reset()
                     self._steps[i] = 0
                 observations[i], rewards[i], dones[i] = obs, reward, terminated or truncated
-                infos.append(info)
+                infos[i] = info
+
+            self.vector_env.advance(self._actions, np.ones(self.num_envs, dtype=bool), on_result=record)
             return observations, rewards, dones, infos
 
         def close(self) -> None:
