@@ -142,28 +142,38 @@ class SimulationBatch:
         args = (configs, states, works, checked, active, self._status, self._iterations)
         if self._kernel is None:
             self._kernel = coupled.compiled(step_batch, *args, 0, self.size)
+        failures: list[BaseException] = []
+
+        def finish_chunk(a: int, b: int) -> list[SimulationError | None]:
+            errors = [self._finish(simulations[i], i, checked, active) for i in range(a, b)]
+            for i in range(a, b):
+                if on_finish is not None and active[i] and not failures:
+                    try:
+                        on_finish(i, errors[i - a])
+                    except BaseException as exc:  # noqa: BLE001 (raised once every plate is recorded)
+                        failures.append(exc)
+            return errors
+
         if len(self._chunks) == 1:
             self._kernel(*args, 0, self.size)
-            return [self._finish(simulations[i], i, checked, active, on_finish) for i in range(self.size)]
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="flutter-batch")
-        running = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._chunks]
-        errors: list[SimulationError | None] = []
-        for done, (a, b) in zip(running, self._chunks):
-            done.result()
-            errors += [self._finish(simulations[i], i, checked, active, on_finish) for i in range(a, b)]
+            errors = finish_chunk(0, self.size)
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="flutter-batch")
+            running = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._chunks]
+            errors = []
+            for done, (a, b) in zip(running, self._chunks):
+                done.result()
+                errors += finish_chunk(a, b)
+        if failures:
+            raise failures[0]
         return errors
 
-    def _finish(
-        self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray, on_finish
-    ) -> SimulationError | None:
+    def _finish(self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray) -> SimulationError | None:
         if not active[i]:
             return None
-        error = None
         try:
             sim._end_step(float(checked[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
-            error = err
-        if on_finish is not None:
-            on_finish(i, error)
-        return error
+            return err
+        return None

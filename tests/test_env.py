@@ -405,6 +405,32 @@ def test_vector_env_checks_every_plate_before_stepping_any():
     envs.close()
 
 
+def test_batch_records_every_plate_when_a_callback_raises():
+    # the calling thread reports chunks while the workers compute: an error there must not leave
+    # the other plates stepped but unrecorded
+    from flutter_env.batch import SimulationBatch
+
+    envs = [PlateFlutterGroundEnv(start="disturbance") for _ in range(8)]
+    for i, env in enumerate(envs):
+        env.reset(seed=i)
+    batch = SimulationBatch(8, num_threads=2)
+    seen = []
+
+    def report(i, error):
+        seen.append(i)
+        if i == 1:
+            raise RuntimeError("callback failed at plate 1")
+
+    with pytest.raises(RuntimeError, match="plate 1"):
+        batch.step([env.sim for env in envs], np.zeros(8), on_finish=report)
+    assert seen == [0, 1]  # no further reports once one failed
+    assert [env.sim.step_count for env in envs] == [1] * 8
+    assert [env.sim.history.s[-1] for env in envs] == [0.1] * 8  # the new level recorded (s = 2 / N_el)
+    batch.step([env.sim for env in envs], np.zeros(8))  # and the batch steps on
+    assert [env.sim.step_count for env in envs] == [2] * 8
+    batch.close()
+
+
 def _gust_rollout(seed: int, **kwargs) -> np.ndarray:
     env = PlateFlutterGroundEnv(**kwargs)
     env.reset(seed=seed)
