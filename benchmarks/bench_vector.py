@@ -4,17 +4,18 @@ vector env, and SB3 PPO's end-to-end rate (collection + update) on each (prints 
     python benchmarks/bench_vector.py [--repeats 5] [--plates 1 2 8 16 32] [--batch-size 256]
 
 Every case steps plates from the developed near-ground LCO (V = 1.95, H = 0.5, cached first)
-with random actions; rates are medians of ``--repeats`` timed blocks, all cases in one run so
-that a shared machine's load affects them alike. PPO is train.py's (``TrainConfig``: the resting
-policy, its network and hyperparameters) with 2048 samples per update whatever the number of
-environments; ``--batch-size`` changes its minibatch (larger ones run faster but learn less per
-sample: see the note in docs/validation.md).
+with random actions; rates are medians of ``--repeats`` rounds, each round timing one block of
+every case in turn, so that a shared machine's changing load affects all cases alike. PPO is
+train.py's (``TrainConfig``: the resting policy, its network and hyperparameters) with 2048
+samples per update whatever the number of environments; ``--batch-size`` changes its minibatch
+(larger ones run faster but learn less per sample).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
@@ -22,16 +23,15 @@ import numpy as np
 DEFAULT_PLATES = (1, 2, 8, 16, 32)
 
 
-def _median_rate(run, repeats: int) -> float:
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        count = run()
-        rates.append(count / (time.perf_counter() - start))
-    return float(np.median(rates))
+def _timed(run) -> float:
+    """Rate of one block: ``run()`` returns the steps it took."""
+    start = time.perf_counter()
+    count = run()
+    return count / (time.perf_counter() - start)
 
 
-def single_env_rate(repeats: int, steps: int = 600) -> float:
+def single_env_block(steps: int = 600):
+    """A block of steps of one env in this process (random actions)."""
     from flutter_env.envs import PlateFlutterGroundEnv
 
     env = PlateFlutterGroundEnv()
@@ -45,10 +45,11 @@ def single_env_rate(repeats: int, steps: int = 600) -> float:
                 env.reset()
         return steps
 
-    return _median_rate(run, repeats)
+    return run
 
 
-def sb3_rate(venv, repeats: int, steps: int) -> float:
+def sb3_block(venv, steps: int):
+    """A block of steps of an SB3 ``VecEnv`` (random actions)."""
     rng = np.random.default_rng(0)
     venv.seed(0)
     venv.reset()
@@ -58,7 +59,7 @@ def sb3_rate(venv, repeats: int, steps: int) -> float:
             venv.step(rng.uniform(-1, 1, (venv.num_envs, 1)).astype(np.float32))
         return steps * venv.num_envs
 
-    return _median_rate(run, repeats)
+    return run
 
 
 def subproc(n_envs: int = 2):
@@ -74,7 +75,8 @@ def batched(plates: int, threads: int):
     return SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=plates, num_threads=threads))
 
 
-def ppo_rate(venv, repeats: int, batch_size: int | None = None) -> float:
+def ppo_block(venv, batch_size: int | None = None):
+    """A block of PPO training (two updates of 2048 samples) on ``venv``, after a warm-up."""
     import dataclasses
 
     import torch
@@ -97,34 +99,44 @@ def ppo_rate(venv, repeats: int, batch_size: int | None = None) -> float:
         model.learn(total_timesteps=2 * config.n_steps * venv.num_envs, reset_num_timesteps=False)
         return model.num_timesteps - before
 
-    return _median_rate(run, repeats)
+    return run
 
 
 def throughput_rows(
     repeats: int = 5, plates: tuple[int, ...] = DEFAULT_PLATES, ppo: bool = True, batch_size: int | None = None
-):
-    """Yield ``(case, env steps/s, PPO steps/s or None)`` for every case, as each is measured."""
+) -> list[tuple[str, float, float | None]]:
+    """``(case, env steps/s, PPO steps/s or None)`` for every case: medians of ``repeats``
+    rounds, each round timing one block of every case in turn, so that a change of the machine's
+    load affects all cases alike."""
+    from stable_baselines3.common.env_util import make_vec_env
+
     from flutter_env.envs import PlateFlutterGroundEnv
 
     PlateFlutterGroundEnv().reset(seed=0)  # the LCO start, computed and cached once
     cores = os.cpu_count() or 1
-    cases: list[tuple[str, object]] = [("single env (one process)", None), ("SB3 SubprocVecEnv, 2 workers", subproc)]
+    labels = ["single env (one process)", "SB3 SubprocVecEnv, 2 workers"]
+    venvs = [make_vec_env("flutter_env:PlateFlutterGround-v0", 1), subproc()]
     for threads in sorted({1, min(2, cores)}):
         for n in plates:
-            cases.append((f"batched, {n} plates, {threads} thread{'s' if threads > 1 else ''}", (n, threads)))
-    for label, make in cases:
-        if make is None:
-            from stable_baselines3.common.env_util import make_vec_env
+            count = f"{n} plate{'s' if n > 1 else ''}"
+            labels.append(f"batched, {count}, {threads} thread{'s' if threads > 1 else ''}")
+            venvs.append(batched(n, threads))
+    env_blocks = [single_env_block()] + [sb3_block(v, max(1200 // v.num_envs, 40)) for v in venvs[1:]]
+    env_rates = _rounds(env_blocks, repeats, "env steps")
+    ppo_rates = _rounds([ppo_block(v, batch_size) for v in venvs], repeats, "PPO") if ppo else [None] * len(venvs)
+    for venv in venvs:
+        venv.close()
+    return list(zip(labels, env_rates, ppo_rates))
 
-            env_rate = single_env_rate(repeats)
-            venv = make_vec_env("flutter_env:PlateFlutterGround-v0", 1) if ppo else None
-        else:
-            venv = make() if callable(make) else batched(*make)
-            env_rate = sb3_rate(venv, repeats, steps=max(1200 // venv.num_envs, 40))
-        ppo_value = ppo_rate(venv, repeats, batch_size) if ppo else None
-        if venv is not None:
-            venv.close()
-        yield label, env_rate, ppo_value
+
+def _rounds(blocks: list, repeats: int, what: str) -> list[float]:
+    for block in blocks:  # warm-up
+        block()
+    rates = []
+    for k in range(repeats):
+        rates.append([_timed(block) for block in blocks])
+        print(f"{what}: round {k + 1}/{repeats} done", file=sys.stderr, flush=True)
+    return [float(np.median(column)) for column in zip(*rates)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1 or any(p < 1 for p in args.plates) or (args.batch_size is not None and args.batch_size < 2):
         parser.error("--repeats and --plates must be positive, --batch-size at least 2")
-    print(f"cores: {os.cpu_count()}; medians of {args.repeats} blocks; random actions from the H = 0.5, V = 1.95 LCO")
+    print(f"cores: {os.cpu_count()}; medians of {args.repeats} rounds; random actions from the H = 0.5, V = 1.95 LCO")
     print(f"{'case':34s} {'env steps/s':>12s} {'PPO steps/s':>12s}")
     for label, env_rate, ppo in throughput_rows(args.repeats, tuple(args.plates), not args.no_ppo, args.batch_size):
         ppo_text = "-" if ppo is None else f"{ppo:,.0f}"

@@ -661,6 +661,7 @@ def schedule_design(run: Run) -> str:
 
 
 def evaluate_time(run: Run) -> str:
+    _ = run.evaluation  # the timed run (the one the result blocks use, when they are regenerated with it)
     seconds = run.evaluation_seconds
     return (
         f"`python -m agents.evaluate --plots` took {duration(seconds)} here ({time.strftime('%Y-%m-%d')}, "
