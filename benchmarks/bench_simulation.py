@@ -1,7 +1,7 @@
 """Speed and far-wake accuracy of ``Simulation.step`` (prints figures; not a test).
 
     python benchmarks/bench_simulation.py                 # speed table (1 min 27 s, 2 cores)
-    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut wake (16 min, 2 cores)
+    python benchmarks/bench_simulation.py --accuracy      # + far-wake treatments vs the uncut wake (15 min, 2 cores)
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
 V = 1.95) or far from the ground (V = 2.15), medians of repeated timed blocks measured side by
@@ -73,11 +73,13 @@ def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, step
 
 def accuracy_table() -> str:
     """Markdown: V_c and the LCO pitch amplitude of each far-wake treatment against the uncut
-    free wake (the same protocol for every treatment; the uncut runs take most of its 16 minutes)."""
+    free wake (the same protocol for every treatment; the uncut runs take most of its 15 minutes)."""
     treatments = [
         ("**default**: free 4 c, coarsened, 2000 c", WakeSettings()),
         ("free 2 c, coarsened", WakeSettings(free_length=2.0)),
         ("free 8 c, coarsened", WakeSettings(free_length=8.0)),
+        ("free 12 c, coarsened", WakeSettings(free_length=12.0)),
+        ("free 16 c, coarsened", WakeSettings(free_length=16.0)),
         ("free 4 c, not coarsened (2000 c)", WakeSettings(coarsening=0.0)),
         ("free 4 c, cut at 44 c (residual beyond)", WakeSettings(length=44.0, coarsening=0.0)),
     ]
