@@ -441,7 +441,7 @@ class Simulation:
         s, work, k = self._state, self._work, self.wake_size
         bx, bz = np.empty(n + 1), np.empty(n + 1)
         y = s.integrator.y[0]
-        stations = np.append(work.s_bound, work.s_shed)
+        stations = np.append(work.s_points[n:], work.s_shed)
         plate_points(self.config, self.config.z_reference - y[0], y[2], stations, bx, bz)
         far = s.far
         xv = np.concatenate([bx, s.wake.x[:k], far.residual_x])

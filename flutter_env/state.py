@@ -145,8 +145,7 @@ class State(NamedTuple):
 class Work(NamedTuple):
     """Scratch arrays of one step (no state; contents are meaningless between steps)."""
 
-    s_bound: np.ndarray  # (N,) bound-vortex stations from the leading edge
-    s_points: np.ndarray  # (2 N,) stations of the control points, then of the bound vortices
+    s_points: np.ndarray  # (2 N,) stations from the leading edge of the control points, then of the bound vortices
     s_shed: np.ndarray  # (1,) station of the shed vortex
     matrix: np.ndarray  # (N + 1, N + 1) influence matrix with Kelvin's row
     rhs: np.ndarray  # (N + 1,)
@@ -283,7 +282,6 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
     """Scratch arrays for a wake of ``capacity`` elements."""
     n = config.n_elements
     return Work(
-        s_bound=np.arange(n) + 0.25,
         s_points=np.concatenate([np.arange(n) + 0.75, np.arange(n) + 0.25]),
         s_shed=np.array([n + SHED_OFFSET]),
         matrix=np.zeros((n + 1, n + 1)),

@@ -99,7 +99,7 @@ def solve_plate(
     ``gamma_out[0]`` receives the N bound circulations and the shed one, ``gamma_out[1]`` the
     previous level's. ``time`` (steps) is the level's time, at which the gust is read.
     """
-    n = work.s_bound.shape[0]
+    n = config.n_elements
     core = config.core_radius
     ground = config.ground
     z_ea, theta, h_rate, theta_rate = kinematics[0], kinematics[1], kinematics[2], kinematics[3]
@@ -158,9 +158,10 @@ def solve_plate(
     n_force = 0.0
     moment = 0.0
     s_ea = config.s_elastic_axis
+    s_bound = work.s_points[n:]
     tail = (n - s_ea) ** 2
     for k in range(n):
-        xi = work.s_bound[k] - s_ea
+        xi = s_bound[k] - s_ea
         up = -xi * sn * theta_rate
         wp = -h_rate - xi * c * theta_rate
         q_t = (1.0 + ub[k] - up) * c - (wb[k] - wp) * sn
@@ -173,7 +174,7 @@ def solve_plate(
             else:
                 rate = gamma_new[k] - gamma_prev[0, k]
             # integral over the plate of the step potential jump (N - s_k), and its moment
-            n_force += rate * (n - work.s_bound[k])
+            n_force += rate * (n - s_bound[k])
             moment += rate * 0.5 * (tail - xi * xi)
     cn = 2.0 * n_force / n
     cm = -2.0 * moment / (n * n)
@@ -196,7 +197,7 @@ def advance_wake(
     also move with the gust, read at the present level's ``time``. The caller keeps one free
     slot. Returns the number of free vortices after the step.
     """
-    n = work.s_bound.shape[0]
+    n = config.n_elements
     core = config.core_radius
     ground = config.ground
     n_wake = wake.count[0]
@@ -210,7 +211,7 @@ def advance_wake(
     sx = work.source_x[:n_src]
     sz = work.source_z[:n_src]
     sg = work.source_gamma[:n_src]
-    plate_points(config, z_ea, theta, work.s_bound, sx[:n], sz[:n])
+    plate_points(config, z_ea, theta, work.s_points[n:], sx[:n], sz[:n])
     plate_points(config, z_ea, theta, work.s_shed, sx[n : n + 1], sz[n : n + 1])
     sg[: n + 1] = gamma[0]
     sx[n + 1 :] = wake.x[first_free:n_wake]
