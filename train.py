@@ -155,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--tensorboard needs the tensorboard package: pip install tensorboard")
     if args.threads > (os.cpu_count() or 1):
         parser.error(f"--threads {args.threads}: this machine has {os.cpu_count()} cores")
+    cli.output_folder(parser, args.out)
     n_envs = args.n_envs or (defaults.n_envs if args.vec == "batched" else os.cpu_count() or 1)
     config = dataclasses.replace(
         defaults,

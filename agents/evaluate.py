@@ -346,8 +346,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--steps must be at least {MIN_STEPS} (the metrics need several flutter cycles)")
     if args.policy is not None and not (args.policy / "model.zip").exists():
         parser.error(f"--policy {args.policy}: no model.zip there (train one with train.py)")
+    cli.output_folder(parser, args.out)
     start = time.perf_counter()
-    args.out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.seeds))
     result: dict = {"tiers": {}, "steps": args.steps, "seeds": args.seeds, "conventions": CONVENTIONS,
                     "design_point": {"V": DESIGN_POINT[0], "H": DESIGN_POINT[1]}}  # fmt: skip

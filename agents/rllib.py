@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from flutter_env import cli
+from flutter_env.clusters import EngineUnreachable, require
 from flutter_env.progress import duration
 
 __all__ = ["build", "main"]
@@ -94,6 +95,11 @@ def main(argv: list[str] | None = None) -> int:
         from ray.rllib.algorithms.ppo import PPOConfig  # noqa: F401
     except ImportError as err:
         parser.error(f"RLlib is not installed ({err}): pip install -e '.[distributed]'")
+    try:
+        require("ray", args.address)
+    except EngineUnreachable as err:
+        parser.error(f"--address: {err}")
+    cli.output_folder(parser, args.out)
     ray.init(address=args.address, log_to_driver=False, include_dashboard=False)
     try:
         algo = build(
@@ -114,7 +120,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"{steps / elapsed:,.0f} steps/s, {duration(elapsed)}",
                 flush=True,
             )
-        args.out.mkdir(parents=True, exist_ok=True)
         algo.save(str(args.out.resolve()))
         print(f"checkpoint in {args.out}")
         algo.stop()

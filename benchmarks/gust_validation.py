@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flutter_env import Flow, InitialState, Simulation
+from flutter_env import Flow, InitialState, Simulation, cli
 from flutter_env.params import OneMinusCosineGust, SharpEdgedGust
 from flutter_env.plots import COLUMN_WIDTH, figure, save, styled
 from flutter_env.stability import sinusoidal_gust_lift
@@ -116,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="folder for gust_response.png/.pdf")
     args = parser.parse_args(argv)
+    cli.output_folder(parser, args.out)
     start = time.perf_counter()
     print("**Kussner** (sharp-edged gust, front at the leading edge at s = 0), C_l / (2 pi w_g/U) - psi:\n")
     print(kussner_table())
@@ -123,7 +124,6 @@ def main(argv: list[str] | None = None) -> int:
     print(sears_table())
     print("\n**Near the ground** (sinusoidal gust, level plate), lift amplitude over free air's at the same k:\n")
     print(ground_table())
-    args.out.mkdir(parents=True, exist_ok=True)
     response_figure(args.out)
     print(f"\n(figure {args.out / 'gust_response.png'}; {time.perf_counter() - start:.0f} s)")
     return 0

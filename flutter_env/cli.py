@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tempfile
+from pathlib import Path
 
 __all__ = [
     "positive_float",
@@ -18,6 +20,7 @@ __all__ = [
     "speed",
     "n_jobs",
     "ordered_pair",
+    "output_folder",
     "to_json",
     "signed_percent",
 ]
@@ -90,6 +93,18 @@ def ordered_pair(parser: argparse.ArgumentParser, name: str, pair: list[float] |
     if not low < high:
         parser.error(f"{name}: the first value must be below the second, got {low:g} {high:g}")
     return low, high
+
+
+def output_folder(parser: argparse.ArgumentParser, path: Path, option: str = "--out") -> Path:
+    """Create the folder ``path`` and write a scratch file in it, or stop with a usage error
+    naming ``option``: done before any work, so that a long run does not fail at its end."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        parser.error(f"{option} {path}: cannot write there ({err.strerror or err})")
+    return path
 
 
 def _finite(value):

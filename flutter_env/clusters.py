@@ -12,12 +12,19 @@ from __future__ import annotations
 
 import contextlib
 import os
+import socket
 from collections.abc import Iterator
 
-__all__ = ["BACKENDS", "parallel_backend", "require", "run_all", "EngineMissing"]
+__all__ = ["BACKENDS", "parallel_backend", "require", "run_all", "EngineMissing", "EngineUnreachable"]
 
 BACKENDS = ("loky", "threading", "multiprocessing", "dask", "ray")
 INSTALL = 'pip install -e ".[distributed]"'
+# How long to wait for a cluster's address to accept a connection: a reachable scheduler answers in
+# milliseconds, and without a limit Ray retries a wrong address for minutes.
+CONNECT_TIMEOUT_S = 10.0
+# How a user starts the cluster that an address should reach (said when none answers).
+_START = {"dask": "dask scheduler (then dask worker ADDRESS on each machine)", "ray": "ray start --head"}
+_EXAMPLE = {"dask": "tcp://host:8786", "ray": "ray://host:10001"}
 
 
 def run_all(jobs: list, n_jobs: int = -1, desc: str = "runs", unit: str = "run", log_file=None) -> list:
@@ -41,10 +48,36 @@ class EngineMissing(ImportError):
     """The chosen engine's package is not installed (the message says what to install)."""
 
 
-def require(backend: str) -> None:
-    """Raise :class:`EngineMissing` now, before any work, if ``backend``'s package is missing."""
+class EngineUnreachable(ConnectionError):
+    """Nothing answers at the cluster address given (the message names it and how to start one)."""
+
+
+def require(backend: str, address: str | None = None) -> None:
+    """Raise now, before any work, if ``backend``'s package is missing (:class:`EngineMissing`) or
+    nothing listens at ``address`` (:class:`EngineUnreachable`)."""
     if backend in ("dask", "ray"):
         _import(backend)
+        if address is not None:
+            _check_address(backend, address)
+
+
+def _check_address(backend: str, address: str) -> None:
+    """Open and close a TCP connection to a ``host:port`` address (``tcp://``, ``tls://`` and
+    ``ray://`` alike); addresses of other kinds (Ray's ``auto``, Dask's ``inproc://``) are left to
+    the engine."""
+    scheme, separator, rest = address.rpartition("://")
+    if (separator and scheme not in ("tcp", "tls", "ray")) or address in ("auto", "local"):
+        return
+    host, colon, port = rest.rpartition(":")
+    if not (colon and host and port.isdigit()):
+        raise EngineUnreachable(f"{backend} address {address!r}: expected host:port (e.g. {_EXAMPLE[backend]})")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        raise EngineUnreachable(
+            f"no {backend} cluster answers at {address} ({err.strerror or err}): check the address, or start "
+            f"one with `{_START[backend]}`"
+        ) from None
 
 
 def _import(backend: str):
@@ -85,6 +118,7 @@ def parallel_backend(backend: str = "loky", address: str | None = None, workers:
     if address is not None and backend not in ("dask", "ray"):
         raise ValueError(f"an address is for the dask and ray backends, not {backend!r}")
     workers = workers or os.cpu_count() or 1
+    require(backend, address)
     if backend == "dask":
         distributed = _import("dask")
         with contextlib.ExitStack() as stack:
@@ -95,7 +129,13 @@ def parallel_backend(backend: str = "loky", address: str | None = None, workers:
                 client = stack.enter_context(distributed.Client(cluster))
                 where = f"a local Dask cluster of {workers} processes ({client.dashboard_link})"
             else:
-                client = stack.enter_context(distributed.Client(address))
+                try:
+                    client = stack.enter_context(distributed.Client(address, timeout=CONNECT_TIMEOUT_S))
+                except Exception as err:  # a wrong address fails in many ways: refused, silent, another protocol
+                    raise EngineUnreachable(
+                        f"no dask cluster answers at {address} ({type(err).__name__}: {err}): check the address, "
+                        f"or start one with `{_START['dask']}`"
+                    ) from None
                 where = f"the Dask cluster at {address} ({len(client.scheduler_info()['workers'])} workers)"
             with parallel_config(backend="dask"):
                 yield where

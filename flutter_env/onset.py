@@ -7,13 +7,14 @@ CSV and (with ``--plots``) the figures, and prints the table.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 import time
 from pathlib import Path
 
 from flutter_env import cli
-from flutter_env.clusters import BACKENDS, EngineMissing, parallel_backend, require
+from flutter_env.clusters import BACKENDS, EngineMissing, EngineUnreachable, parallel_backend, require
 from flutter_env.params import Flow, Plate
 from flutter_env.stability import (
     MAP_PARAMETERS,
@@ -126,12 +127,17 @@ def main(argv: list[str] | None = None) -> int:
     map_values = _map_values(parser, args, plate)
     backend, address = _engine(parser, args)
     try:
-        require(backend)
-    except EngineMissing as err:
+        require(backend, address)
+    except (EngineMissing, EngineUnreachable) as err:
         parser.error(str(err))
+    cli.output_folder(parser, args.out)
     log = sys.stderr if args.json else sys.stdout  # stdout carries only the JSON object then
     begin = time.perf_counter()
-    with parallel_backend(backend, address, workers=None if args.jobs < 0 else args.jobs) as where:
+    with contextlib.ExitStack() as stack:
+        try:
+            where = stack.enter_context(parallel_backend(backend, address, None if args.jobs < 0 else args.jobs))
+        except EngineUnreachable as err:  # something answers at the address, but not the engine
+            parser.error(str(err))
         print(f"running on {where}", file=log, flush=True)
         start = time.perf_counter()
         if map_values is not None:
@@ -143,7 +149,6 @@ def main(argv: list[str] | None = None) -> int:
             )
         result["conventions"] = CONVENTIONS
         result["elapsed_s"] = time.perf_counter() - start
-        args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "onset.json").write_text(cli.to_json(result, indent=2))
         _write_csv(result, args.out / "onset.csv")
         if args.json:
@@ -185,7 +190,6 @@ def _map_values(parser: argparse.ArgumentParser, args: argparse.Namespace, plate
 def _run_map(args, plate: Plate, settings: SweepSettings, values: list[float], log, begin: float) -> int:
     result = boundary_map(plate, args.map[0], values, args.heights, settings, n_jobs=args.jobs)
     result["conventions"] = CONVENTIONS
-    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "boundary_map.json").write_text(cli.to_json(result, indent=2))
     if args.json:
         print(cli.to_json(result))

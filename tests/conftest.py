@@ -1,3 +1,5 @@
+import socket
+
 import numpy as np
 import pytest
 
@@ -14,4 +16,11 @@ def assert_usage_error(main, args: list[str], message: str, capsys) -> None:
     assert exit_.value.code == 2 and message in capsys.readouterr().err
 
 
-__all__ = ["assert_usage_error"]
+def closed_port() -> int:
+    """A local port that nothing listens on (bound, then released)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+__all__ = ["assert_usage_error", "closed_port"]

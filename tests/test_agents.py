@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import assert_usage_error
+from conftest import assert_usage_error, closed_port
 
 from agents.controllers import LQG, OpenLoop, PPOController, VelocityFeedback
 from agents.evaluate import DEFAULT_POLICY, DESIGN_POINT, evaluate_cell
@@ -207,6 +207,26 @@ def test_train_cli_rejects_bad_input_before_any_work(args, capsys, monkeypatch):
     from train import main
 
     assert_usage_error(main, args, args[0], capsys)
+
+
+@pytest.mark.parametrize("entry", ["train", "agents.evaluate", "agents.rllib"])
+def test_an_unwritable_output_folder_is_a_usage_error_before_any_work(entry, tmp_path, capsys, monkeypatch):
+    import importlib
+
+    monkeypatch.syspath_prepend(str(DEFAULT_POLICY.parents[1]))  # train.py sits at the repository root
+    if entry == "agents.rllib":
+        pytest.importorskip("ray.rllib")
+    (tmp_path / "file").write_text("")  # a file where a folder should be
+    out = tmp_path / "file" / "run"
+    assert_usage_error(importlib.import_module(entry).main, ["--out", str(out)], f"--out {out}: cannot write", capsys)
+
+
+def test_rllib_cli_refuses_an_unreachable_cluster_before_any_work(capsys):
+    from agents.rllib import main
+
+    pytest.importorskip("ray.rllib")
+    address = f"127.0.0.1:{closed_port()}"
+    assert_usage_error(main, ["--address", address], f"no ray cluster answers at {address}", capsys)
 
 
 def test_agents_is_importable_from_any_directory(tmp_path):

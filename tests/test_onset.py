@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import assert_usage_error
+from conftest import assert_usage_error, closed_port
 
 from flutter_env import Plate
 from flutter_env.analysis import (
@@ -192,6 +192,44 @@ def test_onset_cli_rejects_bad_input_before_any_work(args, message, capsys):
     from flutter_env.onset import main
 
     assert_usage_error(main, args, message, capsys)
+
+
+@pytest.mark.parametrize("option, engine", [("--scheduler", "dask"), ("--ray-address", "ray")])
+def test_an_unreachable_cluster_is_a_usage_error_before_any_work(option, engine, capsys):
+    from flutter_env.onset import main
+
+    pytest.importorskip("distributed" if engine == "dask" else "ray")
+    address = f"127.0.0.1:{closed_port()}"
+    assert_usage_error(main, [option, address], f"no {engine} cluster answers at {address}", capsys)
+    assert_usage_error(main, [option, "tcp://head-node"], "expected host:port", capsys)
+
+
+def test_a_service_that_is_not_a_dask_scheduler_is_a_usage_error(capsys):
+    import socketserver
+    import threading
+
+    from flutter_env.onset import main
+
+    pytest.importorskip("distributed")
+
+    class Http(socketserver.BaseRequestHandler):  # what a web proxy answers to anything
+        def handle(self) -> None:
+            self.request.sendall(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n")
+
+    with socketserver.TCPServer(("127.0.0.1", 0), Http) as server:
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        try:
+            assert_usage_error(main, ["--scheduler", address], f"no dask cluster answers at {address}", capsys)
+        finally:
+            server.shutdown()
+
+
+def test_an_unwritable_output_folder_is_a_usage_error_before_any_work(tmp_path, capsys):
+    from flutter_env.onset import main
+
+    (tmp_path / "file").write_text("")  # a file where a folder should be
+    assert_usage_error(main, ["--out", str(tmp_path / "file" / "results")], "--out", capsys)
 
 
 @pytest.mark.slow
