@@ -2,6 +2,7 @@
 
 import math
 import pickle
+import sys
 import warnings
 
 import gymnasium as gym
@@ -387,6 +388,20 @@ def test_initial_state_options_are_checked():
         env.reset(seed=0, options={"initial_state": InitialState(theta=0.02), "start": "lco"})
     with pytest.raises(ValueError, match="max_pitch"):
         env.reset(seed=0, options={"initial_state": InitialState(theta=0.6)})
+
+
+@pytest.mark.parametrize("arguments", [{"num_envs": 0}, {"num_envs": 2, "num_threads": 0}, {"num_envs": 2, "nope": 1}])
+def test_a_vector_env_that_failed_to_build_raises_once_and_closes_quietly(arguments, monkeypatch):
+    import gc
+
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+
+    unraisable = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)  # errors in __del__ land here
+    with pytest.raises((ValueError, TypeError)):
+        PlateFlutterGroundVectorEnv(**arguments)
+    gc.collect()
+    assert not unraisable, [str(u.exc_value) for u in unraisable]
 
 
 def test_vector_env_checks_every_plate_before_stepping_any():

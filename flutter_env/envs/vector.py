@@ -145,8 +145,10 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.batch.close()
-        for env in self.envs:
+        # also after a constructor that raised (gymnasium's __del__ closes every VectorEnv)
+        if hasattr(self, "batch"):
+            self.batch.close()
+        for env in getattr(self, "envs", ()):
             env.close()
 
 
