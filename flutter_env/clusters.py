@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import socket
+import time
 from collections.abc import Iterator
 
 __all__ = ["BACKENDS", "parallel_backend", "require", "run_all", "EngineMissing", "EngineUnreachable"]
@@ -35,13 +36,14 @@ def run_all(jobs: list, n_jobs: int = -1, desc: str = "runs", unit: str = "run",
 
     from flutter_env.progress import track
 
+    start = time.perf_counter()  # Ray's runs are all done before the first is counted
     try:
         results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
     except ValueError as err:
         if "return_as" not in str(err):
             raise
         results = Parallel(n_jobs=n_jobs)(jobs)
-    return list(track(results, len(jobs), desc, unit=unit, log_file=log_file))
+    return list(track(results, len(jobs), desc, unit=unit, log_file=log_file, start=start))
 
 
 class EngineMissing(ImportError):

@@ -48,6 +48,9 @@ class Progress:
         A file that also receives every line (appended), terminal or not.
     interval
         Seconds between lines.
+    start
+        ``time.perf_counter()`` when the work began (default: now), for work that ran before
+        its results are counted (a backend that hands them all back at the end).
     """
 
     def __init__(
@@ -58,6 +61,7 @@ class Progress:
         stream: TextIO | None = None,
         log_file: str | Path | None = None,
         interval: float = LINE_INTERVAL,
+        start: float | None = None,
     ) -> None:
         if total is not None and total < 0:
             raise ValueError(f"Progress: total must be >= 0 or None, got {total}")
@@ -67,7 +71,8 @@ class Progress:
         self.stream = sys.stderr if stream is None else stream
         self.log_file = None if log_file is None else Path(log_file)
         self.done = 0
-        self._start = self._last = time.perf_counter()
+        self._last = time.perf_counter()
+        self._start = self._last if start is None else start
         self._bar = None
         isatty = getattr(self.stream, "isatty", None)
         if isatty is not None and isatty():

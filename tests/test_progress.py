@@ -36,6 +36,28 @@ def test_a_terminal_gets_a_bar_and_the_log_file_still_gets_lines(tmp_path):
     assert "cells: 5/5 cells (100%)" in log.read_text()
 
 
+def test_runs_done_before_they_are_counted_keep_their_time(tmp_path, monkeypatch):
+    """A backend that returns every result at the end (Ray's, through joblib) must not show the
+    runs as done in no time: the rate counts from when they began."""
+    import time
+
+    import joblib
+
+    from flutter_env.clusters import run_all
+
+    class AllAtTheEnd(joblib.Parallel):
+        def __init__(self, n_jobs=None, return_as="list"):
+            if return_as != "list":
+                raise ValueError("return_as is not supported by this backend")
+            super().__init__(n_jobs=1)
+
+    monkeypatch.setattr(joblib, "Parallel", AllAtTheEnd)
+    log = tmp_path / "run.log"
+    assert run_all([joblib.delayed(time.sleep)(0.2) for _ in range(3)], log_file=log) == [None] * 3
+    rate = float(log.read_text().split("runs (100%), ")[1].split(" runs/s")[0])
+    assert rate < 3 / 0.6 * 1.01  # three runs that each slept 0.2 s
+
+
 def test_no_line_before_the_interval():
     stream = io.StringIO()
     progress = Progress(None, "steps", stream=stream, interval=3600.0)
