@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import tempfile
 import time
@@ -87,7 +88,8 @@ def video_time(steps: int = 150) -> float | None:
     return time.perf_counter() - start
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     os.environ["FLUTTER_ENV_CACHE"] = tempfile.mkdtemp(prefix="flutter-env-bench-")
     env = PlateFlutterGroundEnv(start="lco")
     start = time.perf_counter()
@@ -115,7 +117,8 @@ def main() -> None:
         print(f"{label:22s} {seconds * 1e3:5.1f} ms a frame   {1 / seconds:5.0f} frames/s")
     seconds = video_time()
     print("RecordVideo, 150 steps: " + ("moviepy not installed" if seconds is None else f"{seconds:.1f} s"))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

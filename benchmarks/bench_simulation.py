@@ -119,16 +119,17 @@ def accuracy_table() -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--accuracy", action="store_true", help="also compare far-wake treatments with the uncut wake")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     print("Simulation.step speed (medians of 7 blocks of 1000 steps, after 3000 steps of development)\n")
     print(speed_table())
     if args.accuracy:
         print("\nFar-wake treatment against the uncut free wake (N_el = 20)\n")
         print(accuracy_table())
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -9,6 +9,8 @@ free-wake length; Theodorsen's V_c beside the far-field results.
 
 from __future__ import annotations
 
+import argparse
+
 from joblib import delayed
 
 from flutter_env import Plate, WakeSettings
@@ -58,9 +60,11 @@ def table(found: list[tuple]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     print(table(rows()))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
