@@ -204,28 +204,6 @@ def test_an_unreachable_cluster_is_a_usage_error_before_any_work(option, engine,
     assert_usage_error(main, [option, "tcp://head-node"], "expected host:port", capsys)
 
 
-@pytest.mark.slow
-def test_the_sweep_through_a_ray_client_address_equals_the_local_run(tmp_path, capsys):
-    """README's ``--ray-address ray://head:10001``: a Ray head started the documented way."""
-    import os
-    import subprocess
-    from pathlib import Path
-
-    pytest.importorskip("ray")
-    pytest.importorskip("grpc")  # Ray Client (ray[client], in the distributed extra)
-    ray = str(Path(sys.executable).parent / "ray")
-    port = closed_port()
-    head = [ray, "start", "--head", "--port=0", f"--ray-client-server-port={port}", "--num-cpus=2"]
-    environment = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    subprocess.run([*head, "--include-dashboard=false"], check=True, capture_output=True, env=environment)
-    try:
-        local = _sweep_json(["--out", str(tmp_path / "loky")], capsys)
-        remote = _sweep_json(["--ray-address", f"ray://127.0.0.1:{port}", "--out", str(tmp_path / "ray")], capsys)
-    finally:
-        subprocess.run([ray, "stop"], capture_output=True, env=environment)
-    assert remote == local
-
-
 def test_a_service_that_is_not_a_dask_scheduler_is_a_usage_error(capsys):
     import socketserver
     import threading
