@@ -238,7 +238,8 @@ class Simulation:
 
     def _begin_step(self, control_moment: float) -> float:
         """Check the control moment and that the simulation may step; return it as a float."""
-        if isinstance(control_moment, (complex, np.complexfloating)) or isinstance(control_moment, bool):
+        not_real = (str, bytes, complex, np.complexfloating, bool, np.bool_)
+        if isinstance(control_moment, not_real) or np.ndim(control_moment) != 0:
             raise TypeError(f"Simulation.step: control_moment must be a real number, got {control_moment!r}")
         control = float(control_moment)
         if not math.isfinite(control):
@@ -461,7 +462,10 @@ class Simulation:
         if np.shape(x) != np.shape(z):
             raise ValueError(f"Simulation.{caller}: x and z differ in shape, {np.shape(x)} and {np.shape(z)}")
         n = self.n_elements
-        return np.ascontiguousarray(np.ravel(x), dtype=float) * n, np.ascontiguousarray(np.ravel(z), dtype=float) * n
+        xs, zs = np.ascontiguousarray(np.ravel(x), dtype=float), np.ascontiguousarray(np.ravel(z), dtype=float)
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(zs))):
+            raise ValueError(f"Simulation.{caller}: the field points must be finite (x or z holds NaN or inf)")
+        return xs * n, zs * n
 
     def gust_velocity(self, x: np.ndarray, z: np.ndarray, s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Gust velocity ``(u, w)`` per U at field points (chords, the simulation's frame) at

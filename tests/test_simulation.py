@@ -101,6 +101,24 @@ def test_non_finite_control_is_rejected():
             sim.step(bad)
 
 
+def test_a_control_that_is_not_one_real_number_is_named():
+    sim = near_ground()
+    for bad in (np.array([0.1]), np.zeros(2), 0.1j, True, np.bool_(False), "0.1"):
+        with pytest.raises((TypeError, ValueError), match="control_moment"):
+            sim.step(bad)
+    sim.step(np.float32(0.01))  # a NumPy scalar (0-d) is a real number
+    assert sim.step_count == 1
+
+
+def test_field_points_must_be_finite():
+    sim = near_ground()
+    for query in (sim.induced_velocity, sim.gust_velocity):
+        with pytest.raises(ValueError, match="finite"):
+            query(np.array([0.5, np.nan]), np.array([0.2, 0.3]))
+        with pytest.raises(ValueError, match="finite"):
+            query(np.array([np.inf]), np.array([0.2]))
+
+
 def test_corrector_failure_is_reported():
     sim = Simulation(flow=Flow(reduced_speed=2.0), solver=SolverSettings(tolerance=1e-12, max_iterations=1))
     with pytest.raises(SimulationError, match="did not converge") as err:
