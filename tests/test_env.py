@@ -156,6 +156,8 @@ def test_bad_arguments_and_options_raise():
         env.reset(seed=0, options={"gust": 1.0})
     with pytest.raises(ValueError, match="height"):
         env.reset(seed=0, options={"height": 0.0})
+    with pytest.raises(TypeError, match="options must be a dict"):
+        env.reset(seed=0, options=[("height", 0.5)])
 
 
 def test_lco_start_below_flutter_speed_explains_itself():

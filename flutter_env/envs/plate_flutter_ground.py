@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -441,6 +442,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     # -- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"reset: options must be a dict of {sorted(_OPTIONS)}, got {type(options).__name__}")
         options = dict(options or {})
         unknown = set(options) - _OPTIONS
         if unknown:
