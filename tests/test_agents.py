@@ -90,6 +90,7 @@ def test_an_early_end_keeps_its_last_state_for_the_rest_of_the_window():
     assert m["cycles_to_suppress"] is None and m["return"] == pytest.approx(50.0)
 
 
+@pytest.mark.slow
 def test_lqg_suppresses_the_design_lco(design_model):
     controllers = {"open_loop": OpenLoop(), "lqg": LQG(design_lqg(design_model))}
     rows = {r["controller"]: r for r in evaluate_cell(controllers, "ideal", *DESIGN_POINT, [0], 2500)}
@@ -229,6 +230,7 @@ def test_rllib_cli_refuses_an_unreachable_cluster_before_any_work(capsys):
     assert_usage_error(main, ["--address", address], f"no ray cluster answers at {address}", capsys)
 
 
+@pytest.mark.slow  # a fresh interpreter: 2 s
 def test_agents_is_importable_from_any_directory(tmp_path):
     out = subprocess.run(
         [sys.executable, "-m", "agents.evaluate", "--help"], cwd=tmp_path, capture_output=True, text=True

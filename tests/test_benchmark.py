@@ -134,6 +134,7 @@ def test_schedule_models_bracket_the_uvlm_flutter_speeds(small_schedule):
     assert all(growth[(v, 2.0)] > 0 for v in small_schedule.speeds)
 
 
+@pytest.mark.slow
 def test_every_scheduled_design_is_stable_on_its_own_augmented_model(small_schedule):
     for row in small_schedule.designs:
         for d in row:

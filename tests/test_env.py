@@ -85,6 +85,7 @@ def test_open_loop_env_equals_the_bare_simulation():
     np.testing.assert_array_equal(obs, np.float32(np.array(sim.state) / np.array([0.1, 0.05, 0.25, 0.1])))
 
 
+@pytest.mark.slow  # computes the cycle in a cold cache: 3 s
 def test_lco_start_is_the_open_loop_limit_cycle(tmp_path):
     env = PlateFlutterGroundEnv(control=False)
     env.reset(seed=3)

@@ -64,7 +64,7 @@ def sears_errors(k: float, n_elements: int) -> tuple[float, float]:
     return abs(ratio) - 1, math.degrees(np.angle(ratio))
 
 
-@pytest.mark.parametrize("k", [0.1, 0.5, 1.0])
+@pytest.mark.parametrize("k", [pytest.param(0.1, marks=pytest.mark.slow), 0.5, 1.0])  # k = 0.1: long periods
 def test_sears_lift_amplitude_and_phase(k):
     amplitude, phase = sears_errors(k, 20)
     assert abs(amplitude) < 0.03 and abs(phase) < 3.0
@@ -174,6 +174,7 @@ def _lift_amplitude(k: float, height: float | None) -> float:
     return abs(sinusoidal_gust_lift(k, angle=0.001, height=height, periods=6.0, settle=3.0))
 
 
+@pytest.mark.slow
 def test_near_ground_lift_per_local_gust_exceeds_free_air_and_tends_to_the_steady_factor():
     ratios = []
     for k in (0.05, 0.1, 0.2):

@@ -153,6 +153,7 @@ def test_a_missing_cycle_is_remembered(cache, monkeypatch):
     assert second.value.reason == "decays" and str(second.value) == str(first.value)
 
 
+@pytest.mark.slow
 def test_the_cycle_respects_the_contact_clearance(cache):
     # the H = 0.5 cycle comes within about 0.28 c of the ground: a 0.3 c clearance has no cycle
     with pytest.raises(NoLimitCycle) as err:
