@@ -48,6 +48,7 @@ def test_kussner_error_is_first_order_in_n_el():
         assert np.max(np.abs(e40[s40 >= low])) < 0.6 * np.max(np.abs(e20[s20 >= low]))
 
 
+@pytest.mark.slow
 def test_kussner_function_against_direct_quadrature():
     k = np.linspace(1e-7, 200.0, 1_000_001)
     integrand = np.real(sears_function(k) * np.exp(-1j * k)) / k
@@ -64,7 +65,7 @@ def sears_errors(k: float, n_elements: int) -> tuple[float, float]:
     return abs(ratio) - 1, math.degrees(np.angle(ratio))
 
 
-@pytest.mark.parametrize("k", [pytest.param(0.1, marks=pytest.mark.slow), 0.5, 1.0])  # k = 0.1: long periods
+@pytest.mark.parametrize("k", [pytest.param(k, marks=pytest.mark.slow) for k in (0.1, 0.5)] + [1.0])  # long periods
 def test_sears_lift_amplitude_and_phase(k):
     amplitude, phase = sears_errors(k, 20)
     assert abs(amplitude) < 0.03 and abs(phase) < 3.0

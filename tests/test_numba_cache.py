@@ -4,6 +4,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from flutter_env.numba_cache import cache_folder
 
 CALLER = """
@@ -27,6 +29,8 @@ def value():
 RUN = """
 import sys
 from pathlib import Path
+
+import pytest
 
 sys.path.insert(0, {folder!r})
 from flutter_env.numba_cache import use_source_keyed_cache
@@ -52,6 +56,7 @@ def _run(folder: Path, cache: Path) -> str:
     return subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout
 
 
+@pytest.mark.slow  # compiles in a fresh interpreter
 def test_a_changed_callee_in_another_file_is_recompiled_into_its_cached_caller(tmp_path):
     # numba checks a cached function against its own file only: with its own cache beside the
     # sources, the second run loads the caller compiled with the old callee and prints 11 again
