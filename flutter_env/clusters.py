@@ -76,10 +76,14 @@ def _check_address(backend: str, address: str) -> None:
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
     except OSError as err:
-        raise EngineUnreachable(
-            f"no {backend} cluster answers at {address} ({err.strerror or err}): check the address, or start "
-            f"one with `{_START[backend]}`"
-        ) from None
+        raise _unreachable(backend, address, err.strerror or str(err)) from None
+
+
+def _unreachable(backend: str, address: str, reason: str) -> EngineUnreachable:
+    return EngineUnreachable(
+        f"no {backend} cluster answers at {address} ({reason}): check the address, or start one with "
+        f"`{_START[backend]}`"
+    )
 
 
 def _import(backend: str):
@@ -134,10 +138,7 @@ def parallel_backend(backend: str = "loky", address: str | None = None, workers:
                 try:
                     client = stack.enter_context(distributed.Client(address, timeout=CONNECT_TIMEOUT_S))
                 except Exception as err:  # a wrong address fails in many ways: refused, silent, another protocol
-                    raise EngineUnreachable(
-                        f"no dask cluster answers at {address} ({type(err).__name__}: {err}): check the address, "
-                        f"or start one with `{_START['dask']}`"
-                    ) from None
+                    raise _unreachable("dask", address, f"{type(err).__name__}: {err}") from None
                 where = f"the Dask cluster at {address} ({len(client.scheduler_info()['workers'])} workers)"
             with parallel_config(backend="dask"):
                 yield where

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from flutter_env import cli
-from flutter_env.clusters import BACKENDS, EngineMissing, EngineUnreachable, parallel_backend, require
+from flutter_env.clusters import BACKENDS, EngineMissing, EngineUnreachable, parallel_backend
 from flutter_env.params import Flow, Plate
 from flutter_env.stability import (
     MAP_PARAMETERS,
@@ -126,17 +126,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     map_values = _map_values(parser, args, plate)
     backend, address = _engine(parser, args)
-    try:
-        require(backend, address)
-    except (EngineMissing, EngineUnreachable) as err:
-        parser.error(str(err))
     cli.output_folder(parser, args.out)
     log = sys.stderr if args.json else sys.stdout  # stdout carries only the JSON object then
     begin = time.perf_counter()
     with contextlib.ExitStack() as stack:
-        try:
+        try:  # the engine is checked (installed, answering at the address) before any work
             where = stack.enter_context(parallel_backend(backend, address, None if args.jobs < 0 else args.jobs))
-        except EngineUnreachable as err:  # something answers at the address, but not the engine
+        except (EngineMissing, EngineUnreachable) as err:
             parser.error(str(err))
         print(f"running on {where}", file=log, flush=True)
         start = time.perf_counter()
