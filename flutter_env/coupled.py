@@ -1,6 +1,12 @@
 """One coupled aeroelastic step: the iterated Hamming predictor-corrector with the UVLM loads
 re-evaluated at every iterate (numba; no Python in the loop).
 
+The corrector's fixed point is found by Broyden's quasi-Newton iteration
+(:func:`~flutter_env.integrator.quasi_newton_iterate`) unless ``SolverSettings(acceleration=False)``
+asks for the plain iteration: a control moment that changes from step to step starts the
+iteration a few per cent off, from where the plain iteration (contracting by about 0.04 per
+iterate) needs seven iterates to reach the tolerance, the quasi-Newton one three or four.
+
 The control moment is held over the step: the histories keep the state rate without control
 and its control influence separately, and the multistep formulas see ``f_k + b_k u`` with the
 control ``u`` of this step at every past level, so the input is a true zero-order hold.
@@ -15,7 +21,7 @@ import numpy as np
 from numba import njit, typeof
 
 from flutter_env.aero.uvlm import advance_wake, solve_plate, update_far_field
-from flutter_env.integrator import converged, correct, final_value, modify, predict, push
+from flutter_env.integrator import converged, correct, final_value, modify, predict, push, quasi_newton_iterate
 from flutter_env.state import Config, State, Work
 from flutter_env.structure import control_influence, structural_rhs
 
@@ -145,7 +151,13 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
         if converged(corrected, iterate, config.scale, config.tolerance):
             status = OK
             break
-        iterate[:] = corrected
+        if config.acceleration:
+            quasi_newton_iterate(
+                iterate, corrected, config.scale, integrator.corrector_inverse_jacobian,
+                work.residual, work.last_residual, work.last_change, iterations == 1,
+            )  # fmt: skip
+        else:
+            iterate[:] = corrected
     y_new = work.y_new
     final_value(n, predicted, corrected, y_new)
     kinematics_of(config, y_new, kin)

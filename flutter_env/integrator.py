@@ -1,5 +1,6 @@
-"""Hamming's fourth-order predictor-corrector with its modifier (Carnahan et al. 1969), and the
-Adams-Bashforth-Moulton starter used for the first three steps.
+"""Hamming's fourth-order predictor-corrector with its modifier (Carnahan et al. 1969), the
+Adams-Bashforth-Moulton starter used for the first three steps, and Broyden's quasi-Newton
+acceleration of the corrector's iteration.
 
 The formulas are numba functions on arrays so the coupled aeroelastic step can call them
 without Python overhead; :class:`HammingIntegrator` drives them for any right-hand side.
@@ -8,12 +9,21 @@ Histories are stored newest first: ``y_hist[0] = y_n``, ``y_hist[1] = y_{n-1}``,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 from numba import njit
 
-__all__ = ["predict", "modify", "correct", "final_value", "HammingIntegrator", "CorrectorDivergence"]
+__all__ = [
+    "predict",
+    "modify",
+    "correct",
+    "final_value",
+    "quasi_newton_iterate",
+    "HammingIntegrator",
+    "CorrectorDivergence",
+]
 
 MODIFIER = 112.0 / 121.0
 FINAL = 9.0 / 121.0
@@ -76,6 +86,69 @@ def final_value(step: int, predicted: np.ndarray, corrected: np.ndarray, out: np
         out[:] = corrected
     else:
         out[:] = corrected + FINAL * (predicted - corrected)
+
+
+@njit(cache=True)
+def quasi_newton_iterate(
+    iterate: np.ndarray,
+    corrected: np.ndarray,
+    scale: np.ndarray,
+    inverse_jacobian: np.ndarray,
+    residual: np.ndarray,
+    last_residual: np.ndarray,
+    last_change: np.ndarray,
+    first: bool,
+) -> None:
+    """Replace ``iterate`` by the next iterate of the corrector's fixed point ``y = c(y)``.
+
+    Broyden's method on the residual ``r = (c(y) - y) / scale`` (shape ``(n,)``, each component
+    on its convergence scale): the step is ``-H r``, with ``H`` (``inverse_jacobian``, ``(n, n)``)
+    an estimate of the inverse Jacobian of ``r`` that is kept from step to step and corrected by
+    each iterate's secant pair (Broyden's second, "bad", update: ``H dr = dy`` with the least
+    change of ``H``). ``H = -I`` is the plain iteration ``y = c(y)``; it is restored whenever a
+    quasi-Newton step fails to shrink the residual, so the iteration is never worse than plain
+    for long. ``first`` marks the first iterate of a step (no secant pair yet); ``residual``,
+    ``last_residual`` and ``last_change`` are scratch arrays of shape ``(n,)``. The converged
+    value is the corrector's own fixed point: only the way to it changes.
+    """
+    n = iterate.shape[0]
+    size = 0.0
+    last_size = 0.0
+    for k in range(n):
+        residual[k] = (corrected[k] - iterate[k]) / scale[k]
+        size = max(size, abs(residual[k]))
+        last_size = max(last_size, abs(last_residual[k]))
+    plain = False
+    if not first:
+        if not size < last_size:  # no progress (or NaN): fall back to the plain iteration
+            plain = True
+        else:
+            norm = 0.0
+            for j in range(n):
+                norm += (residual[j] - last_residual[j]) ** 2
+            if norm > 0.0:
+                for k in range(n):
+                    mapped = 0.0
+                    for j in range(n):
+                        mapped += inverse_jacobian[k, j] * (residual[j] - last_residual[j])
+                    factor = (last_change[k] - mapped) / norm
+                    for j in range(n):
+                        inverse_jacobian[k, j] += factor * (residual[j] - last_residual[j])
+    if not plain:
+        for k in range(n):
+            change = 0.0
+            for j in range(n):
+                change -= inverse_jacobian[k, j] * residual[j]
+            last_change[k] = change
+            plain = plain or not math.isfinite(change)
+    if plain:
+        inverse_jacobian[:] = 0.0
+        for k in range(n):
+            inverse_jacobian[k, k] = -1.0
+            last_change[k] = residual[k]
+    for k in range(n):
+        iterate[k] += last_change[k] * scale[k]
+        last_residual[k] = residual[k]
 
 
 @njit(cache=True)

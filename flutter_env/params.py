@@ -344,15 +344,20 @@ class SolverSettings:
         (the paper's check that the aerodynamics alone produces the LCO).
     aerodynamics : bool
         ``False`` switches the air off (in vacuo plate).
+    acceleration : bool
+        Find the corrector's fixed point by Broyden's quasi-Newton iteration (about half the
+        iterates under a changing control moment); ``False``: the plain iteration of the paper.
+        Both stop at the same test, so they agree to the tolerance.
     """
 
     tolerance: float = 1e-9
     max_iterations: int = 30
     geometric_nonlinearity: bool = True
     aerodynamics: bool = True
+    acceleration: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("geometric_nonlinearity", "aerodynamics"):
+        for name in ("geometric_nonlinearity", "aerodynamics", "acceleration"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"SolverSettings.{name} must be a bool, got {getattr(self, name)!r}")
         _check_finite(self)

@@ -54,7 +54,7 @@ __all__ = [
 # Bump whenever a change of the numerics changes a trajectory (tests/test_state.py ties this
 # number to a reference trajectory), so that cached limit cycles and snapshots of the old
 # numerics are refused instead of silently mixed with the new.
-PHYSICS_VERSION = 1
+PHYSICS_VERSION = 2
 
 # The far wake acts on the plate through a Taylor series of this many terms about mid-chord:
 # the frozen wake starts free_length chords behind, so terms fall off like (1/(2 free_length))^k
@@ -88,6 +88,7 @@ class Config(NamedTuple):
     n_free_max: int  # newest vortices that move freely
     max_age: int  # steps after which a vortex joins the residual vortex
     tolerance: float  # corrector tolerance
+    acceleration: bool  # quasi-Newton corrector iteration (False: plain)
     max_iterations: int  # corrector iterations allowed per step
     scale: np.ndarray  # (4,) absolute scales of (h, h', theta, theta') in the convergence test
     structure: Structure
@@ -101,6 +102,9 @@ class Integrator(NamedTuple):
     rate: np.ndarray  # (3, 4) state rates without control at levels n, n-1, n-2
     control_influence: np.ndarray  # (3, 4) d(rate)/d(control) at the same levels
     predictor_error: np.ndarray  # (4,) predictor minus corrector of the last Hamming step
+    # (4, 4) the corrector's quasi-Newton estimate of the inverse Jacobian of its scaled residual,
+    # carried from step to step (-I: the plain iteration)
+    corrector_inverse_jacobian: np.ndarray
     step: np.ndarray  # (1,) int64: steps taken
 
 
@@ -171,6 +175,9 @@ class Work(NamedTuple):
     rate: np.ndarray
     influence: np.ndarray
     y_new: np.ndarray
+    residual: np.ndarray  # (4,) the quasi-Newton corrector's scaled residual, its last value and last step
+    last_residual: np.ndarray
+    last_change: np.ndarray
     forcing: np.ndarray  # (3, 4) rates with the step's control, f_k + b_k u
     gamma_prev: np.ndarray  # (2, N + 1) circulations of the two previous levels
 
@@ -234,6 +241,7 @@ def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSett
         n_free_max=n_free_max,
         max_age=max_age,
         tolerance=float(solver.tolerance),
+        acceleration=bool(solver.acceleration),
         max_iterations=int(solver.max_iterations),
         scale=np.array([h_scale, h_scale * omega, PITCH_SCALE, PITCH_SCALE * omega]),
         structure=structural_coefficients(plate, v, n, solver.geometric_nonlinearity),
@@ -256,6 +264,7 @@ def make_state(config: Config, y0: np.ndarray, capacity: int = INITIAL_WAKE_CAPA
         rate=np.zeros((3, 4)),
         control_influence=np.zeros((3, 4)),
         predictor_error=np.zeros(4),
+        corrector_inverse_jacobian=-np.eye(4),
         step=_counter(),
     )
     integrator.y[0] = y0
@@ -278,6 +287,13 @@ def _capacity_arrays(config: Config, capacity: int) -> dict[str, np.ndarray]:
     return {**arrays, "close": np.zeros(m, dtype=np.bool_)}
 
 
+# the (4,) scratch vectors of a step: kinematics, the corrector's values and its quasi-Newton iterates
+VECTORS_OF_A_STEP = (
+    *("kinematics", "predicted", "iterate", "corrected", "rate", "influence", "y_new"),
+    *("residual", "last_residual", "last_change"),
+)
+
+
 def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
     """Scratch arrays for a wake of ``capacity`` elements."""
     n = config.n_elements
@@ -292,10 +308,7 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
         **_capacity_arrays(config, capacity),
         zero=np.zeros(1),
         far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
-        **{
-            name: np.zeros(4)
-            for name in ("kinematics", "predicted", "iterate", "corrected", "rate", "influence", "y_new")
-        },
+        **{name: np.zeros(4) for name in VECTORS_OF_A_STEP},
         forcing=np.zeros((3, 4)),
         gamma_prev=np.zeros((2, n + 1)),
     )

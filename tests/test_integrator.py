@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from flutter_env.integrator import CorrectorDivergence, HammingIntegrator
+from flutter_env.integrator import CorrectorDivergence, HammingIntegrator, quasi_newton_iterate
 
 
 def oscillator(t, y):
@@ -41,3 +41,49 @@ def test_nonconvergence_is_reported():
     stiff = HammingIntegrator(lambda t, y: -50.0 * y, [1.0], 1.0, max_iterations=5)
     with pytest.raises(CorrectorDivergence):
         stiff.step()
+
+
+def _solve_by_quasi_newton(matrix, offset, inverse_jacobian, max_iterations=50):
+    """Iterate ``y = matrix @ y + offset`` with :func:`quasi_newton_iterate`; return (y, iterates)."""
+    n = offset.size
+    y, scale = np.zeros(n), np.ones(n)
+    residual, last_residual, last_change = np.zeros(n), np.zeros(n), np.zeros(n)
+    for iterations in range(1, max_iterations + 1):
+        corrected = matrix @ y + offset
+        if np.max(np.abs(corrected - y)) <= 1e-13:
+            return corrected, iterations
+        quasi_newton_iterate(
+            y, corrected, scale, inverse_jacobian, residual, last_residual, last_change, iterations == 1
+        )
+    raise AssertionError("no convergence")
+
+
+def test_quasi_newton_finds_a_slow_fixed_point_in_few_iterates():
+    # a linear map contracting by 0.9: the plain iteration needs ~280 iterates for 1e-13,
+    # Broyden's method at most 2 n on a linear problem
+    rng = np.random.default_rng(1)
+    q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+    matrix = q @ np.diag([0.9, -0.5, 0.3, 0.1]) @ q.T
+    offset = rng.normal(size=4)
+    exact = np.linalg.solve(np.eye(4) - matrix, offset)
+    y, iterations = _solve_by_quasi_newton(matrix, offset, -np.eye(4))
+    np.testing.assert_allclose(y, exact, rtol=0, atol=1e-11)
+    assert iterations <= 2 * 4 + 2, iterations
+
+
+def test_quasi_newton_falls_back_to_the_plain_iteration_when_the_residual_grows():
+    # an estimate that steps the wrong way grows the residual: the next iterate is the plain one,
+    # the estimate is reset to -I, and the iteration still reaches the fixed point
+    matrix = np.diag([0.2, 0.1])
+    offset = np.array([1.0, -2.0])
+    y, scale = np.zeros(2), np.ones(2)
+    residual, last_residual, last_change = np.zeros(2), np.zeros(2), np.zeros(2)
+    wrong = 5.0 * np.eye(2)
+    quasi_newton_iterate(y, matrix @ y + offset, scale, wrong, residual, last_residual, last_change, True)
+    corrected = matrix @ y + offset
+    assert np.max(np.abs(corrected - y)) > np.max(np.abs(last_residual))  # the wrong step grew it
+    quasi_newton_iterate(y, corrected, scale, wrong, residual, last_residual, last_change, False)
+    np.testing.assert_array_equal(wrong, -np.eye(2))
+    np.testing.assert_allclose(y, corrected, rtol=1e-15, atol=0)
+    y, _ = _solve_by_quasi_newton(matrix, offset, 5.0 * np.eye(2))
+    np.testing.assert_allclose(y, np.linalg.solve(np.eye(2) - matrix, offset), rtol=0, atol=1e-12)

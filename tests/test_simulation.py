@@ -52,6 +52,23 @@ def test_restore_continues_bit_identically():
     np.testing.assert_array_equal(run_record(other, 300), first)
 
 
+def test_quasi_newton_corrector_reaches_the_plain_fixed_point_in_fewer_iterates():
+    # a control moment that jumps every step, as an exploring policy's does
+    controls = np.random.default_rng(0).uniform(-0.05, 0.05, 400)
+    runs = {}
+    for acceleration in (True, False):
+        sim = near_ground(solver=SolverSettings(acceleration=acceleration))
+        rows, iterations = [], []
+        for u in controls:
+            sim.step(float(u))
+            rows.append(sim.state)
+            iterations.append(sim.last_iterations)
+        runs[acceleration] = (np.array(rows), np.mean(iterations[10:]))
+    (fast, fast_iterations), (plain, plain_iterations) = runs[True], runs[False]
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-10)  # both stop at the same 1e-9 test
+    assert fast_iterations < 0.7 * plain_iterations, (fast_iterations, plain_iterations)
+
+
 def test_snapshot_is_a_copy():
     sim = near_ground()
     sim.run(50)
