@@ -5,7 +5,9 @@
 
 Speed: steps per second of ``Simulation.step`` in a developed near-ground LCO (H = 0.5,
 V = 1.95) or far from the ground (V = 2.15), medians of repeated timed blocks measured side by
-side in one run, with the ratio to the default settings (turbulence on against off, too).
+side in one run, with the ratio to the default settings (turbulence on against off, too), and
+the corrector's iterates per step, without control or under a random moment every step, with the
+quasi-Newton corrector and with the plain one.
 Accuracy: the critical speed from the small-amplitude damping and the LCO pitch amplitude at
 V = V_c + 0.05, for each far-wake treatment against the uncut free wake (same protocol).
 """
@@ -18,51 +20,79 @@ import time
 import numpy as np
 from joblib import delayed
 
-from flutter_env import Flow, InitialState, Simulation, WakeSettings
+from flutter_env import Flow, InitialState, Simulation, SolverSettings, WakeSettings
 from flutter_env.analysis import lco_amplitude, zero_crossing
 from flutter_env.cli import signed_percent
 from flutter_env.clusters import run_all
 from flutter_env.params import Turbulence
 from flutter_env.stability import growth_rate_at
 
+# Moment coefficients drawn uniformly from +-this every step: about the spread of an exploring
+# PPO policy's moments (std 0.37 of the 0.1 limit), which restart the corrector off its guess.
+RANDOM_CONTROL = 0.05
 
-def steps_per_second(flow: Flow, wake: WakeSettings, warmup: int = 3000, block: int = 1000, repeats: int = 7) -> float:
-    sim = Simulation(flow=flow, wake=wake, record_history=False)
+
+def steps_per_second(
+    flow: Flow,
+    wake: WakeSettings,
+    solver: SolverSettings,
+    random_control: bool,
+    warmup: int = 3000,
+    block: int = 1000,
+    repeats: int = 7,
+) -> tuple[float, float]:
+    """Steps per second (median of ``repeats`` blocks) and the mean corrector iterates per step."""
+    sim = Simulation(flow=flow, wake=wake, solver=solver, record_history=False)
     sim.run(warmup)
-    times = []
+    controls = np.random.default_rng(0).uniform(-RANDOM_CONTROL, RANDOM_CONTROL, block) * random_control
+    times, iterations = [], 0
     for _ in range(repeats):
         start = time.perf_counter()
-        sim.run(block)
+        for u in controls:
+            sim.step(u)
+            iterations += sim.last_iterations
         times.append(time.perf_counter() - start)
-    return block / float(np.median(times))
+    return block / float(np.median(times)), iterations / (block * repeats)
 
 
 def speed_table() -> str:
-    """Markdown: steps per second near the ground and far from it, and the ratio to the default."""
+    """Markdown: steps per second near the ground and far from it, the ratio to the default and
+    the corrector iterates per step."""
     turbulence = Turbulence(0.02, scale_length=4.0)
+    plain = SolverSettings(acceleration=False)
+    default = (WakeSettings(), SolverSettings())
     cases = [
-        ("default (N_el = 20, free 4 c, coarsened)", 20, WakeSettings(), None),
-        ("von Karman turbulence, 2 %, L = 4 c", 20, WakeSettings(), turbulence),
-        ("N_el = 10", 10, WakeSettings(), None),
-        ("N_el = 40", 40, WakeSettings(), None),
-        ("free wake 2 c", 20, WakeSettings(free_length=2.0), None),
-        ("free wake 8 c", 20, WakeSettings(free_length=8.0), None),
-        ("no coarsening, cut at 40 c", 20, WakeSettings(length=40.0, coarsening=0.0), None),
-        ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), None),
+        ("default (N_el = 20, free 4 c, coarsened)", 20, *default, None, False),
+        (f"default, random control +-{RANDOM_CONTROL} every step", 20, *default, None, True),
+        ("plain corrector iteration", 20, WakeSettings(), plain, None, False),
+        (f"plain corrector iteration, random control +-{RANDOM_CONTROL}", 20, WakeSettings(), plain, None, True),
+        ("von Karman turbulence, 2 %, L = 4 c", 20, *default, turbulence, False),
+        ("N_el = 10", 10, *default, None, False),
+        ("N_el = 40", 40, *default, None, False),
+        ("free wake 2 c", 20, WakeSettings(free_length=2.0), SolverSettings(), None, False),
+        ("free wake 8 c", 20, WakeSettings(free_length=8.0), SolverSettings(), None, False),
+        ("no coarsening, cut at 40 c", 20, WakeSettings(length=40.0, coarsening=0.0), SolverSettings(), None, False),
+        ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), SolverSettings(), None, False),
     ]
     lines = [
-        "| case | steps/s, H = 0.5 LCO (V = 1.95) | steps/s, no ground (V = 2.15) | ratio to default |",
-        "|---|---|---|---|",
+        "| case | steps/s, H = 0.5 LCO (V = 1.95) | steps/s, no ground (V = 2.15) | ratio to default "
+        "| corrector iterates per step |",
+        "|---|---|---|---|---|",
     ]
     base = None
-    for label, n, wake, gust in cases:
+    for label, n, wake, solver, gust, random_control in cases:
         blocks = dict(block=200, repeats=3) if wake.free_length is None else {}
-        ground = steps_per_second(Flow(reduced_speed=1.95, height=0.5, n_elements=n, gust=gust), wake, **blocks)
-        far_flow = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
-        far = steps_per_second(far_flow, wake, **blocks)
-        base = base or (ground, far)
-        ratios = " / ".join(f"{r:.2f}" if r >= 0.1 else f"{r:.3f}" for r in (ground / base[0], far / base[1]))
-        lines.append(f"| {label} | {ground:,.0f} | {far:,.0f} | {ratios} |")
+        near = Flow(reduced_speed=1.95, height=0.5, n_elements=n, gust=gust)
+        far = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
+        (ground, ground_iterations), (free_air, free_air_iterations) = (
+            steps_per_second(flow, wake, solver, random_control, **blocks) for flow in (near, far)
+        )
+        base = base or (ground, free_air)
+        ratios = " / ".join(f"{r:.2f}" if r >= 0.1 else f"{r:.3f}" for r in (ground / base[0], free_air / base[1]))
+        lines.append(
+            f"| {label} | {ground:,.0f} | {free_air:,.0f} | {ratios} "
+            f"| {ground_iterations:.2f} / {free_air_iterations:.2f} |"
+        )
     return "\n".join(lines)
 
 

@@ -259,7 +259,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
       and the optional ``actuator`` and ``sensors`` models (ideal by default: the same trajectories);
       the ``"switch_on"`` and ``"auto"`` starts, ``free_air_probability``, ``draw_grid``, and ``info["start"]`` /
       ``info["cycle_steps"]`` (defaults unchanged); drawn V and H are rounded to their grid exactly
-      (0.3, not 0.30000000000000004).
+      (0.3, not 0.30000000000000004). The corrector finds its fixed point by a quasi-Newton
+      iteration (``flutter_env.state.PHYSICS_VERSION`` 2, about half the iterates under an exploring
+      policy): trajectories agree with the plain iteration's to its tolerance, 1e-9, not bit for
+      bit, so cached LCO starts of version 1 are recomputed.
     * ``PlateFlutterGroundRealistic-v0``, ``PlateFlutterGroundDisturbed-v0``: the first release of
       the realistic and disturbed tiers.
 
