@@ -32,32 +32,27 @@ from flutter_env.stability import growth_rate_at
 RANDOM_CONTROL = 0.05
 
 
-def steps_per_second(
-    flow: Flow,
-    wake: WakeSettings,
-    solver: SolverSettings,
-    random_control: bool,
-    warmup: int = 3000,
-    block: int = 1000,
-    repeats: int = 7,
-) -> tuple[float, float]:
-    """Steps per second (median of ``repeats`` blocks) and the mean corrector iterates per step."""
+def stepper(flow: Flow, wake: WakeSettings, solver: SolverSettings, random_control: bool, warmup: int = 3000):
+    """A developed simulation's timed block: ``block(steps)`` returns its seconds and corrector iterates."""
     sim = Simulation(flow=flow, wake=wake, solver=solver, record_history=False)
     sim.run(warmup)
-    controls = np.random.default_rng(0).uniform(-RANDOM_CONTROL, RANDOM_CONTROL, block) * random_control
-    times, iterations = [], 0
-    for _ in range(repeats):
+    rng = np.random.default_rng(0)
+
+    def block(steps: int) -> tuple[float, int]:
+        controls = rng.uniform(-RANDOM_CONTROL, RANDOM_CONTROL, steps) * random_control
+        iterations = 0
         start = time.perf_counter()
         for u in controls:
             sim.step(u)
             iterations += sim.last_iterations
-        times.append(time.perf_counter() - start)
-    return block / float(np.median(times)), iterations / (block * repeats)
+        return time.perf_counter() - start, iterations
+
+    return block
 
 
-def speed_table() -> str:
-    """Markdown: steps per second near the ground and far from it, the ratio to the default and
-    the corrector iterates per step."""
+def speed_table(repeats: int = 7) -> str:
+    """Markdown: steps per second near the ground and far from it (medians of ``repeats`` rounds),
+    the ratio to the default and the corrector iterates per step."""
     turbulence = Turbulence(0.02, scale_length=4.0)
     plain = SolverSettings(acceleration=False)
     default = (WakeSettings(), SolverSettings())
@@ -74,25 +69,33 @@ def speed_table() -> str:
         ("no coarsening, cut at 40 c", 20, WakeSettings(length=40.0, coarsening=0.0), SolverSettings(), None, False),
         ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), SolverSettings(), None, False),
     ]
+    blocks, sizes = [], []
+    for _, n, wake, solver, gust, random_control in cases:
+        near = Flow(reduced_speed=1.95, height=0.5, n_elements=n, gust=gust)
+        far = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
+        blocks += [stepper(flow, wake, solver, random_control) for flow in (near, far)]
+        sizes += [100 if wake.free_length is None else 1000] * 2  # the uncut wake grows as it is timed
+    # rounds, each timing one block of every case in turn: a shared machine's changing load
+    # affects every case alike
+    times = [[] for _ in blocks]
+    iterations = [0] * len(blocks)
+    for _ in range(repeats):
+        for i, (block, size) in enumerate(zip(blocks, sizes)):
+            seconds, count = block(size)
+            times[i].append(seconds)
+            iterations[i] += count
+    rates = [size / float(np.median(t)) for size, t in zip(sizes, times)]
+    per_step = [count / (size * repeats) for size, count in zip(sizes, iterations)]
     lines = [
         "| case | steps/s, H = 0.5 LCO (V = 1.95) | steps/s, no ground (V = 2.15) | ratio to default "
         "| corrector iterates per step |",
         "|---|---|---|---|---|",
     ]
-    base = None
-    for label, n, wake, solver, gust, random_control in cases:
-        blocks = dict(block=200, repeats=3) if wake.free_length is None else {}
-        near = Flow(reduced_speed=1.95, height=0.5, n_elements=n, gust=gust)
-        far = Flow(reduced_speed=2.15, n_elements=n, initial=InitialState(theta=0.2), gust=gust)
-        (ground, ground_iterations), (free_air, free_air_iterations) = (
-            steps_per_second(flow, wake, solver, random_control, **blocks) for flow in (near, far)
-        )
-        base = base or (ground, free_air)
-        ratios = " / ".join(f"{r:.2f}" if r >= 0.1 else f"{r:.3f}" for r in (ground / base[0], free_air / base[1]))
-        lines.append(
-            f"| {label} | {ground:,.0f} | {free_air:,.0f} | {ratios} "
-            f"| {ground_iterations:.2f} / {free_air_iterations:.2f} |"
-        )
+    for k, (label, *_) in enumerate(cases):
+        ground, free_air = rates[2 * k], rates[2 * k + 1]
+        ratios = " / ".join(f"{r:.2f}" if r >= 0.1 else f"{r:.3f}" for r in (ground / rates[0], free_air / rates[1]))
+        iterates = f"{per_step[2 * k]:.2f} / {per_step[2 * k + 1]:.2f}"
+        lines.append(f"| {label} | {ground:,.0f} | {free_air:,.0f} | {ratios} | {iterates} |")
     return "\n".join(lines)
 
 
@@ -153,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--accuracy", action="store_true", help="also compare far-wake treatments with the uncut wake")
     args = parser.parse_args(argv)
-    print("Simulation.step speed (medians of 7 blocks of 1000 steps, after 3000 steps of development)\n")
+    print("Simulation.step speed (medians of 7 rounds of blocks of 1000 steps, after 3000 steps of development)\n")
     print(speed_table())
     if args.accuracy:
         print("\nFar-wake treatment against the uncut free wake (N_el = 20)\n")
