@@ -224,6 +224,14 @@ Gust = SharpEdgedGust | OneMinusCosineGust | SinusoidalGust | Turbulence
 GUST_TYPES = (SharpEdgedGust, OneMinusCosineGust, SinusoidalGust, Turbulence)
 
 
+# The finest lattice accepted. A step's work grows as N_el^2 (wake sums) to N_el^3 (the dense solve)
+# and a chord of travel takes N_el steps, so 1000 elements already take tenths of a second per step
+# and minutes per chord, far beyond any study here (the finest, the extrapolation's 4 x 20, is 80).
+# A larger number is a typo that would otherwise end in NumPy failing to allocate the
+# (N_el + 1)^2 influence matrix.
+MAX_ELEMENTS = 1000
+
+
 @dataclass(frozen=True)
 class Flow:
     """Operating point and discretisation.
@@ -263,7 +271,7 @@ class Flow:
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, numbers.Integral):
             raise TypeError(f"Flow.n_elements = {self.n_elements!r}: must be an integer")
         object.__setattr__(self, "n_elements", int(self.n_elements))
-        _require(self.n_elements >= 2, self, "n_elements", "need at least 2 elements")
+        _require(2 <= self.n_elements <= MAX_ELEMENTS, self, "n_elements", f"must lie in [2, {MAX_ELEMENTS}] elements")
         if self.height is not None:
             _require(self.height > 0, self, "height", "the elastic axis must start above the ground (H > 0)")
 

@@ -20,6 +20,7 @@ def test_defaults_are_table_1():
         (lambda: Plate(sigma=math.nan), "sigma"),
         (lambda: Plate(pitch_damping=-0.1), "pitch_damping"),
         (lambda: Flow(n_elements=1), "n_elements"),
+        (lambda: Flow(n_elements=10**6), "n_elements"),
         (lambda: Flow(reduced_speed=0.0), "reduced_speed"),
         (lambda: Flow(reduced_speed=math.inf), "reduced_speed"),
         (lambda: Flow(height=0.0), "height"),
@@ -46,6 +47,7 @@ def test_impossible_values_name_the_field(factory, field):
         (lambda: Flow(initial=0.05), "initial"),
         (lambda: Plate(mu=None), "mu"),
         (lambda: SolverSettings(aerodynamics=1), "aerodynamics"),
+        (lambda: SolverSettings(acceleration=1), "acceleration"),
         (lambda: SolverSettings(max_iterations=True), "max_iterations"),
     ],
 )
