@@ -4,8 +4,9 @@ re-evaluated at every iterate (numba; no Python in the loop).
 The corrector's fixed point is found by Broyden's quasi-Newton iteration
 (:func:`~flutter_env.integrator.quasi_newton_iterate`) unless ``SolverSettings(acceleration=False)``
 asks for the plain iteration: a control moment that changes from step to step starts the
-iteration a few per cent off, from where the plain iteration (contracting by about 0.04 per
-iterate) needs seven iterates to reach the tolerance, the quasi-Newton one three or four.
+iteration a few per cent off, from where the plain iteration (contracting by a few hundredths
+per iterate) needs about twice the quasi-Newton one's iterates (the speed table of
+``benchmarks/bench_simulation.py`` counts both).
 
 The control moment is held over the step: the histories keep the state rate without control
 and its control influence separately, and the multistep formulas see ``f_k + b_k u`` with the

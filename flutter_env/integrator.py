@@ -123,17 +123,19 @@ def quasi_newton_iterate(
         if not size < last_size:  # no progress (or NaN): fall back to the plain iteration
             plain = True
         else:
+            secant = last_residual  # its last use: from here on the residual's change dr
             norm = 0.0
             for j in range(n):
-                norm += (residual[j] - last_residual[j]) ** 2
+                secant[j] = residual[j] - secant[j]
+                norm += secant[j] ** 2
             if norm > 0.0:
                 for k in range(n):
                     mapped = 0.0
                     for j in range(n):
-                        mapped += inverse_jacobian[k, j] * (residual[j] - last_residual[j])
+                        mapped += inverse_jacobian[k, j] * secant[j]
                     factor = (last_change[k] - mapped) / norm
                     for j in range(n):
-                        inverse_jacobian[k, j] += factor * (residual[j] - last_residual[j])
+                        inverse_jacobian[k, j] += factor * secant[j]
     if not plain:
         for k in range(n):
             change = 0.0
