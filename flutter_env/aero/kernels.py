@@ -27,6 +27,9 @@ __all__ = [
 _TWO_PI = 2.0 * math.pi
 # beyond this many core radii squared, 1 - exp(-r2/core2) == 1 in double precision
 _CORE_CUTOFF2 = 40.0
+# element-images whose far-field terms are formed together: a few SIMD widths, in a scratch
+# block that stays in the first-level cache (2 x 16 powers x 32 x 8 bytes)
+_FAR_BLOCK = 32
 
 
 @njit(cache=True, inline="always")
@@ -74,7 +77,8 @@ def induced_velocity(
 
     A point that coincides with a vortex gets nothing from it, so a set of vortices may be passed
     as its own targets. The loop over points is branch-free (it vectorises); points that come
-    within the core cutoff of any vortex or image are then corrected with the cored kernel.
+    within the core cutoff of any vortex or image are then corrected with the cored kernel (a
+    point on a vortex is not flagged for it: the plate's and the wake's own vortices are targets).
     ``close`` (bool, at least as long as ``x``) is scratch for those flags, so that the time loop
     allocates nothing; without it one is allocated.
     """
@@ -102,7 +106,7 @@ def induced_velocity(
                 w[i] -= k * dx
                 u[i] += ki * dzi
                 w[i] -= ki * dx
-                close[i] |= (r2 < cut2) | (r2i < cut2)
+                close[i] |= ((r2 < cut2) & (r2 > 0.0)) | (r2i < cut2)
         else:
             for i in range(n_points):
                 dx = x[i] - xj
@@ -111,7 +115,7 @@ def induced_velocity(
                 k = gk / r2 if r2 > 0.0 else 0.0
                 u[i] += k * dz
                 w[i] -= k * dx
-                close[i] |= r2 < cut2
+                close[i] |= (r2 < cut2) & (r2 > 0.0)
     for i in range(n_points):
         if not close[i]:
             continue
@@ -236,33 +240,55 @@ def far_field_coefficients(
     represented to second order. Its velocity is ``u - i w = i/(2 pi) [Gamma/(z - z_e) + D/(z - z_e)^2]``
     (clockwise positive), and the series ``sum_k c_k (z - z0)^k`` holds for points closer to z0 than
     every element and image.
+
+    The terms of a block of elements (and images) are formed one power at a time across the block,
+    a loop without a dependence from one element to the next (it vectorises), in the real
+    arithmetic of the complex products; they are then summed element by element, in order.
     """
     order = coefficients.shape[0]
     centre = complex(x0, z0)
-    acc = coefficients  # accumulated in place, scaled at the end
-    acc[:] = 0.0
-    for j in range(start, stop):
-        g = gamma[j]
-        d = complex(dipole_x[j], dipole_z[j])
-        for image in range(2 if ground else 1):
-            if image:  # -Gamma at the mirror point, with the mirrored dipole
-                g, d = -g, -d.conjugate()
-                inv = 1.0 / (complex(xv[j], -zv[j]) - centre)
-            else:
-                inv = 1.0 / (complex(xv[j], zv[j]) - centre)
-            power = inv  # inv^(k+1)
-            if d == 0.0:
-                for k in range(order):
-                    acc[k] -= g * power
-                    power *= inv
-            else:
-                for k in range(order):
-                    following = power * inv
-                    acc[k] += d * (k + 1) * following - g * power
-                    power = following
+    # per element-image of a block: 1/(z_e - z0), the power reached, Gamma, D, and its terms
+    inv_r, inv_i, pow_r, pow_i, g_b, d_r, d_i = np.empty((7, _FAR_BLOCK))
+    term_r, term_i = np.empty((2, order, _FAR_BLOCK))
+    coefficients[:] = 0.0
+    per_element = 2 if ground else 1
+    for first in range(start, stop, _FAR_BLOCK // per_element):
+        m = 0
+        for j in range(first, min(stop, first + _FAR_BLOCK // per_element)):
+            g = gamma[j]
+            d = complex(dipole_x[j], dipole_z[j])
+            for image in range(per_element):
+                if image:  # -Gamma at the mirror point, with the mirrored dipole
+                    g, d = -g, -d.conjugate()
+                    inv = 1.0 / (complex(xv[j], -zv[j]) - centre)
+                else:
+                    inv = 1.0 / (complex(xv[j], zv[j]) - centre)
+                inv_r[m], inv_i[m] = inv.real, inv.imag
+                pow_r[m], pow_i[m] = inv.real, inv.imag  # inv^(k+1)
+                g_b[m], d_r[m], d_i[m] = g, d.real, d.imag
+                m += 1
+        for k in range(order):
+            kk = float(k + 1)
+            for e in range(m):
+                pr, pi, ir, ii = pow_r[e], pow_i[e], inv_r[e], inv_i[e]
+                following_r = pr * ir - pi * ii
+                following_i = pr * ii + pi * ir
+                # the products of complex numbers term by term, zero parts included, so that every
+                # bit is that of  D (k + 1) following - Gamma power  in complex arithmetic
+                gp_r = g_b[e] * pr - 0.0 * pi
+                gp_i = g_b[e] * pi + 0.0 * pr
+                dk_r = d_r[e] * kk - d_i[e] * 0.0
+                dk_i = d_r[e] * 0.0 + d_i[e] * kk
+                dipole = d_r[e] != 0.0 or d_i[e] != 0.0
+                term_r[k, e] = (dk_r * following_r - dk_i * following_i) - gp_r if dipole else -gp_r
+                term_i[k, e] = (dk_r * following_i + dk_i * following_r) - gp_i if dipole else -gp_i
+                pow_r[e], pow_i[e] = following_r, following_i
+        for e in range(m):
+            for k in range(order):
+                coefficients[k] += complex(term_r[k, e], term_i[k, e])
     scale = 1j / _TWO_PI
     for k in range(order):
-        coefficients[k] = scale * acc[k]  # acc is coefficients: each entry read before it is written
+        coefficients[k] = scale * coefficients[k]
 
 
 @njit(cache=True)
