@@ -7,7 +7,9 @@ it under the GIL), and a slot is replaced only when its plate's objects change (
 wake). On threads, the plates are split into contiguous chunks, two per thread; each chunk is one
 compiled call that releases the GIL for its whole duration (numba's parallel loops take only
 arrays and scalars, not the typed states, so the threads are Python's, each running machine
-code), and the calling thread finishes each chunk's plates while the workers compute the rest.
+code). The calling thread is one of the ``num_threads``: it and ``num_threads - 1`` workers take
+the chunks in turn, so a core that runs slow (a shared machine) takes fewer, and between its
+chunks the calling thread finishes (the Python around the physics) those already computed.
 
 Each plate keeps its own state, wake, histories and failures: the compiled kernel is the same
 :func:`flutter_env.coupled.step` the single simulation calls, and the Python around it is the
@@ -22,7 +24,9 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numba import njit, typeof
+from numba import njit, typeof, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numba.typed import List
 
 from flutter_env import coupled
@@ -30,8 +34,9 @@ from flutter_env.simulation import Simulation, SimulationError
 
 __all__ = ["SimulationBatch", "step_batch"]
 
-# chunks of plates per thread: with more than one, the calling thread finishes the first chunks'
-# plates while the workers compute the rest (measured in benchmarks/bench_vector.py)
+# chunks of plates per thread: with more than one, a slow core takes fewer of them and the calling
+# thread finishes the first chunks' plates while the others compute the rest (2 measured faster
+# than 1, 3, 4 or 8 with 16 plates on 2 threads, and than a pool of 2 workers with an idle caller)
 CHUNKS_PER_THREAD = 2
 
 
@@ -42,6 +47,47 @@ def step_batch(configs, states, works, controls, active, status, iterations, sta
     for i in range(start, stop):
         if active[i]:
             status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
+
+
+@intrinsic
+def _fetch_add(typingctx, counters, index, value):
+    """``counters[index] += value`` as one atomic operation (sequentially consistent) on an int64
+    array; returns the value before. Threads in machine code share work through it without the GIL."""
+    if not (isinstance(counters, types.Array) and counters.dtype == types.int64 and counters.ndim == 1):
+        return None
+    if not (isinstance(index, types.Integer) and isinstance(value, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        array_type, index_type, value_type = signature.args
+        array = context.make_array(array_type)(context, builder, args[0])
+        where = context.cast(builder, args[1], index_type, types.intp)
+        pointer = cgutils.get_item_pointer(context, builder, array_type, array, [where], wraparound=False)
+        return builder.atomic_rmw("add", pointer, context.cast(builder, args[2], value_type, types.int64), "seq_cst")
+
+    return types.int64(counters, index, value), codegen
+
+
+@njit(cache=True, nogil=True)
+def step_chunks(configs, states, works, controls, active, status, iterations, bounds, claimed, computed, limit) -> int:
+    """Step chunks of plates (chunk ``c``: plates ``bounds[c]:bounds[c + 1]``), each taken from
+    the shared count ``claimed[0]`` of chunks taken, at most ``limit`` of them; ``computed[c]``
+    becomes 1 once chunk ``c`` is stepped. Returns the number of chunks this call stepped."""
+    count = 0
+    while count < limit:
+        c = _fetch_add(claimed, 0, 1)
+        if c >= bounds.shape[0] - 1:
+            break
+        step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
+        _fetch_add(computed, c, 1)
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def is_computed(computed, c) -> bool:
+    """Whether chunk ``c`` is stepped (an atomic read of :func:`step_chunks`' flag)."""
+    return _fetch_add(computed, c, 0) == 1
 
 
 @njit(cache=True)
@@ -76,16 +122,20 @@ class SimulationBatch:
         self._stored: list[tuple] = []  # the Python objects each slot holds
         self._setters: tuple | None = None
         self._pool: ThreadPoolExecutor | None = None
-        # with threads, more chunks than threads: the calling thread finishes each chunk's plates
-        # (the Python around the physics) while the workers compute the rest
+        # with threads, more chunks than threads (see CHUNKS_PER_THREAD)
         chunks = 1 if num_threads == 1 else CHUNKS_PER_THREAD * num_threads
         bounds = np.linspace(0, size, chunks + 1).round().astype(int)
         self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._bounds = np.array([a for a, _ in self._chunks] + [size], dtype=np.int64)
+        self._chunk_kernel = None
+        self._is_computed = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         # machine code, native lists and threads are made again on arrival
-        state.update(_kernel=None, _pool=None, _lists=None, _stored=[], _setters=None)
+        state.update(
+            _kernel=None, _chunk_kernel=None, _is_computed=None, _pool=None, _lists=None, _stored=[], _setters=None
+        )
         return state
 
     def _sync(self, simulations: Sequence[Simulation]) -> tuple:
@@ -158,15 +208,40 @@ class SimulationBatch:
             self._kernel(*args, 0, self.size)
             errors = finish_chunk(0, self.size)
         else:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="flutter-batch")
-            running = [self._pool.submit(self._kernel, *args, a, b) for a, b in self._chunks]
-            errors = []
-            for done, (a, b) in zip(running, self._chunks):
-                done.result()
-                errors += finish_chunk(a, b)
+            errors = self._step_chunks(args, finish_chunk)
         if failures:
             raise failures[0]
+        return errors
+
+    def _step_chunks(self, args: tuple, finish_chunk: Callable[[int, int], list]) -> list[SimulationError | None]:
+        """Step the chunks on the calling thread and the workers, each taking the next free one in
+        machine code (so a worker needs the GIL only to start and to end); between its own
+        chunks the calling thread finishes, in order, those already stepped."""
+        claimed = np.zeros(1, dtype=np.int64)
+        computed = np.zeros(len(self._chunks), dtype=np.int64)
+        shared = (*args, self._bounds, claimed, computed)
+        if self._chunk_kernel is None:
+            self._chunk_kernel = coupled.compiled(step_chunks, *shared, 1)
+            self._is_computed = coupled.compiled(is_computed, computed, 0)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.num_threads - 1, thread_name_prefix="flutter-batch")
+        workers = [
+            self._pool.submit(self._chunk_kernel, *shared, len(self._chunks)) for _ in range(self.num_threads - 1)
+        ]
+        errors: list[SimulationError | None] = []
+        finished = 0
+
+        def finish_computed() -> None:
+            nonlocal finished
+            while finished < len(self._chunks) and self._is_computed(computed, finished):
+                errors.extend(finish_chunk(*self._chunks[finished]))
+                finished += 1
+
+        while self._chunk_kernel(*shared, 1):  # one chunk more stepped here
+            finish_computed()
+        for worker in workers:
+            worker.result()
+        finish_computed()
         return errors
 
     def _finish(self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray) -> SimulationError | None:

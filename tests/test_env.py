@@ -449,6 +449,30 @@ def test_batch_records_every_plate_when_a_callback_raises():
     batch.close()
 
 
+def test_concurrent_threads_claim_each_chunk_once():
+    # the batch's threads share chunks through one count in machine code: two threads claiming
+    # two million indices must take each exactly once (a plain += loses and repeats some)
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba import njit
+
+    import flutter_env.batch
+
+    @njit(nogil=True)
+    def claim(counter, taken):
+        c = flutter_env.batch._fetch_add(counter, 0, 1)
+        while c < taken.shape[0]:
+            taken[c] += 1
+            c = flutter_env.batch._fetch_add(counter, 0, 1)
+
+    counter, taken = np.zeros(1, dtype=np.int64), np.zeros(2_000_000, dtype=np.int64)
+    claim(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))  # compiled before the race
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(lambda _: claim(counter, taken), range(2)))
+    assert np.all(taken == 1)
+    assert counter[0] == taken.shape[0] + 2  # and each thread's last, failed claim
+
+
 def _gust_rollout(seed: int, **kwargs) -> np.ndarray:
     env = PlateFlutterGroundEnv(**kwargs)
     env.reset(seed=seed)
