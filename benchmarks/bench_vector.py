@@ -1,5 +1,6 @@
 """Training throughput: env steps per second of the single env, SB3's SubprocVecEnv and the batched
-vector env, and SB3 PPO's end-to-end rate (collection + update) on each (prints figures).
+vector env, and SB3 PPO's end-to-end rate (collection + update) on each (prints figures), beside
+the rate of the physics alone of 16 plates on 1 and 2 threads (what the machine's cores allow).
 
     python benchmarks/bench_vector.py [--repeats 5] [--plates 1 2 8 16 32] [--batch-size 256]
 
@@ -75,6 +76,54 @@ def batched(plates: int, threads: int):
     return SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=plates, num_threads=threads))
 
 
+def kernel_blocks(plates: int = 16, steps: int = 40):
+    """Blocks of the physics alone of ``plates`` plates (the compiled steps, no Python between
+    them): ``(one, two)``, all plates on one thread, and the two halves on two threads at once.
+    Their ratio is what this machine's cores allow the batched env on 2 threads (a second core
+    shared with other work gives less than 2x)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba.typed import List
+
+    from flutter_env import coupled
+    from flutter_env.batch import step_batch
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+
+    vector = PlateFlutterGroundVectorEnv(num_envs=plates)
+    vector.reset(seed=0)
+    sims = [env.sim for env in vector.envs]
+    lists = tuple(List(items) for items in zip(*[(sim.config, sim._state, sim._work) for sim in sims]))
+    status, iterations = np.zeros(plates, dtype=np.int64), np.zeros(plates, dtype=np.int64)
+    active = np.ones(plates, dtype=np.bool_)
+    kernel = coupled.compiled(step_batch, *lists, np.zeros(plates), active, status, iterations, 0, plates)
+    rng = np.random.default_rng(0)
+    pool = ThreadPoolExecutor(2)
+
+    def advance(controls: np.ndarray, start: int, stop: int) -> None:
+        for row in controls:
+            kernel(*lists, row, active, status, iterations, start, stop)
+
+    def checked() -> int:
+        # stepped without the simulations' bookkeeping: nothing may fail, no wake may fill up
+        full = [sim.wake_size >= sim._state.wake.x.shape[0] - 1 for sim in sims]
+        if status.any() or any(full):
+            raise RuntimeError("kernel_blocks: a plate failed or its wake filled; use fewer steps")
+        return steps * plates
+
+    def one() -> int:
+        advance(rng.uniform(-0.1, 0.1, (steps, plates)), 0, plates)
+        return checked()
+
+    def two() -> int:
+        controls = rng.uniform(-0.1, 0.1, (steps, plates))
+        halves = [pool.submit(advance, controls, 0, plates // 2), pool.submit(advance, controls, plates // 2, plates)]
+        for half in halves:
+            half.result()
+        return checked()
+
+    return one, two
+
+
 def ppo_block(venv, batch_size: int | None = None):
     """A block of PPO training (two updates of 2048 samples) on ``venv``, after a warm-up."""
     import dataclasses
@@ -122,11 +171,17 @@ def throughput_rows(
             labels.append(f"batched, {count}, {threads} thread{'s' if threads > 1 else ''}")
             venvs.append(batched(n, threads))
     env_blocks = [single_env_block()] + [sb3_block(v, max(1200 // v.num_envs, 40)) for v in venvs[1:]]
+    ceiling = ["physics alone, 16 plates, 1 thread"]
+    if cores >= 2:  # what the cores allow: the same physics without the Python around it
+        env_blocks += kernel_blocks()
+        ceiling.append("physics alone, 16 plates, 2 threads")
+    else:
+        env_blocks.append(kernel_blocks()[0])
     env_rates = _rounds(env_blocks, repeats, "env steps")
     ppo_rates = _rounds([ppo_block(v, batch_size) for v in venvs], repeats, "PPO") if ppo else [None] * len(venvs)
     for venv in venvs:
         venv.close()
-    return list(zip(labels, env_rates, ppo_rates))
+    return list(zip(labels + ceiling, env_rates, ppo_rates + [None] * len(ceiling)))
 
 
 def _rounds(blocks: list, repeats: int, what: str) -> list[float]:

@@ -298,14 +298,15 @@ def throughput(run: Run) -> str:
     rows = list(bench_vector.throughput_rows())
     rates = {label: (env, ppo) for label, env, ppo in rows}
     lines = ["| case | env steps/s | PPO steps/s, end to end |", "|---|---|---|"]
-    lines += [f"| {label} | {env:,.0f} | {ppo:,.0f} |" for label, env, ppo in rows]
+    lines += [f"| {label} | {env:,.0f} | {'-' if ppo is None else f'{ppo:,.0f}'} |" for label, env, ppo in rows]
     one, two = rates["batched, 16 plates, 1 thread"], rates.get("batched, 16 plates, 2 threads")
     subproc = rates["SB3 SubprocVecEnv, 2 workers"]
     if two is not None:
+        alone = rates["physics alone, 16 plates, 2 threads"][0] / rates["physics alone, 16 plates, 1 thread"][0]
         lines += [
             "",
-            f"Batched, 16 plates: 2 threads over 1 thread {two[0] / one[0]:.2f}×; over SubprocVecEnv "
-            f"{two[0] / subproc[0]:.2f}× (env) and {two[1] / subproc[1]:.2f}× (PPO).",
+            f"Batched, 16 plates: 2 threads over 1 thread {two[0] / one[0]:.2f}× (the physics alone: "
+            f"{alone:.2f}×); over SubprocVecEnv {two[0] / subproc[0]:.2f}× (env) and {two[1] / subproc[1]:.2f}× (PPO).",
         ]
     return "\n".join(lines) + f"\n\n(measured {time.strftime('%Y-%m-%d')}, {load})"
 
