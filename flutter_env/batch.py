@@ -35,8 +35,9 @@ from flutter_env.simulation import Simulation, SimulationError
 __all__ = ["SimulationBatch", "step_batch"]
 
 # chunks of plates per thread: with more than one, a slow core takes fewer of them and the calling
-# thread finishes the first chunks' plates while the others compute the rest (2 measured faster
-# than 1, 3, 4 or 8 with 16 plates on 2 threads, and than a pool of 2 workers with an idle caller)
+# thread finishes the first chunks' plates while the others compute the rest (16 plates on 2
+# threads, two runs of 15 alternating rounds: 13,800 / 13,678 steps/s with 2, against 12,896 /
+# 12,978 with 1, 13,239 / 13,121 with 3 and 13,325 / 13,245 with 4)
 CHUNKS_PER_THREAD = 2
 
 
