@@ -45,9 +45,10 @@ def compiled(kernel, *args) -> Callable:
     """The machine-code entry of ``kernel`` for the types of ``args``, compiled if need be.
 
     Calling it skips numba's per-call typing of the arguments, which for the nested NamedTuples
-    of :mod:`flutter_env.state` costs about 10 us, 8 % of a step. Valid for arguments of the same
-    types only: the state's constructors make every array C-contiguous float64 (or int64 or
-    complex128) of fixed dimensions, so a state grown, copied or loaded keeps its types.
+    of :mod:`flutter_env.state` cost about 10 us (8 % of a step when it was measured). Valid for
+    arguments of the same types only: the state's constructors make every array C-contiguous
+    float64 (or int64 or complex128) of fixed dimensions, so a state grown, copied or loaded keeps
+    its types.
     """
     types = tuple(typeof(a) for a in args)
     if types not in kernel.overloads:
