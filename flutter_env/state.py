@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flutter_env.aero.gusts import GustField, gust_field
+from flutter_env.aero.kernels import far_field_scratch_shape
 from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings
 from flutter_env.structure import Structure, structural_coefficients
 
@@ -168,6 +169,7 @@ class Work(NamedTuple):
     close: np.ndarray  # (N + 2 + capacity,) bool: points within a vortex core (induced_velocity's scratch)
     zero: np.ndarray  # (1,) zero (the residual vortex's dipole)
     far_extra: np.ndarray  # (FAR_FIELD_ORDER,) complex: the residual vortex's far-field terms
+    far_scratch: np.ndarray  # far_field_scratch_shape(FAR_FIELD_ORDER): the far-field terms of a block
     kinematics: np.ndarray  # (4,) plate kinematics of an iterate
     predicted: np.ndarray  # (4,) corrector iterates and rates of one step
     iterate: np.ndarray
@@ -308,6 +310,7 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
         **_capacity_arrays(config, capacity),
         zero=np.zeros(1),
         far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
+        far_scratch=np.zeros(far_field_scratch_shape(FAR_FIELD_ORDER)),
         **{name: np.zeros(4) for name in VECTORS_OF_A_STEP},
         forcing=np.zeros((3, 4)),
         gamma_prev=np.zeros((2, n + 1)),

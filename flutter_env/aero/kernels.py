@@ -21,6 +21,7 @@ __all__ = [
     "normal_influence",
     "dipole_velocity",
     "far_field_coefficients",
+    "far_field_scratch_shape",
     "far_field_velocity",
 ]
 
@@ -220,6 +221,13 @@ def dipole_velocity(
 
 
 @njit(cache=True)
+def far_field_scratch_shape(order: int) -> tuple[int, int]:
+    """Shape of :func:`far_field_coefficients`' scratch: 7 rows of per-element values, then the
+    real and the imaginary parts of ``order`` terms, each row a block of element-images."""
+    return 7 + 2 * order, _FAR_BLOCK
+
+
+@njit(cache=True)
 def far_field_coefficients(
     xv: np.ndarray,
     zv: np.ndarray,
@@ -232,6 +240,7 @@ def far_field_coefficients(
     z0: float,
     ground: bool,
     coefficients: np.ndarray,
+    scratch: np.ndarray | None = None,
 ) -> None:
     """Taylor coefficients about z0 of the complex velocity ``u - i w`` of elements ``start:stop``.
 
@@ -244,12 +253,16 @@ def far_field_coefficients(
     The terms of a block of elements (and images) are formed one power at a time across the block,
     a loop without a dependence from one element to the next (it vectorises), in the real
     arithmetic of the complex products; they are then summed element by element, in order.
+    ``scratch`` (shape ``far_field_scratch_shape(order)``) holds the block, so that the time loop allocates
+    nothing; without it one is allocated.
     """
     order = coefficients.shape[0]
     centre = complex(x0, z0)
+    if scratch is None:
+        scratch = np.empty(far_field_scratch_shape(order))
     # per element-image of a block: 1/(z_e - z0), the power reached, Gamma, D, and its terms
-    inv_r, inv_i, pow_r, pow_i, g_b, d_r, d_i = np.empty((7, _FAR_BLOCK))
-    term_r, term_i = np.empty((2, order, _FAR_BLOCK))
+    inv_r, inv_i, pow_r, pow_i, g_b, d_r, d_i = scratch[:7]
+    term_r, term_i = scratch[7 : 7 + order], scratch[7 + order :]
     coefficients[:] = 0.0
     per_element = 2 if ground else 1
     for first in range(start, stop, _FAR_BLOCK // per_element):

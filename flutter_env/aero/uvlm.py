@@ -344,6 +344,7 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work
         far.centre[1],
         config.ground,
         far.coefficients,
+        work.far_scratch,
     )
     if far.n_merged[0] > 0:
         extra = work.far_extra
@@ -360,5 +361,6 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work
             far.centre[1],
             config.ground,
             extra,
+            work.far_scratch,
         )
         far.coefficients[:] += extra
