@@ -118,25 +118,21 @@ class SimulationBatch:
         self.num_threads = num_threads
         self._status = np.zeros(size, dtype=np.int64)
         self._iterations = np.zeros(size, dtype=np.int64)
-        self._kernel = None
         self._lists: tuple | None = None  # typed Lists of configs, states, works
         self._stored: list[tuple] = []  # the Python objects each slot holds
         self._setters: tuple | None = None
         self._pool: ThreadPoolExecutor | None = None
         # with threads, more chunks than threads (see CHUNKS_PER_THREAD)
         chunks = 1 if num_threads == 1 else CHUNKS_PER_THREAD * num_threads
-        bounds = np.linspace(0, size, chunks + 1).round().astype(int)
-        self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        self._bounds = np.array([a for a, _ in self._chunks] + [size], dtype=np.int64)
+        # chunk c is plates bounds[c]:bounds[c + 1] (none empty)
+        self._bounds = np.unique(np.linspace(0, size, chunks + 1).round().astype(np.int64))
         self._chunk_kernel = None
         self._is_computed = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         # machine code, native lists and threads are made again on arrival
-        state.update(
-            _kernel=None, _chunk_kernel=None, _is_computed=None, _pool=None, _lists=None, _stored=[], _setters=None
-        )
+        state.update(_chunk_kernel=None, _is_computed=None, _pool=None, _lists=None, _stored=[], _setters=None)
         return state
 
     def _sync(self, simulations: Sequence[Simulation]) -> tuple:
@@ -191,8 +187,6 @@ class SimulationBatch:
         checked = np.array([sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls, active)])
         configs, states, works = self._sync(simulations)
         args = (configs, states, works, checked, active, self._status, self._iterations)
-        if self._kernel is None:
-            self._kernel = coupled.compiled(step_batch, *args, 0, self.size)
         failures: list[BaseException] = []
 
         def finish_chunk(a: int, b: int) -> list[SimulationError | None]:
@@ -205,37 +199,33 @@ class SimulationBatch:
                         failures.append(exc)
             return errors
 
-        if len(self._chunks) == 1:
-            self._kernel(*args, 0, self.size)
-            errors = finish_chunk(0, self.size)
-        else:
-            errors = self._step_chunks(args, finish_chunk)
+        errors = self._step_chunks(args, finish_chunk)
         if failures:
             raise failures[0]
         return errors
 
     def _step_chunks(self, args: tuple, finish_chunk: Callable[[int, int], list]) -> list[SimulationError | None]:
-        """Step the chunks on the calling thread and the workers, each taking the next free one in
-        machine code (so a worker needs the GIL only to start and to end); between its own
-        chunks the calling thread finishes, in order, those already stepped."""
+        """Step the chunks on the calling thread and up to ``num_threads - 1`` workers, each taking
+        the next free one in machine code (so a worker needs the GIL only to start and to end);
+        between its own chunks the calling thread finishes, in order, those already stepped."""
+        n_chunks = self._bounds.shape[0] - 1
         claimed = np.zeros(1, dtype=np.int64)
-        computed = np.zeros(len(self._chunks), dtype=np.int64)
+        computed = np.zeros(n_chunks, dtype=np.int64)
         shared = (*args, self._bounds, claimed, computed)
         if self._chunk_kernel is None:
             self._chunk_kernel = coupled.compiled(step_chunks, *shared, 1)
             self._is_computed = coupled.compiled(is_computed, computed, 0)
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.num_threads - 1, thread_name_prefix="flutter-batch")
-        workers = [
-            self._pool.submit(self._chunk_kernel, *shared, len(self._chunks)) for _ in range(self.num_threads - 1)
-        ]
+        n_workers = min(self.num_threads, n_chunks) - 1  # a single chunk is the calling thread's
+        if self._pool is None and n_workers > 0:
+            self._pool = ThreadPoolExecutor(n_workers, thread_name_prefix="flutter-batch")
+        workers = [self._pool.submit(self._chunk_kernel, *shared, n_chunks) for _ in range(n_workers)]
         errors: list[SimulationError | None] = []
         finished = 0
 
         def finish_computed() -> None:
             nonlocal finished
-            while finished < len(self._chunks) and self._is_computed(computed, finished):
-                errors.extend(finish_chunk(*self._chunks[finished]))
+            while finished < n_chunks and self._is_computed(computed, finished):
+                errors.extend(finish_chunk(int(self._bounds[finished]), int(self._bounds[finished + 1])))
                 finished += 1
 
         while self._chunk_kernel(*shared, 1):  # one chunk more stepped here
