@@ -83,8 +83,6 @@ def kernel_blocks(plates: int = 16, steps: int = 40):
     shared with other work gives less than 2x)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from numba.typed import List
-
     from flutter_env import coupled
     from flutter_env.batch import step_batch
     from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
@@ -92,7 +90,7 @@ def kernel_blocks(plates: int = 16, steps: int = 40):
     vector = PlateFlutterGroundVectorEnv(num_envs=plates)
     vector.reset(seed=0)
     sims = [env.sim for env in vector.envs]
-    lists = tuple(List(items) for items in zip(*[(sim.config, sim._state, sim._work) for sim in sims]))
+    lists = vector.batch._sync(sims)  # the typed Lists the batch steps
     status, iterations = np.zeros(plates, dtype=np.int64), np.zeros(plates, dtype=np.int64)
     active = np.ones(plates, dtype=np.bool_)
     kernel = coupled.compiled(step_batch, *lists, np.zeros(plates), active, status, iterations, 0, plates)
