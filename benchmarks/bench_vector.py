@@ -90,7 +90,7 @@ def kernel_blocks(plates: int = 16, steps: int = 40):
     vector = PlateFlutterGroundVectorEnv(num_envs=plates)
     vector.reset(seed=0)
     sims = [env.sim for env in vector.envs]
-    lists = vector.batch._sync(sims)  # the typed Lists the batch steps
+    lists = vector.batch._typed_lists(sims)  # the typed Lists the batch steps
     status, iterations = np.zeros(plates, dtype=np.int64), np.zeros(plates, dtype=np.int64)
     active = np.ones(plates, dtype=np.bool_)
     kernel = coupled.compiled(step_batch, *lists, np.zeros(plates), active, status, iterations, 0, plates)

@@ -4,12 +4,21 @@ parallel over plates on threads (the batched vector env's engine; nothing of RL 
 The plates' configurations, states and work areas live in numba typed Lists that persist between
 steps (passing them costs 3 us; unboxing 16 plates' NamedTuples afresh cost 110 us a step, all of
 it under the GIL), and a slot is replaced only when its plate's objects change (a reset, a grown
-wake). On threads, the plates are split into contiguous chunks, two per thread; each chunk is one
-compiled call that releases the GIL for its whole duration (numba's parallel loops take only
-arrays and scalars, not the typed states, so the threads are Python's, each running machine
-code). The calling thread is one of the ``num_threads``: it and ``num_threads - 1`` workers take
-the chunks in turn, so a core that runs slow (a shared machine) takes fewer, and between its
-chunks the calling thread finishes (the Python around the physics) those already computed.
+wake). On threads, the plates are split into contiguous chunks (``CHUNKS_PER_THREAD`` per
+thread, one plate each at 16 plates on 2 threads); each chunk is stepped in one compiled call
+that holds no GIL (numba's parallel loops take only arrays and
+scalars, not the typed states, so the threads are Python's, each running machine code). The
+calling thread is one of the ``num_threads``: it and ``num_threads - 1`` workers claim the chunks
+in turn, so a core that runs slow (a shared machine) takes fewer, and between its chunks the
+calling thread finishes (the Python around the physics) those already computed.
+
+The workers never take the GIL while steps follow each other: each waits for the next step in
+machine code, polling a shared word that holds the step's generation and its next unclaimed
+chunk, for ``WAIT_POLLS`` polls (about a millisecond, longer than the policy's forward pass
+between two steps of training) before it sleeps on an event. Waking a sleeping thread took about
+140 us a step on the development machine, more than a tenth of a 16-plate step. A sleeping worker
+is woken by the next step and joins it when it can; chunks it does not reach are the calling
+thread's. What a worker raises is raised again in the calling thread.
 
 Each plate keeps its own state, wake, histories and failures: the compiled kernel is the same
 :func:`flutter_env.coupled.step` the single simulation calls, and the Python around it is the
@@ -20,8 +29,9 @@ takes exactly the trajectory, to the bit, that it takes alone.
 from __future__ import annotations
 
 import os
+import threading
+import weakref
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit, typeof, types
@@ -35,10 +45,92 @@ from flutter_env.simulation import Simulation, SimulationError
 __all__ = ["SimulationBatch", "step_batch"]
 
 # chunks of plates per thread: with more than one, a slow core takes fewer of them and the calling
-# thread finishes the first chunks' plates while the others compute the rest (16 plates on 2
-# threads, two runs of 15 alternating rounds: 13,800 / 13,678 steps/s with 2, against 12,896 /
-# 12,978 with 1, 13,239 / 13,121 with 3 and 13,325 / 13,245 with 4)
-CHUNKS_PER_THREAD = 2
+# thread finishes the first chunks' plates while the others compute the rest; small chunks share
+# best (16 plates on 2 threads, each case twice in one run of 15 alternating rounds: 14,986 /
+# 15,417 steps/s with 8, against 14,803 / 14,710 with 2 and 14,187 / 14,447 with 4)
+CHUNKS_PER_THREAD = 8
+
+# the words of sync: generation << CHUNK_BITS | next chunk to claim; the stop flag; a worker's failure
+CLAIM, STOP, FAILED = 0, 1, 2
+CHUNK_BITS = 24  # up to 16 million chunks; the generation (steps of the batch) has 39 bits
+
+# polls of a waiting worker before it sleeps: 1.2 ms on the development machine (0.6 ns a poll)
+WAIT_POLLS = 2_000_000
+
+
+def _element_pointer(context, builder, array_type, array_value, index_type, index_value):
+    array = context.make_array(array_type)(context, builder, array_value)
+    where = context.cast(builder, index_value, index_type, types.intp)
+    return cgutils.get_item_pointer(context, builder, array_type, array, [where], wraparound=False)
+
+
+def _int64_array_and_index(array, index) -> bool:
+    return (
+        isinstance(array, types.Array)
+        and array.dtype == types.int64
+        and array.ndim == 1
+        and isinstance(index, types.Integer)
+    )
+
+
+@intrinsic
+def _load(typingctx, array, index):
+    """``array[index]`` read atomically (sequentially consistent) from an int64 array."""
+    if not _int64_array_and_index(array, index):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _element_pointer(context, builder, signature.args[0], args[0], signature.args[1], args[1])
+        return builder.load_atomic(pointer, "seq_cst", 8)
+
+    return types.int64(array, index), codegen
+
+
+@intrinsic
+def _store(typingctx, array, index, value):
+    """``array[index] = value`` as one atomic write (sequentially consistent) to an int64 array."""
+    if not (_int64_array_and_index(array, index) and isinstance(value, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _element_pointer(context, builder, signature.args[0], args[0], signature.args[1], args[1])
+        builder.store_atomic(context.cast(builder, args[2], signature.args[2], types.int64), pointer, "seq_cst", 8)
+        return context.get_dummy_value()
+
+    return types.none(array, index, value), codegen
+
+
+@intrinsic
+def _compare_exchange(typingctx, array, index, expected, value):
+    """``array[index] = value`` if it still holds ``expected``, as one atomic operation
+    (sequentially consistent) on an int64 array; whether it did."""
+    if not (_int64_array_and_index(array, index) and isinstance(expected, types.Integer)):
+        return None
+    if not isinstance(value, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _element_pointer(context, builder, signature.args[0], args[0], signature.args[1], args[1])
+        old = context.cast(builder, args[2], signature.args[2], types.int64)
+        new = context.cast(builder, args[3], signature.args[3], types.int64)
+        pair = builder.cmpxchg(pointer, old, new, "seq_cst", "seq_cst")
+        return builder.extract_value(pair, 1)
+
+    return types.boolean(array, index, expected, value), codegen
+
+
+@njit(cache=True, nogil=True)
+def claim(sync, generation, n_chunks) -> int:
+    """The next unclaimed chunk of step ``generation``, taken for the caller alone; -1 when all
+    are taken or that step is over (a late worker takes nothing of the next one)."""
+    mask = (1 << CHUNK_BITS) - 1
+    while True:
+        word = _load(sync, CLAIM)
+        chunk = word & mask
+        if word >> CHUNK_BITS != generation or chunk >= n_chunks:
+            return -1
+        if _compare_exchange(sync, CLAIM, word, word + 1):
+            return chunk
 
 
 @njit(cache=True, nogil=True)
@@ -50,50 +142,90 @@ def step_batch(configs, states, works, controls, active, status, iterations, sta
             status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
 
 
-@intrinsic
-def _fetch_add(typingctx, counters, index, value):
-    """``counters[index] += value`` as one atomic operation (sequentially consistent) on an int64
-    array; returns the value before. Threads in machine code share work through it without the GIL."""
-    if not (isinstance(counters, types.Array) and counters.dtype == types.int64 and counters.ndim == 1):
-        return None
-    if not (isinstance(index, types.Integer) and isinstance(value, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        array_type, index_type, value_type = signature.args
-        array = context.make_array(array_type)(context, builder, args[0])
-        where = context.cast(builder, args[1], index_type, types.intp)
-        pointer = cgutils.get_item_pointer(context, builder, array_type, array, [where], wraparound=False)
-        return builder.atomic_rmw("add", pointer, context.cast(builder, args[2], value_type, types.int64), "seq_cst")
-
-    return types.int64(counters, index, value), codegen
-
-
 @njit(cache=True, nogil=True)
-def step_chunks(configs, states, works, controls, active, status, iterations, bounds, claimed, computed, limit) -> int:
-    """Step chunks of plates (chunk ``c``: plates ``bounds[c]:bounds[c + 1]``), each taken from
-    the shared count ``claimed[0]`` of chunks taken, at most ``limit`` of them; ``computed[c]``
-    becomes 1 once chunk ``c`` is stepped. Returns the number of chunks this call stepped."""
+def step_claimed(
+    configs, states, works, controls, active, status, iterations, bounds, sync, computed, generation, limit
+) -> int:
+    """Claim and step up to ``limit`` chunks of step ``generation`` (chunk ``c``: plates
+    ``bounds[c]:bounds[c + 1]``); ``computed[c]`` becomes ``generation`` once chunk ``c`` is
+    stepped. Returns the number of chunks this call stepped."""
     count = 0
     while count < limit:
-        c = _fetch_add(claimed, 0, 1)
-        if c >= bounds.shape[0] - 1:
+        c = claim(sync, generation, bounds.shape[0] - 1)
+        if c < 0:
             break
         step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
-        _fetch_add(computed, c, 1)
+        _store(computed, c, generation)
         count += 1
     return count
 
 
-@njit(cache=True)
-def is_computed(computed, c) -> bool:
-    """Whether chunk ``c`` is stepped (an atomic read of :func:`step_chunks`' flag)."""
-    return _fetch_add(computed, c, 0) == 1
+@njit(cache=True, nogil=True)
+def serve(configs, states, works, controls, active, status, iterations, bounds, sync, computed, seen, polls) -> int:
+    """A worker's loop: join every step whose generation is newer than ``seen`` until ``polls``
+    polls in a row find none, or the stop flag is set; returns the last generation seen."""
+    idle = 0
+    while idle < polls and _load(sync, STOP) == 0:
+        generation = _load(sync, CLAIM) >> CHUNK_BITS
+        if generation == seen:
+            idle += 1
+            continue
+        seen = generation
+        step_claimed(
+            configs, states, works, controls, active, status, iterations, bounds, sync, computed, seen, 1 << 30
+        )
+        idle = 0
+    return seen
 
 
 @njit(cache=True)
-def _store(items, index, item) -> None:
+def publish(sync, generation) -> None:
+    """Open step ``generation`` to the workers (an atomic write, after every input of the step)."""
+    _store(sync, CLAIM, generation << CHUNK_BITS)
+
+
+@njit(cache=True)
+def is_computed(computed, c, generation) -> bool:
+    """Whether chunk ``c`` of step ``generation`` is stepped."""
+    return _load(computed, c) == generation
+
+
+@njit(cache=True, nogil=True)
+def wait_computed(computed, c, generation, sync) -> bool:
+    """Wait until chunk ``c`` of step ``generation`` is stepped (it is claimed, so it will be,
+    unless its worker raised: then ``False``)."""
+    while _load(computed, c) != generation:
+        if _load(sync, FAILED) != 0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _store_item(items, index, item) -> None:
     items[index] = item
+
+
+def _work(kernel: Callable, shared: tuple, sync: np.ndarray, wake: threading.Event, seen: int, failures: list) -> None:
+    """A worker thread: machine-code waits (:func:`serve`) between sleeps on ``wake``; what the
+    kernel raises goes to the calling thread through ``failures`` and the failure flag."""
+    try:
+        while not sync[STOP]:
+            seen = kernel(*shared, seen, WAIT_POLLS)
+            wake.wait()
+            wake.clear()
+    except BaseException as error:  # noqa: BLE001 (raised again in the calling thread)
+        failures.append(error)
+        sync[FAILED] = 1
+
+
+def _stop(sync: np.ndarray, wake: threading.Event, threads: list[threading.Thread]) -> None:
+    """Stop the workers and wait for them (waking each again: another may clear the event)."""
+    sync[STOP] = 1
+    for thread in threads:
+        while thread is not threading.current_thread() and thread.is_alive():  # a collection may run on a worker
+            wake.set()
+            thread.join(0.01)
+    threads.clear()
 
 
 class SimulationBatch:
@@ -105,7 +237,8 @@ class SimulationBatch:
         Number of plates; the simulations themselves are passed to each :meth:`step`, so a
         plate may be replaced (reset) between steps.
     num_threads : int
-        Threads the batch uses (at most the cores, ``os.cpu_count()``).
+        Threads the batch uses (at most the cores, ``os.cpu_count()``). The workers wait for the
+        next step on their cores for about a millisecond after each (see the module's docstring).
     """
 
     def __init__(self, size: int, num_threads: int = 1) -> None:
@@ -116,49 +249,73 @@ class SimulationBatch:
             raise ValueError(f"SimulationBatch: num_threads must lie in [1, {limit}] (the cores), got {num_threads!r}")
         self.size = size
         self.num_threads = num_threads
+        # what the threads share: every array lives as long as the batch, as the typed Lists do
+        self._controls = np.zeros(size)
+        self._active = np.zeros(size, dtype=np.bool_)
         self._status = np.zeros(size, dtype=np.int64)
         self._iterations = np.zeros(size, dtype=np.int64)
-        self._lists: tuple | None = None  # typed Lists of configs, states, works
-        self._stored: list[tuple] = []  # the Python objects each slot holds
-        self._setters: tuple | None = None
-        self._pool: ThreadPoolExecutor | None = None
         # with threads, more chunks than threads (see CHUNKS_PER_THREAD)
         chunks = 1 if num_threads == 1 else CHUNKS_PER_THREAD * num_threads
         # chunk c is plates bounds[c]:bounds[c + 1] (none empty)
         self._bounds = np.unique(np.linspace(0, size, chunks + 1).round().astype(np.int64))
-        self._chunk_kernel = None
-        self._is_computed = None
+        self._computed = np.zeros(self._bounds.shape[0] - 1, dtype=np.int64)
+        self._sync = np.zeros(3, dtype=np.int64)
+        self._generation = 0
+        self._lists: tuple | None = None  # typed Lists of configs, states, works
+        self._stored: list[tuple] = []  # the Python objects each slot holds
+        self._setters: tuple | None = None
+        self._kernels: tuple | None = None
+        self._wake = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._failures: list[BaseException] = []
+        # the workers stop with the batch, even one never closed (they hold no reference to it)
+        self._finalizer = weakref.finalize(self, _stop, self._sync, self._wake, self._threads)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         # machine code, native lists and threads are made again on arrival
-        state.update(_chunk_kernel=None, _is_computed=None, _pool=None, _lists=None, _stored=[], _setters=None)
+        for name in ("_kernels", "_lists", "_setters", "_wake", "_threads", "_failures", "_finalizer"):
+            state.pop(name)
+        state["_stored"] = []
         return state
 
-    def _sync(self, simulations: Sequence[Simulation]) -> tuple:
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._kernels = self._lists = self._setters = None
+        self._sync[:] = 0
+        self._generation = 0
+        self._computed[:] = 0
+        self._wake = threading.Event()
+        self._threads = []
+        self._failures = []
+        self._finalizer = weakref.finalize(self, _stop, self._sync, self._wake, self._threads)
+
+    def _typed_lists(self, simulations: Sequence[Simulation]) -> tuple:
         """The typed Lists, with every slot whose plate's objects changed stored again."""
-        objects = [(sim.config, sim._state, sim._work) for sim in simulations]
         if self._lists is None:
-            first = objects[0]
+            self._stored = [(sim.config, sim._state, sim._work) for sim in simulations]
+            first = self._stored[0]
             self._lists = tuple(List.empty_list(typeof(item)) for item in first)
-            for triple in objects:
+            for triple in self._stored:
                 for items, item in zip(self._lists, triple):
                     items.append(item)
-            self._setters = tuple(coupled.compiled(_store, items, 0, item) for items, item in zip(self._lists, first))
-            self._stored = objects
+            self._setters = tuple(
+                coupled.compiled(_store_item, items, 0, item) for items, item in zip(self._lists, first)
+            )
             return self._lists
-        for i, (new, old) in enumerate(zip(objects, self._stored)):
-            for k in range(3):
-                if new[k] is not old[k]:
-                    self._setters[k](self._lists[k], i, new[k])
-            self._stored[i] = new
+        for i, sim in enumerate(simulations):
+            old = self._stored[i]
+            if sim._state is not old[1] or sim._work is not old[2] or sim.config is not old[0]:
+                new = (sim.config, sim._state, sim._work)
+                for k in range(3):
+                    if new[k] is not old[k]:
+                        self._setters[k](self._lists[k], i, new[k])
+                self._stored[i] = new
         return self._lists
 
     def close(self) -> None:
         """Stop the worker threads (they are started again by the next step)."""
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        _stop(self._sync, self._wake, self._threads)
 
     def step(
         self,
@@ -184,13 +341,16 @@ class SimulationBatch:
         if any(sim.motion is not None for sim in simulations):
             raise ValueError("SimulationBatch.step: prescribed-motion simulations step alone")
         active = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
-        checked = np.array([sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls, active)])
-        configs, states, works = self._sync(simulations)
-        args = (configs, states, works, checked, active, self._status, self._iterations)
+        self._controls[:] = [
+            sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls.tolist(), active.tolist())
+        ]
+        self._active[:] = active
+        lists = self._typed_lists(simulations)
         failures: list[BaseException] = []
 
-        def finish_chunk(a: int, b: int) -> list[SimulationError | None]:
-            errors = [self._finish(simulations[i], i, checked, active) for i in range(a, b)]
+        def finish_chunk(c: int) -> list[SimulationError | None]:
+            a, b = int(self._bounds[c]), int(self._bounds[c + 1])
+            errors = [self._finish(simulations[i], i) for i in range(a, b)]
             for i in range(a, b):
                 if on_finish is not None and active[i] and not failures:
                     try:
@@ -199,47 +359,59 @@ class SimulationBatch:
                         failures.append(exc)
             return errors
 
-        errors = self._step_chunks(args, finish_chunk)
+        errors = self._step_chunks(lists, finish_chunk)
         if failures:
             raise failures[0]
         return errors
 
-    def _step_chunks(self, args: tuple, finish_chunk: Callable[[int, int], list]) -> list[SimulationError | None]:
-        """Step the chunks on the calling thread and up to ``num_threads - 1`` workers, each taking
-        the next free one in machine code (so a worker needs the GIL only to start and to end);
-        between its own chunks the calling thread finishes, in order, those already stepped."""
-        n_chunks = self._bounds.shape[0] - 1
-        claimed = np.zeros(1, dtype=np.int64)
-        computed = np.zeros(n_chunks, dtype=np.int64)
-        shared = (*args, self._bounds, claimed, computed)
-        if self._chunk_kernel is None:
-            self._chunk_kernel = coupled.compiled(step_chunks, *shared, 1)
-            self._is_computed = coupled.compiled(is_computed, computed, 0)
+    def _step_chunks(self, lists: tuple, finish_chunk: Callable[[int], list]) -> list[SimulationError | None]:
+        """Open the next step to the workers, claim and step chunks here too, and between them
+        finish, in order, the chunks already stepped."""
+        shared = (*lists, self._controls, self._active, self._status, self._iterations, self._bounds, self._sync)
+        shared += (self._computed,)
+        if self._kernels is None:
+            self._kernels = (
+                coupled.compiled(step_claimed, *shared, 0, 1),
+                coupled.compiled(is_computed, self._computed, 0, 0),
+                coupled.compiled(wait_computed, self._computed, 0, 0, self._sync),
+                coupled.compiled(serve, *shared, 0, 1),
+            )
+        step_here, computed, wait, serve_kernel = self._kernels
+        n_chunks = self._computed.shape[0]
         n_workers = min(self.num_threads, n_chunks) - 1  # a single chunk is the calling thread's
-        if self._pool is None and n_workers > 0:
-            self._pool = ThreadPoolExecutor(n_workers, thread_name_prefix="flutter-batch")
-        workers = [self._pool.submit(self._chunk_kernel, *shared, n_chunks) for _ in range(n_workers)]
+        if n_workers > 0 and not self._threads:
+            self._sync[STOP] = 0  # after a close
+        while len(self._threads) < n_workers:
+            thread = threading.Thread(
+                target=_work,
+                args=(serve_kernel, shared, self._sync, self._wake, self._generation, self._failures),
+                name="flutter-batch",
+                daemon=True,  # a batch left open does not keep the interpreter from exiting
+            )
+            thread.start()
+            self._threads.append(thread)
+        self._generation += 1
+        generation = self._generation
+        publish(self._sync, generation)
+        if n_workers > 0 and not self._wake.is_set():
+            self._wake.set()
         errors: list[SimulationError | None] = []
         finished = 0
-
-        def finish_computed() -> None:
-            nonlocal finished
-            while finished < n_chunks and self._is_computed(computed, finished):
-                errors.extend(finish_chunk(int(self._bounds[finished]), int(self._bounds[finished + 1])))
+        while finished < n_chunks:
+            if step_here(*shared, generation, 1) == 0 and not wait(self._computed, finished, generation, self._sync):
+                self.close()  # a worker raised: the batch starts anew at the next step
+                self._sync[FAILED] = 0
+                raise self._failures.pop()
+            while finished < n_chunks and computed(self._computed, finished, generation):
+                errors.extend(finish_chunk(finished))
                 finished += 1
-
-        while self._chunk_kernel(*shared, 1):  # one chunk more stepped here
-            finish_computed()
-        for worker in workers:
-            worker.result()
-        finish_computed()
         return errors
 
-    def _finish(self, sim: Simulation, i: int, checked: np.ndarray, active: np.ndarray) -> SimulationError | None:
-        if not active[i]:
+    def _finish(self, sim: Simulation, i: int) -> SimulationError | None:
+        if not self._active[i]:
             return None
         try:
-            sim._end_step(float(checked[i]), int(self._status[i]), int(self._iterations[i]))
+            sim._end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
             return err
         return None

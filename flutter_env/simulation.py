@@ -238,9 +238,10 @@ class Simulation:
 
     def _begin_step(self, control_moment: float) -> float:
         """Check the control moment and that the simulation may step; return it as a float."""
-        not_real = (str, bytes, complex, np.complexfloating, bool, np.bool_)
-        if isinstance(control_moment, not_real) or np.ndim(control_moment) != 0:
-            raise TypeError(f"Simulation.step: control_moment must be a real number, got {control_moment!r}")
+        if type(control_moment) is not float:  # a float (the batch's) needs no more than the finite test
+            not_real = (str, bytes, complex, np.complexfloating, bool, np.bool_)
+            if isinstance(control_moment, not_real) or np.ndim(control_moment) != 0:
+                raise TypeError(f"Simulation.step: control_moment must be a real number, got {control_moment!r}")
         control = float(control_moment)
         if not math.isfinite(control):
             raise ValueError(f"Simulation.step: control_moment must be finite, got {control_moment!r}")

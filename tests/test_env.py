@@ -1,8 +1,11 @@
 """PlateFlutterGround-v0 as a Gymnasium environment."""
 
+import gc
 import math
 import pickle
 import sys
+import threading
+import time
 import warnings
 
 import gymnasium as gym
@@ -12,6 +15,7 @@ import pytest
 import flutter_env  # noqa: F401
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.envs import PlateFlutterGroundEnv
+from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 from flutter_env.stability import limit_cycle
 
 
@@ -397,8 +401,6 @@ def test_initial_state_options_are_checked():
 def test_a_vector_env_that_failed_to_build_raises_once_and_closes_quietly(arguments, monkeypatch):
     import gc
 
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-
     unraisable = []
     monkeypatch.setattr(sys, "unraisablehook", unraisable.append)  # errors in __del__ land here
     with pytest.raises((ValueError, TypeError)):
@@ -450,27 +452,97 @@ def test_batch_records_every_plate_when_a_callback_raises():
 
 
 def test_concurrent_threads_claim_each_chunk_once():
-    # the batch's threads share chunks through one count in machine code: two threads claiming
-    # two million indices must take each exactly once (a plain += loses and repeats some)
+    # the batch's threads share a step's chunks through one word in machine code (the step's
+    # generation and its next chunk): two threads claiming two million chunks must take each
+    # exactly once (a plain load and store repeats some), and a thread late from a step takes
+    # nothing of the next
     from concurrent.futures import ThreadPoolExecutor
 
     from numba import njit
 
-    import flutter_env.batch
+    from flutter_env.batch import claim, publish
 
     @njit(nogil=True)
-    def claim(counter, taken):
-        c = flutter_env.batch._fetch_add(counter, 0, 1)
-        while c < taken.shape[0]:
+    def claim_all(sync, generation, taken):
+        c = claim(sync, generation, taken.shape[0])
+        while c >= 0:
             taken[c] += 1
-            c = flutter_env.batch._fetch_add(counter, 0, 1)
+            c = claim(sync, generation, taken.shape[0])
 
-    counter, taken = np.zeros(1, dtype=np.int64), np.zeros(2_000_000, dtype=np.int64)
-    claim(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))  # compiled before the race
+    sync, taken = np.zeros(2, dtype=np.int64), np.zeros(2_000_000, dtype=np.int64)
+    claim_all(np.zeros(2, dtype=np.int64), 1, np.zeros(1, dtype=np.int64))  # compiled before the race
+    publish(sync, 7)
     with ThreadPoolExecutor(2) as pool:
-        list(pool.map(lambda _: claim(counter, taken), range(2)))
+        list(pool.map(lambda _: claim_all(sync, 7, taken), range(2)))
     assert np.all(taken == 1)
-    assert counter[0] == taken.shape[0] + 2  # and each thread's last, failed claim
+    publish(sync, 8)
+    assert claim(sync, 7, taken.shape[0]) == -1  # step 7 is over
+    assert claim(sync, 8, taken.shape[0]) == 0
+
+
+def _batch_threads() -> list:
+    return [t for t in threading.enumerate() if t.name == "flutter-batch"]
+
+
+def test_batch_workers_stop_on_close_and_with_an_unclosed_batch():
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=2, start="disturbance")
+    envs.reset(seed=0)
+    envs.step(np.zeros((4, 1)))
+    assert len(_batch_threads()) == 1
+    envs.close()
+    assert _batch_threads() == []
+    from flutter_env.batch import SimulationBatch
+
+    plates = [PlateFlutterGroundEnv(start="disturbance") for _ in range(4)]
+    for env in plates:
+        env.reset(seed=0)
+    unclosed = SimulationBatch(4, num_threads=2)
+    unclosed.step([env.sim for env in plates], np.zeros(4))
+    assert len(_batch_threads()) == 1
+    del unclosed  # never closed: its workers end with it
+    gc.collect()
+    assert _batch_threads() == []
+
+
+def test_an_error_in_a_worker_reaches_the_calling_thread():
+    # a worker that raises after claiming a chunk must not leave the calling thread waiting
+    from flutter_env import batch as engine
+
+    plates = [PlateFlutterGroundEnv(start="disturbance") for _ in range(4)]
+    for env in plates:
+        env.reset(seed=0)
+    sims = [env.sim for env in plates]
+    batch = engine.SimulationBatch(4, num_threads=2)
+    batch.step(sims, np.zeros(4))
+    batch.close()
+    _, is_computed, wait, _ = batch._kernels
+
+    def failing_worker(*args):
+        *shared, seen, _ = args
+        sync = shared[8]
+        while sync[engine.CLAIM] >> engine.CHUNK_BITS == seen:  # the next step opens
+            time.sleep(1e-4)
+        engine.claim(sync, seen + 1, 4)
+        raise FloatingPointError("worker failed")
+
+    batch._kernels = (lambda *args: 0, is_computed, wait, failing_worker)  # the caller steps none
+    with pytest.raises(FloatingPointError, match="worker failed"):
+        batch.step(sims, np.zeros(4))
+    assert _batch_threads() == []
+    batch.close()
+
+
+def test_a_pickled_threaded_batch_steps_as_the_original():
+    envs = PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, start="disturbance")
+    envs.reset(seed=3)
+    envs.step(np.full((4, 1), 0.3))
+    clone = pickle.loads(pickle.dumps(envs))
+    actions = np.linspace(-1, 1, 4).reshape(4, 1)
+    for _ in range(5):
+        first, second = envs.step(actions), clone.step(actions)
+    np.testing.assert_array_equal(first[0], second[0])
+    envs.close()
+    clone.close()
 
 
 def _gust_rollout(seed: int, **kwargs) -> np.ndarray:
@@ -557,16 +629,18 @@ def test_thread_count_does_not_change_the_trajectory():
     runs = []
     for threads in (1, 2):
         envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=threads, start="disturbance")
-        runs.append(_vector_rollout_n(envs, 60))
+        runs.append(_vector_rollout_n(envs, 60, pause_every=20))  # pauses: the worker falls asleep
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
 
 
-def _vector_rollout_n(envs, steps: int) -> list[np.ndarray]:
+def _vector_rollout_n(envs, steps: int, pause_every: int = 0) -> list[np.ndarray]:
     obs, _ = envs.reset(seed=21)
     rows = [obs]
     rng = np.random.default_rng(0)
-    for _ in range(steps):
+    for k in range(steps):
+        if pause_every and k % pause_every == pause_every - 1:
+            time.sleep(0.02)
         obs, reward, *_ = envs.step(rng.uniform(-1, 1, (envs.num_envs, 1)))
         rows.append(np.concatenate([obs.ravel(), reward]))
     envs.close()

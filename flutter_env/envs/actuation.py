@@ -99,9 +99,13 @@ class ActuatorState:
     def reset(self) -> None:
         self._queue = [0.0] * self.actuator.delay
         self.moment = 0.0  # delivered at the end of the last step
+        self._ideal = self.actuator.ideal
 
     def apply(self, command: float) -> float:
         """Advance one step with ``command`` and return the mean moment delivered over it."""
+        if self._ideal:  # what the lag below gives for no lag, no rate limit and no delay, sooner
+            self.moment = command
+            return command
         if self._queue:
             self._queue.append(command)
             command = self._queue.pop(0)

@@ -360,6 +360,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.sensors = _check_type("sensors", Sensors() if sensors is None else sensors, Sensors)
         self._actuator_state = ActuatorState(self.actuator, 2.0 / self.n_elements)
         self._sensor_state = SensorState(self.sensors, self.observations)  # checks the noise names
+        self._ideal_sensors = self.sensors.ideal
         self._commanded = 0.0
 
         self._scales = [OBSERVATION_SCALES[name] for name in self.observations]
@@ -589,7 +590,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             frame[:-1] = frame[1:]
         row = frame[-1]
         values = [self._values[index] for index in self._indices]
-        if not self.sensors.ideal:  # noise from the env's generator, then the delay line
+        if not self._ideal_sensors:  # noise from the env's generator, then the delay line
             values = self._sensor_state.measure(np.array(values), self.np_random, reset=reset)
         for i, value in enumerate(values):
             x = value / self._scales[i]

@@ -89,9 +89,12 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         result)`` is called for each active plate as soon as its result is ready, while other
         plates may still be computing (it may reset plate ``i``, not the others)."""
         actions = self._checked_actions(actions)
-        values = [env._begin(float(actions[i, 0])) if active[i] else None for i, env in enumerate(self.envs)]
+        active = np.asarray(active, dtype=bool)
+        values = [
+            env._begin(a) if on else None for env, a, on in zip(self.envs, actions[:, 0].tolist(), active.tolist())
+        ]
         stepping = np.array([v is not None for v in values])
-        controls = np.array([env._applied if stepping[i] else 0.0 for i, env in enumerate(self.envs)])
+        controls = [env._applied if v is not None else 0.0 for env, v in zip(self.envs, values)]
         results: list[tuple | None] = [None] * self.num_envs
 
         def conclude(i: int, error) -> None:
