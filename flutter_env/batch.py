@@ -200,6 +200,24 @@ def wait_computed(computed, c, generation, sync) -> bool:
     return True
 
 
+@njit(cache=True, nogil=True)
+def end_early(sync, computed, generation) -> int:
+    """End step ``generation`` now: the chunks nobody has claimed stay unstepped, and those in
+    flight are waited for (unless a worker raised). Returns ``k``: chunks ``0 .. k - 1`` were claimed."""
+    mask = (1 << CHUNK_BITS) - 1
+    n_chunks = computed.shape[0]
+    while True:
+        word = _load(sync, CLAIM)
+        if _compare_exchange(sync, CLAIM, word, (generation << CHUNK_BITS) | n_chunks):
+            break
+    taken = min(word & mask, n_chunks)
+    for c in range(taken):
+        while _load(computed, c) != generation:
+            if _load(sync, FAILED) != 0:
+                return taken
+    return taken
+
+
 @njit(cache=True)
 def _store_item(items, index, item) -> None:
     items[index] = item
@@ -254,6 +272,7 @@ class SimulationBatch:
         self._active = np.zeros(size, dtype=np.bool_)
         self._status = np.zeros(size, dtype=np.int64)
         self._iterations = np.zeros(size, dtype=np.int64)
+        self._recorded = np.zeros(size, dtype=np.bool_)
         # with threads, more chunks than threads (see CHUNKS_PER_THREAD)
         chunks = 1 if num_threads == 1 else CHUNKS_PER_THREAD * num_threads
         # chunk c is plates bounds[c]:bounds[c + 1] (none empty)
@@ -345,12 +364,13 @@ class SimulationBatch:
             sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls.tolist(), active.tolist())
         ]
         self._active[:] = active
+        self._recorded[:] = False
         lists = self._typed_lists(simulations)
         failures: list[BaseException] = []
 
         def finish_chunk(c: int) -> list[SimulationError | None]:
             a, b = int(self._bounds[c]), int(self._bounds[c + 1])
-            errors = [self._finish(simulations[i], i) for i in range(a, b)]
+            errors = [self._finish(simulations, i) for i in range(a, b)]
             for i in range(a, b):
                 if on_finish is not None and active[i] and not failures:
                     try:
@@ -359,14 +379,18 @@ class SimulationBatch:
                         failures.append(exc)
             return errors
 
-        errors = self._step_chunks(lists, finish_chunk)
+        errors = self._step_chunks(lists, finish_chunk, simulations)
         if failures:
             raise failures[0]
         return errors
 
-    def _step_chunks(self, lists: tuple, finish_chunk: Callable[[int], list]) -> list[SimulationError | None]:
+    def _step_chunks(
+        self, lists: tuple, finish_chunk: Callable[[int], list], simulations: Sequence[Simulation]
+    ) -> list[SimulationError | None]:
         """Open the next step to the workers, claim and step chunks here too, and between them
-        finish, in order, the chunks already stepped."""
+        finish, in order, the chunks already stepped. Interrupted (an exception here or in a
+        worker), the step ends at once, every plate stepped is recorded and every plate a failed
+        worker left half-stepped is halted, so that no thread touches a plate after this returns."""
         shared = (*lists, self._controls, self._active, self._status, self._iterations, self._bounds, self._sync)
         shared += (self._computed,)
         if self._kernels is None:
@@ -397,21 +421,42 @@ class SimulationBatch:
             self._wake.set()
         errors: list[SimulationError | None] = []
         finished = 0
-        while finished < n_chunks:
-            if step_here(*shared, generation, 1) == 0 and not wait(self._computed, finished, generation, self._sync):
-                self.close()  # a worker raised: the batch starts anew at the next step
-                self._sync[FAILED] = 0
-                raise self._failures.pop()
-            while finished < n_chunks and computed(self._computed, finished, generation):
-                errors.extend(finish_chunk(finished))
-                finished += 1
+        try:
+            while finished < n_chunks:
+                if step_here(*shared, generation, 1) == 0 and not wait(
+                    self._computed, finished, generation, self._sync
+                ):
+                    raise self._failures.pop()  # a worker raised
+                while finished < n_chunks and computed(self._computed, finished, generation):
+                    errors.extend(finish_chunk(finished))
+                    finished += 1
+        except BaseException:
+            self._end_early(generation, simulations)
+            raise
         return errors
 
-    def _finish(self, sim: Simulation, i: int) -> SimulationError | None:
-        if not self._active[i]:
+    def _end_early(self, generation: int, simulations: Sequence[Simulation]) -> None:
+        taken = end_early(self._sync, self._computed, generation)
+        for c in range(taken):
+            stepped = self._computed[c] == generation
+            for i in range(int(self._bounds[c]), int(self._bounds[c + 1])):
+                if stepped:
+                    self._finish(simulations, i)
+                elif self._active[i]:
+                    simulations[i]._halt(
+                        SimulationError("interrupted", "a batch worker raised while stepping this plate")
+                    )
+        if self._sync[FAILED]:
+            self.close()  # the failed worker is gone; the next step starts the workers anew
+            self._sync[FAILED] = 0
+
+    def _finish(self, simulations: Sequence[Simulation], i: int) -> SimulationError | None:
+        """Record plate ``i``'s step (once)."""
+        if not self._active[i] or self._recorded[i]:
             return None
+        self._recorded[i] = True
         try:
-            sim._end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
+            simulations[i]._end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
             return err
         return None

@@ -58,9 +58,10 @@ def resolve_contact_clearance(value: float | None, n_elements: int) -> float:
 
 class SimulationError(RuntimeError):
     """The simulation cannot continue: corrector divergence, a non-finite state, a wake vortex
-    driven through the ground, the plate reaching the ground, or a step asked of a simulation
-    that has already failed. ``cause`` names which (``"corrector"``, ``"non_finite"``,
-    ``"wake_ground"``, ``"ground"``, ``"halted"``)."""
+    driven through the ground, the plate reaching the ground, a batched step whose worker raised
+    while stepping this plate, or a step asked of a simulation that has already failed. ``cause``
+    names which (``"corrector"``, ``"non_finite"``, ``"wake_ground"``, ``"ground"``,
+    ``"interrupted"``, ``"halted"``)."""
 
     def __init__(self, cause: str, message: str) -> None:
         super().__init__(message)
@@ -294,8 +295,12 @@ class Simulation:
         self.restore(self._initial)
 
     def _fail(self, error: SimulationError) -> None:
-        self._failure = error
+        self._halt(error)
         raise error
+
+    def _halt(self, error: SimulationError) -> None:
+        """Refuse further steps (until reset or restore), for ``error``."""
+        self._failure = error
 
     def _error(self, status: int) -> SimulationError:
         level = self.step_count

@@ -532,6 +532,61 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
     batch.close()
 
 
+def test_an_interrupted_batch_step_records_every_plate_it_stepped():
+    # an exception in the calling thread (a KeyboardInterrupt) ends the step at once: every plate
+    # already stepped, here or on the worker, is recorded, so the plates continue as alone
+    from flutter_env.batch import SimulationBatch
+
+    def plates() -> list[Simulation]:
+        return [
+            Simulation(flow=Flow(reduced_speed=1.9, height=0.5, initial=InitialState(theta=0.05))) for _ in range(4)
+        ]
+
+    sims, alone = plates(), plates()
+    batch = SimulationBatch(4, num_threads=2)
+    finish = batch._finish
+
+    def interrupted_once(simulations, i):
+        if i == 2 and not interrupted:
+            interrupted.append(i)
+            raise KeyboardInterrupt
+        return finish(simulations, i)
+
+    interrupted: list[int] = []
+    batch._finish = interrupted_once
+    controls = np.array([0.01, -0.02, 0.03, 0.0])
+    with pytest.raises(KeyboardInterrupt):
+        batch.step(sims, controls)
+    assert [len(sim.history.s) for sim in sims] == [2] * 4  # levels 0 and 1 recorded
+    batch.step(sims, controls)
+    batch.close()
+    for sim, reference, control in zip(sims, alone, controls):
+        reference.step(control)
+        reference.step(control)
+        np.testing.assert_array_equal(sim.dynamic_state.integrator.y, reference.dynamic_state.integrator.y)
+
+
+def test_plates_a_vector_step_did_not_conclude_end_their_episodes():
+    envs = PlateFlutterGroundVectorEnv(num_envs=3, num_threads=2, start="disturbance")
+    envs.reset(seed=0)
+    conclude = envs.envs[1]._conclude
+
+    def interrupted(*args):
+        envs.envs[1]._conclude = conclude
+        raise KeyboardInterrupt
+
+    envs.envs[1]._conclude = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        envs.step(np.zeros((3, 1)))
+    with pytest.warns(UserWarning, match="interrupted the batched step"):
+        _, _, terminated, _, info = envs.step(np.zeros((3, 1)))
+    assert terminated.tolist() == [False, True, True]  # plate 0 concluded before the interrupt
+    assert info["termination"][1:].tolist() == ["interrupted", "interrupted"]
+    obs, reward, terminated, _, _ = envs.step(np.zeros((3, 1)))  # and the ended plates start anew
+    assert reward[1:].tolist() == [0.0, 0.0] and not terminated.any()
+    envs.close()
+
+
 def test_a_pickled_threaded_batch_steps_as_the_original():
     envs = PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, start="disturbance")
     envs.reset(seed=3)

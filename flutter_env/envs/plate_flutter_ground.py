@@ -210,7 +210,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     2. `"pitch_limit"`: ``|theta| > max_pitch`` (default 0.5 rad), past which the attached-flow model
        is no longer credible;
     3. `"non_finite"`, `"corrector"`, `"wake_ground"`: the model failed (a non-finite state, the
-       corrector did not converge, a wake vortex was pushed through the ground).
+       corrector did not converge, a wake vortex was pushed through the ground);
+    4. `"interrupted"` (in a vector env only): an exception (a ``KeyboardInterrupt``, say) escaped a
+       batched step before this plate's result was made; the plate's next ``step`` reports the end.
     Truncated only by the time limit (``max_episode_steps=2000`` when made with ``gymnasium.make``).
     A ``step`` after termination warns, leaves the plate where it ended and returns reward 0 with
     ``terminated=True``; call ``reset``.
@@ -529,9 +531,13 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         return value
 
     def _after_termination(self) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._termination == "interrupted":
+            ended = "the episode ended when an exception interrupted the batched step before it"
+        else:
+            ended = f"this environment has already returned terminated = True ({self._termination})"
         gym.logger.warn(
-            "You are calling 'step()' even though this environment has already returned terminated = True "
-            f"({self._termination}). Call 'reset()' first; the plate stays where it ended and the reward is 0."
+            f"You are calling 'step()' even though {ended}. Call 'reset()' first; the plate stays where it "
+            "ended and the reward is 0."
         )
         return self._observation(), 0.0, True, False, self._info(self._termination)
 

@@ -102,7 +102,13 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             if on_result is not None:
                 on_result(i, results[i])
 
-        self.batch.step([env.sim for env in self.envs], controls, stepping, on_finish=conclude)
+        try:
+            self.batch.step([env.sim for env in self.envs], controls, stepping, on_finish=conclude)
+        except BaseException:
+            for i, env in enumerate(self.envs):
+                if stepping[i] and results[i] is None:  # begun, never concluded: the episode is over
+                    env._termination = "interrupted"
+            raise
         for i, env in enumerate(self.envs):
             if active[i] and not stepping[i]:  # stepped after termination: the single env's warning and reply
                 results[i] = env._after_termination()
