@@ -8,7 +8,8 @@ Writes ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and ``config
 ``--out``; evaluations and checkpoints as it goes; TensorBoard logs with ``--tensorboard``.
 Progress: a live bar in a terminal, a line every 30 s when the output goes to a file (``nohup``,
 batch jobs), and the same lines with the target checks in ``OUT/train.log``.
-Then runs ``agents.evaluate`` on the trained policy and the baselines and prints the table.
+Then runs ``agents.evaluate`` on the trained policy and the baselines, prints the table and writes
+the results to ``OUT/evaluation``.
 """
 
 from __future__ import annotations
@@ -179,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_evaluate:
         from agents.evaluate import main as evaluate
 
-        evaluate(["--tiers", config.task, "--policy", str(out)])
+        evaluate(["--tiers", config.task, "--policy", str(out), "--out", str(out / "evaluation")])
     return 0
 
 

@@ -210,6 +210,21 @@ def test_train_cli_rejects_bad_input_before_any_work(args, capsys, monkeypatch):
     assert_usage_error(main, args, args[0], capsys)
 
 
+def test_train_writes_its_evaluation_beside_the_policy(tmp_path, monkeypatch):
+    # the evaluation after training belongs to the run, not to a shared folder of the working directory
+    monkeypatch.syspath_prepend(str(DEFAULT_POLICY.parents[1]))
+    import agents.evaluate
+    import train
+
+    calls = []
+    monkeypatch.setattr(train, "train", lambda config, out, **kwargs: (out, 1.0, 2048))
+    monkeypatch.setattr(agents.evaluate, "main", calls.append)
+    assert train.main(["--out", str(tmp_path / "run")]) == 0
+    (argv,) = calls
+    assert argv[argv.index("--out") + 1] == str(tmp_path / "run" / "evaluation")
+    assert argv[argv.index("--policy") + 1] == str(tmp_path / "run")
+
+
 @pytest.mark.parametrize("entry", ["train", "agents.evaluate", "agents.rllib"])
 def test_an_unwritable_output_folder_is_a_usage_error_before_any_work(entry, tmp_path, capsys, monkeypatch):
     import importlib
