@@ -355,7 +355,9 @@ def main(argv: list[str] | None = None) -> int:
     for tier in args.tiers:
         settings = TIERS[tier].settings
         loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations"))  # what the design sees
-        schedules[loop] = schedules.get(loop) or tier_schedule(tier, args.jobs)
+        # designed here, not on the pool: loky's leak check would take the workers' memory before the
+        # policies' torch arrives (337 MB more) and restart them, with a warning, when it does
+        schedules[loop] = schedules.get(loop) or tier_schedule(tier)
         controllers[tier] = build_controllers(tier, args.policy or policy_directory(tier), schedules[loop])
     result["tiers"] = evaluate_tiers(
         controllers,
