@@ -143,27 +143,19 @@ def step_batch(configs, states, works, controls, active, status, iterations, sta
 
 
 @njit(cache=True, nogil=True)
-def step_claimed(
-    configs, states, works, controls, active, status, iterations, bounds, sync, computed, generation, limit
-) -> int:
-    """Claim and step up to ``limit`` chunks of step ``generation`` (chunk ``c``: plates
-    ``bounds[c]:bounds[c + 1]``); ``computed[c]`` becomes ``generation`` once chunk ``c`` is
-    stepped. Returns the number of chunks this call stepped."""
-    count = 0
-    while count < limit:
-        c = claim(sync, generation, bounds.shape[0] - 1)
-        if c < 0:
-            break
-        step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
-        _store(computed, c, generation)
-        count += 1
-    return count
+def step_chunk(configs, states, works, controls, active, status, iterations, bounds, computed, generation, c) -> None:
+    """Step chunk ``c`` (plates ``bounds[c]:bounds[c + 1]``) of step ``generation``, then mark
+    it stepped: ``computed[c] = generation``."""
+    step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
+    _store(computed, c, generation)
 
 
 @njit(cache=True, nogil=True)
 def serve(configs, states, works, controls, active, status, iterations, bounds, sync, computed, seen, polls) -> int:
-    """A worker's loop: join every step whose generation is newer than ``seen`` until ``polls``
-    polls in a row find none, or the stop flag is set; returns the last generation seen."""
+    """A worker's loop: claim and step the chunks of every step whose generation is newer than
+    ``seen`` until ``polls`` polls in a row find none, or the stop flag is set; returns the last
+    generation seen."""
+    n_chunks = bounds.shape[0] - 1
     idle = 0
     while idle < polls and _load(sync, STOP) == 0:
         generation = _load(sync, CLAIM) >> CHUNK_BITS
@@ -171,9 +163,10 @@ def serve(configs, states, works, controls, active, status, iterations, bounds, 
             idle += 1
             continue
         seen = generation
-        step_claimed(
-            configs, states, works, controls, active, status, iterations, bounds, sync, computed, seen, 1 << 30
-        )
+        c = claim(sync, seen, n_chunks)
+        while c >= 0:
+            step_chunk(configs, states, works, controls, active, status, iterations, bounds, computed, seen, c)
+            c = claim(sync, seen, n_chunks)
         idle = 0
     return seen
 
@@ -201,9 +194,10 @@ def wait_computed(computed, c, generation, sync) -> bool:
 
 
 @njit(cache=True, nogil=True)
-def end_early(sync, computed, generation) -> int:
+def end_early(sync, computed, generation, own) -> int:
     """End step ``generation`` now: the chunks nobody has claimed stay unstepped, and those in
-    flight are waited for (unless a worker raised). Returns ``k``: chunks ``0 .. k - 1`` were claimed."""
+    flight are waited for (unless a worker raised), but for chunk ``own`` (the caller's, or -1).
+    Returns ``k``: chunks ``0 .. k - 1`` were claimed."""
     mask = (1 << CHUNK_BITS) - 1
     n_chunks = computed.shape[0]
     while True:
@@ -212,7 +206,7 @@ def end_early(sync, computed, generation) -> int:
             break
     taken = min(word & mask, n_chunks)
     for c in range(taken):
-        while _load(computed, c) != generation:
+        while c != own and _load(computed, c) != generation:
             if _load(sync, FAILED) != 0:
                 return taken
     return taken
@@ -391,16 +385,17 @@ class SimulationBatch:
         finish, in order, the chunks already stepped. Interrupted (an exception here or in a
         worker), the step ends at once, every plate stepped is recorded and every plate a failed
         worker left half-stepped is halted, so that no thread touches a plate after this returns."""
-        shared = (*lists, self._controls, self._active, self._status, self._iterations, self._bounds, self._sync)
-        shared += (self._computed,)
+        arrays = (*lists, self._controls, self._active, self._status, self._iterations, self._bounds)
+        shared = (*arrays, self._sync, self._computed)  # a worker's
         if self._kernels is None:
             self._kernels = (
-                coupled.compiled(step_claimed, *shared, 0, 1),
+                coupled.compiled(claim, self._sync, 0, 0),
+                coupled.compiled(step_chunk, *arrays, self._computed, 0, 0),
                 coupled.compiled(is_computed, self._computed, 0, 0),
                 coupled.compiled(wait_computed, self._computed, 0, 0, self._sync),
                 coupled.compiled(serve, *shared, 0, 1),
             )
-        step_here, computed, wait, serve_kernel = self._kernels
+        take, step, computed, wait, serve_kernel = self._kernels
         n_chunks = self._computed.shape[0]
         n_workers = min(self.num_threads, n_chunks) - 1  # a single chunk is the calling thread's
         if n_workers > 0 and not self._threads:
@@ -420,32 +415,33 @@ class SimulationBatch:
         if n_workers > 0 and not self._wake.is_set():
             self._wake.set()
         errors: list[SimulationError | None] = []
-        finished = 0
+        finished, own = 0, -1  # own: the chunk this thread is stepping
         try:
             while finished < n_chunks:
-                if step_here(*shared, generation, 1) == 0 and not wait(
-                    self._computed, finished, generation, self._sync
-                ):
+                c = take(self._sync, generation, n_chunks)
+                if c >= 0:
+                    own = c
+                    step(*arrays, self._computed, generation, c)
+                    own = -1
+                elif not wait(self._computed, finished, generation, self._sync):
                     raise self._failures.pop()  # a worker raised
                 while finished < n_chunks and computed(self._computed, finished, generation):
                     errors.extend(finish_chunk(finished))
                     finished += 1
         except BaseException:
-            self._end_early(generation, simulations)
+            self._end_early(generation, simulations, own)
             raise
         return errors
 
-    def _end_early(self, generation: int, simulations: Sequence[Simulation]) -> None:
-        taken = end_early(self._sync, self._computed, generation)
+    def _end_early(self, generation: int, simulations: Sequence[Simulation], own: int) -> None:
+        taken = end_early(self._sync, self._computed, generation, own)
         for c in range(taken):
             stepped = self._computed[c] == generation
             for i in range(int(self._bounds[c]), int(self._bounds[c + 1])):
                 if stepped:
                     self._finish(simulations, i)
-                elif self._active[i]:
-                    simulations[i]._halt(
-                        SimulationError("interrupted", "a batch worker raised while stepping this plate")
-                    )
+                elif self._active[i]:  # left half-stepped by an error in its kernel
+                    simulations[i]._halt(SimulationError("interrupted", "an error interrupted this plate's step"))
         if self._sync[FAILED]:
             self.close()  # the failed worker is gone; the next step starts the workers anew
             self._sync[FAILED] = 0

@@ -16,6 +16,7 @@ import flutter_env  # noqa: F401
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.envs import PlateFlutterGroundEnv
 from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+from flutter_env.simulation import SimulationError
 from flutter_env.stability import limit_cycle
 
 
@@ -515,7 +516,7 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
     batch = engine.SimulationBatch(4, num_threads=2)
     batch.step(sims, np.zeros(4))
     batch.close()
-    _, is_computed, wait, _ = batch._kernels
+    _, step, is_computed, wait, _ = batch._kernels
 
     def failing_worker(*args):
         *shared, seen, _ = args
@@ -525,11 +526,32 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
         engine.claim(sync, seen + 1, 4)
         raise FloatingPointError("worker failed")
 
-    batch._kernels = (lambda *args: 0, is_computed, wait, failing_worker)  # the caller steps none
+    batch._kernels = (lambda *args: -1, step, is_computed, wait, failing_worker)  # the caller claims none
     with pytest.raises(FloatingPointError, match="worker failed"):
         batch.step(sims, np.zeros(4))
     assert _batch_threads() == []
     batch.close()
+
+
+def test_plates_an_error_left_half_stepped_are_halted():
+    # an error raised in the calling thread's own kernel: its plates are neither recorded nor
+    # waited for, but halted, so they cannot step on from a half-made level
+    from flutter_env.batch import SimulationBatch
+
+    sims = [Simulation(flow=Flow(reduced_speed=1.9, height=0.5)) for _ in range(2)]
+    batch = SimulationBatch(2)
+    batch.step(sims, np.zeros(2))
+    take, _, is_computed, wait, serve = batch._kernels
+
+    def failing_kernel(*args):
+        raise ZeroDivisionError("division by zero")
+
+    batch._kernels = (take, failing_kernel, is_computed, wait, serve)
+    with pytest.raises(ZeroDivisionError):
+        batch.step(sims, np.zeros(2))
+    assert all(sim.failed for sim in sims)
+    with pytest.raises(SimulationError, match="an error interrupted this plate's step"):
+        batch.step(sims, np.zeros(2))
 
 
 def test_an_interrupted_batch_step_records_every_plate_it_stepped():
