@@ -59,9 +59,9 @@ def resolve_contact_clearance(value: float | None, n_elements: int) -> float:
 class SimulationError(RuntimeError):
     """The simulation cannot continue: corrector divergence, a non-finite state, a wake vortex
     driven through the ground, the plate reaching the ground, an error in the compiled code of a
-    batched step while it stepped this plate, or a step asked of a simulation that has already failed. ``cause``
-    names which (``"corrector"``, ``"non_finite"``, ``"wake_ground"``, ``"ground"``,
-    ``"interrupted"``, ``"halted"``)."""
+    batched step while it stepped this plate, or a step asked of a simulation that has already
+    failed. ``cause`` names which (``"corrector"``, ``"non_finite"``, ``"wake_ground"``,
+    ``"ground"``, ``"interrupted"``, ``"halted"``)."""
 
     def __init__(self, cause: str, message: str) -> None:
         super().__init__(message)
