@@ -398,6 +398,7 @@ class SimulationBatch:
         take, step, computed, wait, serve_kernel = self._kernels
         n_chunks = self._computed.shape[0]
         n_workers = min(self.num_threads, n_chunks) - 1  # a single chunk is the calling thread's
+        self._threads[:] = [thread for thread in self._threads if thread.is_alive()]  # none survive a fork
         if n_workers > 0 and not self._threads:
             self._sync[STOP] = 0  # after a close
         while len(self._threads) < n_workers:
