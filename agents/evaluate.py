@@ -212,8 +212,15 @@ def evaluate_tiers(
 ) -> dict[str, dict]:
     """The grid, the closed-loop flutter speeds and the held-out set of every tier of
     ``controllers`` (tier -> its controllers), all in one pool of workers so that none waits
-    for another tier's stragglers. The held-out set is for the tiers other than ideal; the
-    flutter search switches gusts off, so it is not run again for the disturbed tier."""
+    for another tier's stragglers (loky's pool is started afresh for them). The held-out set is for
+    the tiers other than ideal; the flutter search switches gusts off, so it is not run again for
+    the disturbed tier."""
+    from joblib.externals.loky import get_reusable_executor
+
+    # a fresh pool: loky's leak check measures a worker after its first job, and one that ran other
+    # work first (the LCO starts before training, say) would be restarted, with a warning, when the
+    # policies' torch (337 MB) arrives
+    get_reusable_executor().shutdown(wait=True)
     jobs: list[tuple[str, str, object]] = []  # (tier, part, key), longest kinds first for the pool
     calls = []
     for tier, mine in controllers.items():
@@ -355,8 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     for tier in args.tiers:
         settings = TIERS[tier].settings
         loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations"))  # what the design sees
-        # designed here, not on the pool: loky's leak check would take the workers' memory before the
-        # policies' torch arrives (337 MB more) and restart them, with a warning, when it does
+        # designed here: the evaluation starts a fresh pool (evaluate_tiers), which would replace one warmed here
         schedules[loop] = schedules.get(loop) or tier_schedule(tier)
         controllers[tier] = build_controllers(tier, args.policy or policy_directory(tier), schedules[loop])
     result["tiers"] = evaluate_tiers(

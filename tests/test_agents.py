@@ -355,3 +355,35 @@ def test_resting_policy_commands_no_moment_at_rest():
     rest, _ = model.predict(np.zeros(6, dtype=np.float32), deterministic=True)
     moved, _ = model.predict(np.full(6, 0.3, dtype=np.float32), deterministic=True)
     assert rest[0] == 0.0 and moved[0] != 0.0
+
+
+def _light_job(i: int) -> int:
+    return i
+
+
+@pytest.mark.slow  # worker processes that load torch: about 20 s
+def test_an_evaluation_after_other_pool_work_restarts_no_worker():
+    # loky's leak check measures a worker after its first job: workers that ran light jobs first
+    # (train.py's LCO starts) were restarted, with a warning, once the policy's torch arrived
+    import warnings
+
+    from joblib import Parallel, delayed
+
+    from agents.evaluate import evaluate_tiers
+
+    pytest.importorskip("psutil")  # the leak check needs it
+    assert Parallel(n_jobs=2)(delayed(_light_job)(i) for i in range(4)) == [0, 1, 2, 3]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = evaluate_tiers(
+            {"ideal": {"open_loop": OpenLoop(), "ppo": PPOController(DEFAULT_POLICY)}},
+            [1.95, 2.0],
+            [0.5, 1.0],
+            [0],
+            600,
+            [],
+            False,
+            n_jobs=2,
+        )
+    assert len(result["ideal"]["cases"]) == 8  # 4 cells, 2 controllers
+    assert not [w for w in caught if "worker stopped" in str(w.message)]
