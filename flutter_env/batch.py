@@ -223,8 +223,9 @@ def _work(kernel: Callable, shared: tuple, sync: np.ndarray, wake: threading.Eve
     try:
         while not sync[STOP]:
             seen = kernel(*shared, seen, WAIT_POLLS)
-            wake.wait()
-            wake.clear()
+            wake.clear()  # a step opened from here on sets it again; one opened before is in the word
+            if sync[CLAIM] >> CHUNK_BITS == seen:
+                wake.wait()
     except BaseException as error:  # noqa: BLE001 (raised again in the calling thread)
         failures.append(error)
         sync[FAILED] = 1

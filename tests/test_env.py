@@ -579,12 +579,13 @@ def test_an_interrupted_batch_step_records_every_plate_it_stepped():
     controls = np.array([0.01, -0.02, 0.03, 0.0])
     with pytest.raises(KeyboardInterrupt):
         batch.step(sims, controls)
-    assert [len(sim.history.s) for sim in sims] == [2] * 4  # levels 0 and 1 recorded
+    assert [sim.step_count for sim in sims[:3]] == [1, 1, 1]  # plate 3 is stepped if it was claimed in time
+    assert [len(sim.history.s) for sim in sims] == [sim.step_count + 1 for sim in sims]  # and all recorded
     batch.step(sims, controls)
     batch.close()
     for sim, reference, control in zip(sims, alone, controls):
-        reference.step(control)
-        reference.step(control)
+        for _ in range(sim.step_count):
+            reference.step(control)
         np.testing.assert_array_equal(sim.dynamic_state.integrator.y, reference.dynamic_state.integrator.y)
 
 
