@@ -481,28 +481,31 @@ def test_concurrent_threads_claim_each_chunk_once():
     assert claim(sync, 8, taken.shape[0]) == 0
 
 
-def _batch_threads() -> list:
-    return [t for t in threading.enumerate() if t.name == "flutter-batch"]
+def _new_batch_threads(before: set) -> set:
+    """The batch worker threads alive now that were not in ``before`` (other tests' may linger)."""
+    return {t for t in threading.enumerate() if t.name == "flutter-batch"} - before
 
 
 def test_batch_workers_stop_on_close_and_with_an_unclosed_batch():
+    from flutter_env.batch import SimulationBatch
+
+    before = _new_batch_threads(set())
     envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=2, start="disturbance")
     envs.reset(seed=0)
     envs.step(np.zeros((4, 1)))
-    assert len(_batch_threads()) == 1
+    (worker,) = _new_batch_threads(before)
     envs.close()
-    assert _batch_threads() == []
-    from flutter_env.batch import SimulationBatch
-
+    assert not worker.is_alive()
     plates = [PlateFlutterGroundEnv(start="disturbance") for _ in range(4)]
     for env in plates:
         env.reset(seed=0)
     unclosed = SimulationBatch(4, num_threads=2)
     unclosed.step([env.sim for env in plates], np.zeros(4))
-    assert len(_batch_threads()) == 1
+    (worker,) = _new_batch_threads(before)
     del unclosed  # never closed: its workers end with it
     gc.collect()
-    assert _batch_threads() == []
+    worker.join(5.0)  # the collection stopped it
+    assert not worker.is_alive()
 
 
 def test_an_error_in_a_worker_reaches_the_calling_thread():
@@ -513,6 +516,7 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
     for env in plates:
         env.reset(seed=0)
     sims = [env.sim for env in plates]
+    before = _new_batch_threads(set())
     batch = engine.SimulationBatch(4, num_threads=2)
     batch.step(sims, np.zeros(4))
     batch.close()
@@ -529,7 +533,7 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
     batch._kernels = (lambda *args: -1, step, is_computed, wait, failing_worker)  # the caller claims none
     with pytest.raises(FloatingPointError, match="worker failed"):
         batch.step(sims, np.zeros(4))
-    assert _batch_threads() == []
+    assert _new_batch_threads(before) == set()  # the failed worker is gone
     batch.close()
 
 
