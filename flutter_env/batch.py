@@ -53,6 +53,7 @@ CHUNKS_PER_THREAD = 8
 # the words of sync: generation << CHUNK_BITS | next chunk to claim; the stop flag; a worker's failure
 CLAIM, STOP, FAILED = 0, 1, 2
 CHUNK_BITS = 24  # up to 16 million chunks; the generation (steps of the batch) has 39 bits
+CHUNK_MASK = (1 << CHUNK_BITS) - 1
 
 # polls of a waiting worker before it sleeps: 1.2 ms on the development machine (0.6 ns a poll)
 WAIT_POLLS = 2_000_000
@@ -123,10 +124,9 @@ def _compare_exchange(typingctx, array, index, expected, value):
 def claim(sync, generation, n_chunks) -> int:
     """The next unclaimed chunk of step ``generation``, taken for the caller alone; -1 when all
     are taken or that step is over (a late worker takes nothing of the next one)."""
-    mask = (1 << CHUNK_BITS) - 1
     while True:
         word = _load(sync, CLAIM)
-        chunk = word & mask
+        chunk = word & CHUNK_MASK
         if word >> CHUNK_BITS != generation or chunk >= n_chunks:
             return -1
         if _compare_exchange(sync, CLAIM, word, word + 1):
@@ -198,17 +198,15 @@ def end_early(sync, computed, generation, own) -> int:
     """End step ``generation`` now: the chunks nobody has claimed stay unstepped, and those in
     flight are waited for (unless a worker raised), but for chunk ``own`` (the caller's, or -1).
     Returns ``k``: chunks ``0 .. k - 1`` were claimed."""
-    mask = (1 << CHUNK_BITS) - 1
     n_chunks = computed.shape[0]
     while True:
         word = _load(sync, CLAIM)
         if _compare_exchange(sync, CLAIM, word, (generation << CHUNK_BITS) | n_chunks):
             break
-    taken = min(word & mask, n_chunks)
+    taken = min(word & CHUNK_MASK, n_chunks)
     for c in range(taken):
-        while c != own and _load(computed, c) != generation:
-            if _load(sync, FAILED) != 0:
-                return taken
+        if c != own and not wait_computed(computed, c, generation, sync):
+            break
     return taken
 
 
@@ -254,6 +252,11 @@ class SimulationBatch:
         next step on their cores for about a millisecond after each (see the module's docstring).
     """
 
+    # what is made anew on arrival rather than pickled: machine code, native lists and threads
+    _NOT_PICKLED = (
+        "_kernels", "_lists", "_stored", "_setters", "_generation", "_wake", "_threads", "_failures", "_finalizer"
+    )  # fmt: skip
+
     def __init__(self, size: int, num_threads: int = 1) -> None:
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
             raise ValueError(f"SimulationBatch: size must be a positive integer, got {size!r}")
@@ -274,6 +277,12 @@ class SimulationBatch:
         self._bounds = np.unique(np.linspace(0, size, chunks + 1).round().astype(np.int64))
         self._computed = np.zeros(self._bounds.shape[0] - 1, dtype=np.int64)
         self._sync = np.zeros(3, dtype=np.int64)
+        self._start_afresh()
+
+    def _start_afresh(self) -> None:
+        """No typed Lists, machine code or workers yet; the step count and the shared words at 0."""
+        self._sync[:] = 0
+        self._computed[:] = 0
         self._generation = 0
         self._lists: tuple | None = None  # typed Lists of configs, states, works
         self._stored: list[tuple] = []  # the Python objects each slot holds
@@ -286,23 +295,11 @@ class SimulationBatch:
         self._finalizer = weakref.finalize(self, _stop, self._sync, self._wake, self._threads)
 
     def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        # machine code, native lists and threads are made again on arrival
-        for name in ("_kernels", "_lists", "_setters", "_wake", "_threads", "_failures", "_finalizer"):
-            state.pop(name)
-        state["_stored"] = []
-        return state
+        return {k: v for k, v in self.__dict__.items() if k not in self._NOT_PICKLED}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._kernels = self._lists = self._setters = None
-        self._sync[:] = 0
-        self._generation = 0
-        self._computed[:] = 0
-        self._wake = threading.Event()
-        self._threads = []
-        self._failures = []
-        self._finalizer = weakref.finalize(self, _stop, self._sync, self._wake, self._threads)
+        self._start_afresh()
 
     def _typed_lists(self, simulations: Sequence[Simulation]) -> tuple:
         """The typed Lists, with every slot whose plate's objects changed stored again."""
