@@ -57,7 +57,7 @@ def speed_table(repeats: int = 7) -> str:
     plain = SolverSettings(acceleration=False)
     default = (WakeSettings(), SolverSettings())
     cases = [
-        ("default (N_el = 20, free 4 c, coarsened)", 20, *default, None, False),
+        ("default (N_el = 20, free 4 c, moving to 32 c in free air, coarsened)", 20, *default, None, False),
         (f"default, random control +-{RANDOM_CONTROL} every step", 20, *default, None, True),
         ("plain corrector iteration", 20, WakeSettings(), plain, None, False),
         (f"plain corrector iteration, random control +-{RANDOM_CONTROL}", 20, WakeSettings(), plain, None, True),
@@ -66,6 +66,7 @@ def speed_table(repeats: int = 7) -> str:
         ("N_el = 40", 40, *default, None, False),
         ("free wake 2 c", 20, WakeSettings(free_length=2.0), SolverSettings(), None, False),
         ("free wake 8 c", 20, WakeSettings(free_length=8.0), SolverSettings(), None, False),
+        ("free wake 4 c, frozen behind it", 20, WakeSettings(moving_length=None), SolverSettings(), None, False),
         ("no coarsening, cut at 40 c", 20, WakeSettings(length=40.0, coarsening=0.0), SolverSettings(), None, False),
         ("uncut free wake (after 3000 steps)", 20, WakeSettings(free_length=None), SolverSettings(), None, False),
     ]
@@ -107,14 +108,20 @@ def lco_pitch_amplitude(v: float, height: float | None, wake: WakeSettings, step
 def accuracy_table() -> str:
     """Markdown: V_c and the LCO pitch amplitude of each far-wake treatment against the uncut
     free wake (the same protocol for every treatment; the uncut runs take most of its 15 minutes)."""
+    frozen = {"moving_length": None}  # the wake frozen right behind its free part (before the moving wake)
     treatments = [
-        ("**default**: free 4 c, coarsened, 2000 c", WakeSettings()),
-        ("free 2 c, coarsened", WakeSettings(free_length=2.0)),
-        ("free 8 c, coarsened", WakeSettings(free_length=8.0)),
-        ("free 12 c, coarsened", WakeSettings(free_length=12.0)),
-        ("free 16 c, coarsened", WakeSettings(free_length=16.0)),
+        ("**default**: free 4 c, moving to 32 c, coarsened, 2000 c", WakeSettings()),
+        ("free 2 c, moving to 32 c", WakeSettings(free_length=2.0)),
+        ("free 8 c, moving to 32 c", WakeSettings(free_length=8.0)),
+        ("free 4 c, moving to 24 c", WakeSettings(moving_length=24.0)),
+        ("free 4 c, moving to 48 c", WakeSettings(moving_length=48.0)),
+        ("free 4 c, moving to 32 c, refreshed every step", WakeSettings(moving_refresh=1)),
+        ("free 4 c, frozen behind it", WakeSettings(**frozen)),
+        ("free 8 c, frozen behind it", WakeSettings(free_length=8.0, **frozen)),
+        ("free 12 c, frozen behind it", WakeSettings(free_length=12.0, **frozen)),
+        ("free 16 c, frozen behind it", WakeSettings(free_length=16.0, **frozen)),
         ("free 4 c, not coarsened (2000 c)", WakeSettings(coarsening=0.0)),
-        ("free 4 c, cut at 44 c (residual beyond)", WakeSettings(length=44.0, coarsening=0.0)),
+        ("free 4 c, frozen, cut at 44 c (residual beyond)", WakeSettings(length=44.0, coarsening=0.0, **frozen)),
     ]
     reference = WakeSettings(free_length=None)
     speeds = {None: [2.06, 2.08, 2.10, 2.12], 0.5: [1.88, 1.90, 1.92]}

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit, typeof
 
-from flutter_env.aero.uvlm import advance_wake, solve_plate, update_far_field
+from flutter_env.aero.uvlm import advance_wake, direct_wake_size, solve_plate, update_far_field
 from flutter_env.integrator import converged, correct, final_value, modify, predict, push, quasi_newton_iterate
 from flutter_env.state import Config, State, Work
 from flutter_env.structure import control_influence, structural_rhs
@@ -67,7 +67,8 @@ def kinematics_of(config: Config, y: np.ndarray, out: np.ndarray) -> None:
 
 @njit(cache=True)
 def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> int:
-    """Convect and shed from the present level, then expand the far wake about the mid-chord."""
+    """Convect and shed from the present level, then expand the far wake about the mid-chord; return
+    the number of newest vortices that act on the plate directly."""
     y = state.integrator.y[0]
     kinematics_of(config, y, kin)
     if not config.aerodynamics:
@@ -77,8 +78,9 @@ def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> 
     xi_mid = 0.5 * config.n_elements - config.s_elastic_axis
     state.far.centre[0] = xi_mid * math.cos(y[2])
     state.far.centre[1] = kin[0] - xi_mid * math.sin(y[2])
-    update_far_field(config, state.wake, state.far, n_free, work)
-    return n_free
+    n_direct = direct_wake_size(config, state.wake, n_free, state.far.centre)
+    update_far_field(config, state.wake, state.far, n_direct, work)
+    return n_direct
 
 
 @njit(cache=True)

@@ -230,6 +230,10 @@ GUST_TYPES = (SharpEdgedGust, OneMinusCosineGust, SinusoidalGust, Turbulence)
 # A larger number is a typo that would otherwise end in NumPy failing to allocate the
 # (N_el + 1)^2 influence matrix.
 MAX_ELEMENTS = 1000
+# The longest hold of the moving wake's velocities, in steps: holds of 1 and 4 steps agree to
+# 0.05 % (docs/validation.md); an 8-step hold blew up in a near-ground trial, before the moving
+# wake was kept to free air, and longer holds have not been validated since.
+MAX_MOVING_REFRESH = 4
 
 
 @dataclass(frozen=True)
@@ -310,19 +314,35 @@ class WakeSettings:
     """Free-wake model and its far-wake treatment.
 
     The newest ``free_length`` chords of wake are free: every vortex moves with the velocity
-    induced by all bound, near-wake and image vortices plus the free stream. Older vortices are
-    frozen: they drift with the free stream and act on the plate through an expansion that is
-    exact to round-off. Frozen neighbours are merged into groups (circulation and dipole moment
-    kept) while a group's length stays below ``coarsening`` times its distance behind the trailing
-    edge, so a long wake costs little; what lies beyond ``length`` chords becomes one residual vortex
-    that keeps the total circulation zero (Kelvin) and drifts with the free stream.
+    induced by all bound, free-wake, moving-wake and image vortices plus the free stream. In free
+    air (no ground) the wake behind them keeps moving out to ``moving_length`` chords (or the free
+    length, if longer) as coarsened elements that move with the velocity of all vortices and
+    dipoles, computed every ``moving_refresh`` steps and extrapolated linearly in between; the free
+    wake feels them, so the rolling-up sheet does not end in a cut at the free length. Older
+    elements are frozen: they drift with the free stream and act on the plate through an expansion
+    exact to round-off. Frozen and moving neighbours are merged into groups (circulation and dipole
+    moment kept) while a group's length stays below ``coarsening`` times its distance behind the
+    trailing edge, so a long wake costs little; what lies beyond ``length`` chords becomes one
+    residual vortex that keeps the total circulation zero (Kelvin) and drifts with the free
+    stream. ``moving_length=None`` freezes the wake right behind its free part everywhere.
     ``free_length=None`` keeps the whole wake free and uncut (cost grows as its length squared).
+    A moving length beyond ``length`` stops there.
+
+    Why 32 chords, and why not near the ground (the far-wake table of docs/validation.md): far
+    from the ground the large-amplitude limit cycle depends on how far the sheet rolls up, with an
+    error that rises and falls with the wake's wavelength (about 8.6 chords) inside an envelope
+    that falls below about 0.3 % at 32 chords. Near the ground the wake and its image act on the
+    plate like dipoles, every free length from 4 chords on is within 0.3 % of the uncut wake, and
+    coarsened groups held between refreshes were driven into the wall, so the wake there is frozen
+    behind its free part.
 
     ``core_radius`` is the Lamb-Oseen core radius in element lengths, applied to every
     vortex-induced velocity; at the lattice spacing (>= 0.5 element) its effect is below round-off.
     """
 
     free_length: float | None = 4.0
+    moving_length: float | None = 32.0
+    moving_refresh: int = 4
     length: float = 2000.0
     coarsening: float = 0.05
     core_radius: float = 0.1
@@ -332,6 +352,16 @@ class WakeSettings:
         if self.free_length is not None:
             _require(self.free_length > 0, self, "free_length", "must be positive (or None for an uncut free wake)")
             _require(self.length >= self.free_length, self, "length", "the wake cannot be shorter than its free part")
+        if self.moving_length is not None:
+            _require(
+                self.moving_length > 0, self, "moving_length",
+                "must be positive (or None: the wake is frozen right behind its free part)",
+            )  # fmt: skip
+        _require(
+            type(self.moving_refresh) is int and 1 <= self.moving_refresh <= MAX_MOVING_REFRESH,
+            self, "moving_refresh",
+            f"must be a whole number of steps from 1 to {MAX_MOVING_REFRESH} (longer holds are not validated)",
+        )  # fmt: skip
         _require(0 <= self.coarsening <= 0.2, self, "coarsening", "must lie in [0, 0.2] (0: no merging)")
         _require(0 < self.core_radius <= 0.2, self, "core_radius", "must lie in (0, 0.2] element lengths")
 

@@ -55,7 +55,7 @@ __all__ = [
 # Bump whenever a change of the numerics changes a trajectory (tests/test_state.py ties this
 # number to a reference trajectory), so that cached limit cycles and snapshots of the old
 # numerics are refused instead of silently mixed with the new.
-PHYSICS_VERSION = 2
+PHYSICS_VERSION = 3
 
 # The far wake acts on the plate through a Taylor series of this many terms about mid-chord:
 # the frozen wake starts free_length chords behind, so terms fall off like (1/(2 free_length))^k
@@ -87,6 +87,8 @@ class Config(NamedTuple):
     aerodynamics: bool  # False: the plate in vacuo
     coarsening: float  # far-wake merge ratio (0: no merging)
     n_free_max: int  # newest vortices that move freely
+    max_moving_age: int  # steps up to which the (coarsened) wake behind the free one keeps moving
+    moving_refresh: int  # steps between refreshes of the moving wake's velocities
     max_age: int  # steps after which a vortex joins the residual vortex
     tolerance: float  # corrector tolerance
     acceleration: bool  # quasi-Newton corrector iteration (False: plain)
@@ -123,6 +125,12 @@ class Wake(NamedTuple):
     dipole_z: np.ndarray  # (capacity,)
     weight: np.ndarray  # (capacity,) number of shed vortices the element holds
     age: np.ndarray  # (capacity,) steps since its youngest member was shed
+    # (capacity,) velocity of a moving-wake element, or the moving wake's velocity at a free
+    # vortex, extrapolated between refreshes
+    u_held: np.ndarray
+    w_held: np.ndarray
+    u_slope: np.ndarray  # (capacity,) their change per step between refreshes
+    w_slope: np.ndarray
     count: np.ndarray  # (1,) int64: elements in use
 
 
@@ -167,8 +175,13 @@ class Work(NamedTuple):
     target_u: np.ndarray  # (N + 2 + capacity,) their induced velocity
     target_w: np.ndarray
     close: np.ndarray  # (N + 2 + capacity,) bool: points within a vortex core (induced_velocity's scratch)
+    moving_u: np.ndarray  # (capacity,) velocity of the moving-wake elements at a refresh
+    moving_w: np.ndarray
+    moving_close: np.ndarray  # (capacity,) bool: induced_velocity's scratch for them
     zero: np.ndarray  # (1,) zero (the residual vortex's dipole)
     far_extra: np.ndarray  # (FAR_FIELD_ORDER,) complex: the residual vortex's far-field terms
+    moving_coefficients: np.ndarray  # (FAR_FIELD_ORDER,) complex: the far moving wake about the free wake
+    shed_feel: np.ndarray  # (4,) the moving wake's velocity at the shed vortex (u, w) and its slope
     far_scratch: np.ndarray  # far_field_scratch_shape(FAR_FIELD_ORDER): the far-field terms of a block
     kinematics: np.ndarray  # (4,) plate kinematics of an iterate
     predicted: np.ndarray  # (4,) corrector iterates and rates of one step
@@ -226,10 +239,14 @@ def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSett
     n = flow.n_elements
     v = flow.reduced_speed
     if wake.free_length is None:
-        n_free_max = max_age = UNBOUNDED
+        n_free_max = max_age = max_moving_age = UNBOUNDED
     else:
         n_free_max = max(1, int(round(wake.free_length * n)))
         max_age = int(round(wake.length * n))
+        # the moving wake is a free-air treatment: near the ground its coarsened groups, held over
+        # refreshes, were driven into the wall (and the free wake needs none there, see WakeSettings)
+        moving = wake.free_length if wake.moving_length is None or flow.ground else min(wake.moving_length, wake.length)
+        max_moving_age = max(n_free_max, int(round(moving * n)))
     omega = 2.0 / (n * v)  # pitch frequency per step
     h_scale = PLUNGE_SCALE_SEMICHORDS * n / 2.0
     return Config(
@@ -241,6 +258,8 @@ def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSett
         aerodynamics=bool(solver.aerodynamics),
         coarsening=float(wake.coarsening),
         n_free_max=n_free_max,
+        max_moving_age=max_moving_age,
+        moving_refresh=int(wake.moving_refresh),
         max_age=max_age,
         tolerance=float(solver.tolerance),
         acceleration=bool(solver.acceleration),
@@ -256,7 +275,7 @@ def _counter() -> np.ndarray:
 
 
 def _wake(capacity: int) -> Wake:
-    return Wake(*(np.zeros(capacity) for _ in range(7)), count=_counter())
+    return Wake(*(np.zeros(capacity) for _ in range(11)), count=_counter())
 
 
 def make_state(config: Config, y0: np.ndarray, capacity: int = INITIAL_WAKE_CAPACITY) -> State:
@@ -286,7 +305,9 @@ def _capacity_arrays(config: Config, capacity: int) -> dict[str, np.ndarray]:
     """The scratch arrays whose length follows the wake's capacity (made anew when it grows)."""
     m = config.n_elements + 2 + min(config.n_free_max, capacity)
     arrays = {name: np.zeros(m) for name in ("source_x", "source_z", "source_gamma", "target_u", "target_w")}
-    return {**arrays, "close": np.zeros(m, dtype=np.bool_)}
+    moving = {name: np.zeros(capacity) for name in ("moving_u", "moving_w")}
+    flags = {"close": np.zeros(m, dtype=np.bool_), "moving_close": np.zeros(capacity, dtype=np.bool_)}
+    return {**arrays, **moving, **flags}
 
 
 # the (4,) scratch vectors of a step: kinematics, the corrector's values and its quasi-Newton iterates
@@ -310,6 +331,8 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
         **_capacity_arrays(config, capacity),
         zero=np.zeros(1),
         far_extra=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
+        moving_coefficients=np.zeros(FAR_FIELD_ORDER, dtype=np.complex128),
+        shed_feel=np.zeros(4),
         far_scratch=np.zeros(far_field_scratch_shape(FAR_FIELD_ORDER)),
         **{name: np.zeros(4) for name in VECTORS_OF_A_STEP},
         forcing=np.zeros((3, 4)),

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from flutter_env.aero.kernels import (
+    dipole_velocity,
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
@@ -105,6 +106,28 @@ def test_far_field_expansion_matches_direct_sum(rng):
         induced_velocity(x, z, xv, zv, gamma, n, 0.1, ground, ur, wr)
         scale = np.max(np.hypot(ur, wr))
         assert np.max(np.hypot(u - ur, w - wr)) < 1e-12 * scale + 1e-17
+
+
+def test_dipole_velocity_is_the_complex_dipole_field_and_skips_its_own_point(rng):
+    n, m = 30, 7
+    x, z = rng.normal(size=n) * 10, rng.uniform(1, 10, n)
+    xe, ze = rng.normal(size=m) * 10, rng.uniform(1, 10, m)
+    x[:m], z[:m] = xe, ze  # points on the dipoles too
+    dx, dz = rng.normal(size=m), rng.normal(size=m)
+    for ground in (False, True):
+        u, w = np.zeros(n), np.zeros(n)
+        dipole_velocity(x, z, xe, ze, dx, dz, ground, u, w)
+        expected = np.zeros(n, dtype=complex)  # u - i w
+        p = x + 1j * z
+        for j in range(m):
+            d = complex(dx[j], dz[j])
+            q = p - complex(xe[j], ze[j])
+            own = q == 0
+            expected += np.where(own, 0.0, 1j * d / (2 * np.pi * np.where(own, 1.0, q) ** 2))
+            if ground:
+                expected -= 1j * d.conjugate() / (2 * np.pi * (p - complex(xe[j], -ze[j])) ** 2)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(w))
+        np.testing.assert_allclose(u - 1j * w, expected, rtol=1e-12, atol=1e-14)
 
 
 def _group_errors(rng_seed: int, distance: float) -> dict[str, float]:

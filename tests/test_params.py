@@ -28,6 +28,10 @@ def test_defaults_are_table_1():
         (lambda: InitialState(theta=math.nan), "theta"),
         (lambda: WakeSettings(free_length=0.0), "free_length"),
         (lambda: WakeSettings(core_radius=0.5), "core_radius"),
+        (lambda: WakeSettings(moving_length=0.0), "moving_length"),
+        (lambda: WakeSettings(moving_length=math.nan), "moving_length"),
+        (lambda: WakeSettings(moving_refresh=0), "moving_refresh"),
+        (lambda: WakeSettings(moving_refresh=8), "moving_refresh"),
         (lambda: SolverSettings(tolerance=0.0), "tolerance"),
         (lambda: SolverSettings(max_iterations=0), "max_iterations"),
     ],
@@ -49,6 +53,8 @@ def test_impossible_values_name_the_field(factory, field):
         (lambda: SolverSettings(aerodynamics=1), "aerodynamics"),
         (lambda: SolverSettings(acceleration=1), "acceleration"),
         (lambda: SolverSettings(max_iterations=True), "max_iterations"),
+        (lambda: WakeSettings(moving_refresh=2.0), "moving_refresh"),
+        (lambda: WakeSettings(moving_refresh=True), "moving_refresh"),
     ],
 )
 def test_wrong_types_name_the_field(factory, field):

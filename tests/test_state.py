@@ -60,6 +60,32 @@ REFERENCE = {
             41.704670806748155,
         ),
     },
+    # 3: in free air the wake behind the free part keeps moving out to 32 chords (the far run:
+    # its wake heights moved); near the ground a faster far-field expansion and the older free
+    # vortices acting through it agree with version 2 to about 1e-15
+    3: {
+        "far": (
+            -0.0005741719082609206,
+            -0.04575983658313244,
+            -0.09267917170945897,
+            -0.026431142033859625,
+            1.3026851763348457,
+        ),
+        "ground": (
+            0.020172655366045053,
+            0.00785948222459695,
+            0.20373642857913668,
+            -0.03434815484767567,
+            67.41007801326779,
+        ),
+        "merged": (
+            0.014691948626304477,
+            0.052465691670994664,
+            0.2628782219642628,
+            0.004550402528308617,
+            41.70467080674815,
+        ),
+    },
 }
 
 

@@ -195,35 +195,63 @@ def dipole_velocity(
     ground: bool,
     u: np.ndarray,
     w: np.ndarray,
+    n_dipoles: int = -1,
 ) -> None:
-    """Add to (u, w) at the points (x, z) the velocity of dipoles ``D = dipole_x + i dipole_z`` at
-    (xe, ze) and, with ground, of their mirrored images.
+    """Add to (u, w) at the points (x, z) the velocity of the first ``n_dipoles`` (default: all)
+    dipoles ``D = dipole_x + i dipole_z`` at (xe, ze) and, with ground, of their mirrored images.
 
     A merged wake group of vortices ``Gamma_j`` at ``z_j`` has ``D = sum_j Gamma_j (z_j - z_e)``
     about its position ``z_e``; its velocity beyond the group's own size is the vortex
     ``sum_j Gamma_j`` at ``z_e`` (see :func:`induced_velocity`) plus
     ``u - i w = i D / (2 pi (z - z_e)^2)``; the image, ``-Gamma`` at the mirror point, carries
     ``-conj(D)``. This is the term of :func:`far_field_coefficients` evaluated directly, for
-    points anywhere (field plots) rather than near one expansion centre.
+    points anywhere (field plots, the moving wake's own velocities) rather than near one expansion
+    centre. A point on a dipole gets nothing from it (as in :func:`induced_velocity`), so a set of
+    merged elements may be passed as its own targets. In real arithmetic, with the loop over points
+    branch-free: it vectorises.
     """
-    scale = 1j / _TWO_PI
-    for j in range(xe.shape[0]):
-        d = complex(dipole_x[j], dipole_z[j])
-        if d == 0.0:
+    n_sources = xe.shape[0] if n_dipoles < 0 else n_dipoles
+    for j in range(n_sources):
+        dx, dz = dipole_x[j] / _TWO_PI, dipole_z[j] / _TWO_PI
+        if dx == 0.0 and dz == 0.0:
             continue
-        for i in range(x.shape[0]):
-            p = complex(x[i], z[i])
-            value = scale * d / (p - complex(xe[j], ze[j])) ** 2
-            if ground:
-                value -= scale * d.conjugate() / (p - complex(xe[j], -ze[j])) ** 2
-            u[i] += value.real
-            w[i] -= value.imag
+        xj, zj = xe[j], ze[j]
+        if ground:  # dipole and image (-conj(D) at the mirror point) in one pass
+            for i in range(x.shape[0]):
+                a = x[i] - xj
+                b = z[i] - zj
+                bi = z[i] + zj
+                aa = a * a
+                r2 = aa + b * b
+                r2i = aa + bi * bi
+                k = 1.0 / r2 if r2 > 0.0 else 0.0
+                ki = 1.0 / r2i if r2i > 0.0 else 0.0
+                inv = k * k
+                invi = ki * ki
+                re = (aa - b * b) * inv
+                im = -2.0 * a * b * inv
+                rei = (aa - bi * bi) * invi
+                imi = -2.0 * a * bi * invi
+                u[i] += (-dz * re - dx * im) + (-dz * rei + dx * imi)
+                w[i] -= (dx * re - dz * im) + (-dx * rei - dz * imi)
+        else:
+            for i in range(x.shape[0]):
+                # i D / q^2 = i D conj(q)^2 / |q|^4 with q = (a, b) the point relative to the dipole
+                a = x[i] - xj
+                b = z[i] - zj
+                r2 = a * a + b * b
+                k = 1.0 / r2 if r2 > 0.0 else 0.0
+                inv = k * k  # squared after the division: the loop then vectorises (measured)
+                re = (a * a - b * b) * inv
+                im = -2.0 * a * b * inv
+                u[i] += -dz * re - dx * im
+                w[i] -= dx * re - dz * im
 
 
 @njit(cache=True)
 def far_field_scratch_shape(order: int) -> tuple[int, int]:
     """Shape of :func:`far_field_coefficients`' scratch: 7 rows of per-element values, then the
-    real and the imaginary parts of ``order`` terms, each row a block of element-images."""
+    real and the imaginary parts of ``order`` partial sums, each row a block of element-images."""
     return 7 + 2 * order, _FAR_BLOCK
 
 
@@ -248,60 +276,58 @@ def far_field_coefficients(
     ``D = sum_j Gamma_j (z_j - z_element)`` (zero for a single vortex): a group of vortices
     represented to second order. Its velocity is ``u - i w = i/(2 pi) [Gamma/(z - z_e) + D/(z - z_e)^2]``
     (clockwise positive), and the series ``sum_k c_k (z - z0)^k`` holds for points closer to z0 than
-    every element and image.
+    every element and image: with ``q = 1 / (z_e - z0)``,
+    ``c_k = i/(2 pi) [(k + 1) D q^(k+2) - Gamma q^(k+1)]``.
 
-    The terms of a block of elements (and images) are formed one power at a time across the block,
-    a loop without a dependence from one element to the next (it vectorises), in the real
-    arithmetic of the complex products; they are then summed element by element, in order.
-    ``scratch`` (shape ``far_field_scratch_shape(order)``) holds the block, so that the time loop allocates
-    nothing; without it one is allocated.
+    The elements (and images) go through in blocks, in real arithmetic: each power is formed
+    across a block and added to one partial sum per slot of the block, loops without a dependence
+    from one element to the next (they vectorise); the slots are summed at the end. ``scratch``
+    (shape ``far_field_scratch_shape(order)``) holds the block and the partial sums, so that the
+    time loop allocates nothing; without it one is allocated.
     """
     order = coefficients.shape[0]
-    centre = complex(x0, z0)
     if scratch is None:
         scratch = np.empty(far_field_scratch_shape(order))
-    # per element-image of a block: 1/(z_e - z0), the power reached, Gamma, D, and its terms
-    inv_r, inv_i, pow_r, pow_i, g_b, d_r, d_i = scratch[:7]
-    term_r, term_i = scratch[7 : 7 + order], scratch[7 + order :]
-    coefficients[:] = 0.0
+    block = scratch.shape[1]
+    # per element-image of a block: q, the power reached, Gamma and D
+    q_r, q_i, pow_r, pow_i, g_b, d_r, d_i = scratch[:7]
+    sum_r, sum_i = scratch[7 : 7 + order], scratch[7 + order : 7 + 2 * order]
+    sum_r[:] = 0.0
+    sum_i[:] = 0.0
     per_element = 2 if ground else 1
-    for first in range(start, stop, _FAR_BLOCK // per_element):
+    for first in range(start, stop, block // per_element):
         m = 0
-        for j in range(first, min(stop, first + _FAR_BLOCK // per_element)):
-            g = gamma[j]
-            d = complex(dipole_x[j], dipole_z[j])
-            for image in range(per_element):
-                if image:  # -Gamma at the mirror point, with the mirrored dipole
-                    g, d = -g, -d.conjugate()
-                    inv = 1.0 / (complex(xv[j], -zv[j]) - centre)
-                else:
-                    inv = 1.0 / (complex(xv[j], zv[j]) - centre)
-                inv_r[m], inv_i[m] = inv.real, inv.imag
-                pow_r[m], pow_i[m] = inv.real, inv.imag  # inv^(k+1)
-                g_b[m], d_r[m], d_i[m] = g, d.real, d.imag
+        for j in range(first, min(stop, first + block // per_element)):
+            for image in range(per_element):  # the image: -Gamma at the mirror point, with -conj(D)
+                a = xv[j] - x0
+                b = (-zv[j] if image else zv[j]) - z0
+                k = 1.0 / (a * a + b * b)
+                q_r[m] = a * k
+                q_i[m] = -b * k
+                g_b[m] = -gamma[j] if image else gamma[j]
+                d_r[m] = -dipole_x[j] if image else dipole_x[j]
+                d_i[m] = dipole_z[j]
                 m += 1
+        pow_r[:m] = q_r[:m]
+        pow_i[:m] = q_i[:m]
         for k in range(order):
             kk = float(k + 1)
+            partial_r = sum_r[k]
+            partial_i = sum_i[k]
             for e in range(m):
-                pr, pi, ir, ii = pow_r[e], pow_i[e], inv_r[e], inv_i[e]
-                following_r = pr * ir - pi * ii
-                following_i = pr * ii + pi * ir
-                # the products of complex numbers term by term, zero parts included, so that every
-                # bit is that of  D (k + 1) following - Gamma power  in complex arithmetic
-                gp_r = g_b[e] * pr - 0.0 * pi
-                gp_i = g_b[e] * pi + 0.0 * pr
-                dk_r = d_r[e] * kk - d_i[e] * 0.0
-                dk_i = d_r[e] * 0.0 + d_i[e] * kk
-                dipole = d_r[e] != 0.0 or d_i[e] != 0.0
-                term_r[k, e] = (dk_r * following_r - dk_i * following_i) - gp_r if dipole else -gp_r
-                term_i[k, e] = (dk_r * following_i + dk_i * following_r) - gp_i if dipole else -gp_i
+                pr, pi = pow_r[e], pow_i[e]
+                following_r = pr * q_r[e] - pi * q_i[e]
+                following_i = pr * q_i[e] + pi * q_r[e]
+                partial_r[e] += kk * (d_r[e] * following_r - d_i[e] * following_i) - g_b[e] * pr
+                partial_i[e] += kk * (d_r[e] * following_i + d_i[e] * following_r) - g_b[e] * pi
                 pow_r[e], pow_i[e] = following_r, following_i
-        for e in range(m):
-            for k in range(order):
-                coefficients[k] += complex(term_r[k, e], term_i[k, e])
-    scale = 1j / _TWO_PI
     for k in range(order):
-        coefficients[k] = scale * coefficients[k]
+        total_r = 0.0
+        total_i = 0.0
+        for e in range(block):
+            total_r += sum_r[k, e]
+            total_i += sum_i[k, e]
+        coefficients[k] = complex(-total_i, total_r) / _TWO_PI  # times i / (2 pi)
 
 
 @njit(cache=True)

@@ -27,6 +27,7 @@ from numba import njit
 
 from flutter_env.aero.gusts import add_gust
 from flutter_env.aero.kernels import (
+    dipole_velocity,
     far_field_coefficients,
     far_field_velocity,
     induced_velocity,
@@ -34,7 +35,16 @@ from flutter_env.aero.kernels import (
 )
 from flutter_env.state import Config, FarWake, Wake, Work
 
-__all__ = ["plate_points", "solve_dense", "solve_plate", "advance_wake", "update_far_field"]
+# Free vortices at least this many half chords from the mid-chord (images too) act on the plate
+# through the far wake's expansion instead of directly: its terms then fall off at least as
+# 1/6^k at the plate, and the 16 of FAR_FIELD_ORDER are exact to 4e-13 of their velocity.
+EXPANSION_SEPARATION = 6.0
+# Moving-wake elements at least this many times the free wake's radius from its centre (images
+# too) act on it through one expansion: its terms fall off as 1/3^k, so 16 are exact to 1e-8 of
+# that far part, itself a few per cent of the velocity.
+FEEL_SEPARATION = 3.0
+
+__all__ = ["plate_points", "solve_dense", "solve_plate", "advance_wake", "direct_wake_size", "update_far_field"]
 
 
 @njit(cache=True)
@@ -190,12 +200,14 @@ def advance_wake(
 
     ``gamma[0]`` holds the present bound circulations and the shed one. The newest
     ``config.n_free_max`` vortices (with the one being shed) move with the velocity induced by the
-    plate, the free wake and all their images plus the free stream. Older, frozen elements drift
-    with the free stream; neighbours of equal weight merge (keeping circulation and dipole moment)
-    while the merged length stays below ``config.coarsening`` times their age, and elements older
-    than ``config.max_age`` join the residual vortex (Kelvin's theorem is kept). Free vortices
-    also move with the gust, read at the present level's ``time``. The caller keeps one free
-    slot. Returns the number of free vortices after the step.
+    plate, the free wake, the moving wake and all their images plus the free stream. Behind them,
+    out to the age ``config.max_moving_age``, the moving wake (coarsened elements, free air only)
+    keeps rolling up (:func:`_move_wake`). Older, frozen elements drift with the free stream.
+    Neighbours of equal weight merge (keeping circulation and dipole moment) while the merged
+    length stays below ``config.coarsening`` times their age, and elements older than
+    ``config.max_age`` join the residual vortex (Kelvin's theorem is kept). Free and moving
+    elements also move with the gust, read at the present level's ``time``. The caller keeps one
+    free slot. Returns the number of free vortices after the step.
     """
     n = config.n_elements
     core = config.core_radius
@@ -226,8 +238,21 @@ def advance_wake(
     if config.gust.on:
         add_gust(config.gust, sx[n:], sz[n:], time, tu[n:], tw[n:])
 
-    for k in range(first_free):  # frozen: drift with the free stream
+    # the moving wake: the elements behind the free wake up to the age config.max_moving_age
+    first_moving = first_free
+    while first_moving > 0 and wake.age[first_moving - 1] <= config.max_moving_age:
+        first_moving -= 1
+    n_moving = first_free - first_moving
+    if n_moving > 0:
+        _move_wake(config, wake, work, first_moving, first_free, n_src, time)
+    for k in range(first_moving):  # frozen: drift with the free stream
         wake.x[k] += 1.0
+    if n_free_now == n_free_max and n_free_max < config.max_moving_age:
+        # the oldest free vortex joins the moving wake with its present velocity, held until the next refresh
+        wake.u_held[first_free] = tu[n + 1]
+        wake.w_held[first_free] = tw[n + 1]
+        wake.u_slope[first_free] = 0.0
+        wake.w_slope[first_free] = 0.0
     for k in range(n_free_now):
         m = first_free + k
         wake.x[m] = sx[n + 1 + k] + 1.0 + tu[n + 1 + k]
@@ -243,6 +268,11 @@ def advance_wake(
     wake.dipole_z[n_wake] = 0.0
     wake.weight[n_wake] = 1.0
     wake.age[n_wake] = 1.0
+    if n_moving > 0:  # the moving wake's velocity at it, held until the next refresh
+        wake.u_held[n_wake] = work.shed_feel[0]
+        wake.w_held[n_wake] = work.shed_feel[1]
+        wake.u_slope[n_wake] = work.shed_feel[2]
+        wake.w_slope[n_wake] = work.shed_feel[3]
     n_wake += 1
 
     # elements past the wake length join the residual vortex, which starts where the oldest is
@@ -258,7 +288,7 @@ def advance_wake(
         _shift(wake, 0, n_old, n_wake)
         n_wake -= n_old
 
-    # coarsen the frozen wake: merge equal neighbours whose merged length is small against their age
+    # coarsen the wake behind the free part: merge equal neighbours whose merged length is small against their age
     ratio = config.coarsening
     n_frozen = n_wake - min(n_wake, n_free_max)
     i = 0
@@ -275,6 +305,116 @@ def advance_wake(
 
 
 @njit(cache=True)
+def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_src: int, time: float) -> None:
+    """Move the moving-wake elements ``first:stop`` one step, and add their velocity at the free
+    wake (the targets after the plate's in ``work``) so that the free sheet does not end in a cut.
+
+    Both are computed every ``config.moving_refresh`` steps, for each element and each free
+    vortex, and extrapolated linearly in between (from the last two refreshes): they change as the
+    wake rolls up, over a flutter period (about 170 steps), not as it is carried downstream, which
+    moves the free and the moving wake alike; the linear hold keeps the plate's loads smooth from
+    step to step, which the corrector's iterate count needs. A moving element holds its whole
+    velocity (from the sources in ``work``, the moving elements' vortices and dipoles, the gust); a
+    free vortex holds the moving wake's velocity at it, which the newly shed vortex takes from its
+    neighbour (``work.shed_feel``). There is a moving wake only in free air (see
+    :func:`flutter_env.state.make_config`), so no images here.
+    """
+    n = config.n_elements
+    core = config.core_radius
+    refresh = config.moving_refresh
+    n_moving = stop - first
+    n_targets = n_src - n  # the shed vortex, then the free wake (wake elements stop:)
+    x = wake.x[first:stop]
+    z = wake.z[first:stop]
+    gamma = wake.gamma[first:stop]
+    dipole_x = wake.dipole_x[first:stop]
+    dipole_z = wake.dipole_z[first:stop]
+    held = slice(first, stop + n_targets - 1)
+    u_held, w_held = wake.u_held[held], wake.w_held[held]
+    u_slope, w_slope = wake.u_slope[held], wake.w_slope[held]
+    for k in range(n_moving + n_targets - 1):  # extrapolated to this step
+        u_held[k] += u_slope[k]
+        w_held[k] += w_slope[k]
+    youngest = n_moving + n_targets - 2
+    if int(time) % refresh == 0:
+        u = work.moving_u[:n_moving]
+        w = work.moving_w[:n_moving]
+        u[:] = 0.0
+        w[:] = 0.0
+        close = work.moving_close
+        induced_velocity(x, z, work.source_x, work.source_z, work.source_gamma, n_src, core, False, u, w, close)
+        induced_velocity(x, z, x, z, gamma, n_moving, core, False, u, w, close)
+        dipole_velocity(x, z, x, z, dipole_x, dipole_z, False, u, w)
+        if config.gust.on:
+            add_gust(config.gust, x, z, time, u, w)
+        for k in range(n_moving):
+            # steps since the held value was set: the last refresh, or joining from the free wake
+            since = max(1.0, min(float(refresh), wake.age[first + k] - config.n_free_max))
+            u_slope[k] += (u[k] - u_held[k]) / since
+            w_slope[k] += (w[k] - w_held[k]) / since
+            u_held[k] = u[k]
+            w_held[k] = w[k]
+        feel_u = work.moving_u[:n_targets]
+        feel_w = work.moving_w[:n_targets]
+        feel_u[:] = 0.0
+        feel_w[:] = 0.0
+        targets_x, targets_z = work.source_x[n:n_src], work.source_z[n:n_src]
+        _feel(config, x, z, gamma, dipole_x, dipole_z, targets_x, targets_z, feel_u, feel_w, work)
+        for k in range(1, n_targets):
+            m = n_moving + k - 1
+            u_slope[m] += (feel_u[k] - u_held[m]) / refresh
+            w_slope[m] += (feel_w[k] - w_held[m]) / refresh
+            u_held[m] = feel_u[k]
+            w_held[m] = feel_w[k]
+        shed_u, shed_w = feel_u[0], feel_w[0]
+    else:
+        shed_u, shed_w = u_held[youngest], w_held[youngest]
+    shed = work.shed_feel  # the shed vortex's held value and slope: its neighbour's
+    shed[0], shed[1], shed[2], shed[3] = shed_u, shed_w, u_slope[youngest], w_slope[youngest]
+    tu = work.target_u[n:n_src]
+    tw = work.target_w[n:n_src]
+    tu[0] += shed_u
+    tw[0] += shed_w
+    for k in range(1, n_targets):
+        tu[k] += u_held[n_moving + k - 1]
+        tw[k] += w_held[n_moving + k - 1]
+    for k in range(n_moving):
+        x[k] += 1.0 + u_held[k]
+        z[k] += w_held[k]
+
+
+@njit(cache=True)
+def _feel(
+    config: Config, x: np.ndarray, z: np.ndarray, gamma: np.ndarray, dipole_x: np.ndarray, dipole_z: np.ndarray,
+    fx: np.ndarray, fz: np.ndarray, fu: np.ndarray, fw: np.ndarray, work: Work,
+) -> int:  # fmt: skip
+    """Add to (fu, fw) at the free wake (fx, fz) the velocity of the moving elements (x, z, ...):
+    the oldest, at least ``FEEL_SEPARATION`` times the free wake's radius from its centre, through
+    one expansion about that centre, the others directly. Returns how many went through the expansion."""
+    n_moving = x.shape[0]
+    n_targets = fx.shape[0]
+    x0 = 0.5 * (fx.min() + fx.max())
+    z0 = 0.5 * (fz.min() + fz.max())
+    radius2 = 0.0
+    for k in range(n_targets):
+        radius2 = max(radius2, (fx[k] - x0) ** 2 + (fz[k] - z0) ** 2)
+    far_enough2 = FEEL_SEPARATION**2 * radius2
+    n_far = 0
+    while n_far < n_moving and (x[n_far] - x0) ** 2 + (z[n_far] - z0) ** 2 >= far_enough2:
+        n_far += 1
+    if n_far > 0:
+        coefficients = work.moving_coefficients
+        far_field_coefficients(x, z, gamma, dipole_x, dipole_z, 0, n_far, x0, z0, False, coefficients, work.far_scratch)
+        far_field_velocity(fx, fz, x0, z0, coefficients, fu, fw)
+    near = slice(n_far, n_moving)
+    n_near = n_moving - n_far
+    core = config.core_radius
+    induced_velocity(fx, fz, x[near], z[near], gamma[near], n_near, core, False, fu, fw, work.close[:n_targets])
+    dipole_velocity(fx, fz, x[near], z[near], dipole_x[near], dipole_z[near], False, fu, fw)
+    return n_far
+
+
+@njit(cache=True)
 def _shift(wake: Wake, to: int, start: int, stop: int) -> None:
     """Move elements ``start:stop`` down to ``to`` (``to < start``), in every field."""
     for k in range(stop - start):
@@ -285,6 +425,10 @@ def _shift(wake: Wake, to: int, start: int, stop: int) -> None:
         wake.dipole_z[to + k] = wake.dipole_z[start + k]
         wake.weight[to + k] = wake.weight[start + k]
         wake.age[to + k] = wake.age[start + k]
+        wake.u_held[to + k] = wake.u_held[start + k]
+        wake.w_held[to + k] = wake.w_held[start + k]
+        wake.u_slope[to + k] = wake.u_slope[start + k]
+        wake.w_slope[to + k] = wake.w_slope[start + k]
 
 
 @njit(cache=True, inline="always")
@@ -313,6 +457,10 @@ def _merge_into(wake: Wake, i: int, j: int) -> None:
     z = (ai * wake.z[i] + aj * wake.z[j]) / (ai + aj)
     wake.dipole_x[i] += wake.dipole_x[j] + gi * (wake.x[i] - x) + gj * (wake.x[j] - x)
     wake.dipole_z[i] += wake.dipole_z[j] + gi * (wake.z[i] - z) + gj * (wake.z[j] - z)
+    wake.u_held[i] = (ai * wake.u_held[i] + aj * wake.u_held[j]) / (ai + aj)
+    wake.w_held[i] = (ai * wake.w_held[i] + aj * wake.w_held[j]) / (ai + aj)
+    wake.u_slope[i] = (ai * wake.u_slope[i] + aj * wake.u_slope[j]) / (ai + aj)
+    wake.w_slope[i] = (ai * wake.w_slope[i] + aj * wake.w_slope[j]) / (ai + aj)
     wake.x[i] = x
     wake.z[i] = z
     wake.gamma[i] = gi + gj
@@ -326,6 +474,23 @@ def _all_finite(values: np.ndarray, count: int) -> bool:
         if not math.isfinite(values[i]):
             return False
     return True
+
+
+@njit(cache=True)
+def direct_wake_size(config: Config, wake: Wake, n_free: int, centre: np.ndarray) -> int:
+    """How many of the ``n_free`` newest vortices act on the plate directly: the others (the
+    oldest, contiguous) lie, with their images, at least ``EXPANSION_SEPARATION`` half chords from
+    the mid-chord ``centre`` and act through its expansion, whose terms then fall off at least as
+    ``1 / EXPANSION_SEPARATION^k`` at the plate."""
+    n_wake = wake.count[0]
+    reach2 = (EXPANSION_SEPARATION * 0.5 * config.n_elements) ** 2
+    x0, z0 = centre[0], centre[1]
+    k = n_wake - n_free
+    while k < n_wake and (wake.x[k] - x0) ** 2 + (wake.z[k] - z0) ** 2 >= reach2:
+        if config.ground and (wake.x[k] - x0) ** 2 + (wake.z[k] + z0) ** 2 < reach2:
+            break
+        k += 1
+    return n_wake - k
 
 
 @njit(cache=True)

@@ -264,7 +264,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
       (0.3, not 0.30000000000000004). The corrector finds its fixed point by a quasi-Newton
       iteration (``flutter_env.state.PHYSICS_VERSION`` 2, about half the iterates under an exploring
       policy): trajectories agree with the plain iteration's to its tolerance, 1e-9, not bit for
-      bit, so cached LCO starts of version 1 are recomputed.
+      bit, so cached LCO starts of version 1 are recomputed. ``PHYSICS_VERSION`` 3: in free air
+      (the ``free_air_probability`` episodes) the wake behind the free part keeps rolling up out to
+      32 chords (``WakeSettings.moving_length``); near the ground trajectories agree with version 2
+      to about 1e-15, and cached LCO starts are recomputed.
     * ``PlateFlutterGroundRealistic-v0``, ``PlateFlutterGroundDisturbed-v0``: the first release of
       the realistic and disturbed tiers.
 
