@@ -58,8 +58,8 @@ __all__ = [
 PHYSICS_VERSION = 3
 
 # The far wake acts on the plate through a Taylor series of this many terms about mid-chord:
-# the frozen wake starts free_length chords behind, so terms fall off like (1/(2 free_length))^k
-# and 16 terms are exact to round-off for every free length the settings allow.
+# every element in it lies at least 3 chords from the mid-chord (uvlm.EXPANSION_SEPARATION half
+# chords), so its terms fall off at least as 1/6^k at the plate and 16 are exact to 4e-13.
 FAR_FIELD_ORDER = 16
 # The shed vortex lies a quarter element behind the trailing edge, continuing the lumped-vortex
 # lattice (bound vortex at the quarter point of each element).

@@ -56,8 +56,7 @@ def test_the_free_wake_feels_the_moving_wake_through_its_expansion_as_through_di
     moving = slice(first_moving, first_free)
     fx, fz = wake.x[first_free:k].copy(), wake.z[first_free:k].copy()
     u, w = np.zeros_like(fx), np.zeros_like(fx)
-    arrays = (wake.x, wake.z, wake.gamma, wake.dipole_x, wake.dipole_z)
-    n_far = _feel(config, *(a[moving].copy() for a in arrays), fx, fz, u, w, sim._work)
+    n_far = _feel(config, wake, first_moving, first_free, fx, fz, u, w, sim._work)
     assert 0 < n_far < first_free - first_moving  # both paths are taken
     ur, wr = _direct(sim, fx, fz, moving)
     # the expansion's terms fall off as 1/3^k: 16 of them are exact to ~1e-8 of the far part

@@ -317,10 +317,11 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
     velocity (from the sources in ``work``, the moving elements' vortices and dipoles, the gust); a
     free vortex holds the moving wake's velocity at it, which the newly shed vortex takes from its
     neighbour (``work.shed_feel``). There is a moving wake only in free air (see
-    :func:`flutter_env.state.make_config`), so no images here.
+    :func:`flutter_env.state.make_config`).
     """
     n = config.n_elements
     core = config.core_radius
+    ground = config.ground  # False (free air only); a variable, not a literal, so no extra compiled kernels
     refresh = config.moving_refresh
     n_moving = stop - first
     n_targets = n_src - n  # the shed vortex, then the free wake (wake elements stop:)
@@ -342,9 +343,11 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
         u[:] = 0.0
         w[:] = 0.0
         close = work.moving_close
-        induced_velocity(x, z, work.source_x, work.source_z, work.source_gamma, n_src, core, False, u, w, close)
-        induced_velocity(x, z, x, z, gamma, n_moving, core, False, u, w, close)
-        dipole_velocity(x, z, x, z, dipole_x, dipole_z, False, u, w)
+        # the sources sliced as in advance_wake's call, so that numba compiles no further version
+        sx, sz, sg = work.source_x[:n_src], work.source_z[:n_src], work.source_gamma[:n_src]
+        induced_velocity(x, z, sx, sz, sg, n_src, core, ground, u, w, close)
+        induced_velocity(x, z, x, z, gamma, n_moving, core, ground, u, w, close)
+        dipole_velocity(x, z, x, z, dipole_x, dipole_z, ground, u, w)
         if config.gust.on:
             add_gust(config.gust, x, z, time, u, w)
         for k in range(n_moving):
@@ -359,7 +362,7 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
         feel_u[:] = 0.0
         feel_w[:] = 0.0
         targets_x, targets_z = work.source_x[n:n_src], work.source_z[n:n_src]
-        _feel(config, x, z, gamma, dipole_x, dipole_z, targets_x, targets_z, feel_u, feel_w, work)
+        _feel(config, wake, first, stop, targets_x, targets_z, feel_u, feel_w, work)
         for k in range(1, n_targets):
             m = n_moving + k - 1
             u_slope[m] += (feel_u[k] - u_held[m]) / refresh
@@ -385,13 +388,17 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
 
 @njit(cache=True)
 def _feel(
-    config: Config, x: np.ndarray, z: np.ndarray, gamma: np.ndarray, dipole_x: np.ndarray, dipole_z: np.ndarray,
-    fx: np.ndarray, fz: np.ndarray, fu: np.ndarray, fw: np.ndarray, work: Work,
+    config: Config, wake: Wake, first: int, stop: int, fx: np.ndarray, fz: np.ndarray, fu: np.ndarray,
+    fw: np.ndarray, work: Work,
 ) -> int:  # fmt: skip
-    """Add to (fu, fw) at the free wake (fx, fz) the velocity of the moving elements (x, z, ...):
+    """Add to (fu, fw) at the free wake (fx, fz) the velocity of the moving elements ``first:stop``:
     the oldest, at least ``FEEL_SEPARATION`` times the free wake's radius from its centre, through
-    one expansion about that centre, the others directly. Returns how many went through the expansion."""
-    n_moving = x.shape[0]
+    one expansion about that centre, the others directly. Returns how many went through the expansion.
+
+    The kernels get the arrays in the layouts of :func:`advance_wake`'s and :func:`update_far_field`'s
+    calls, so that numba compiles no further versions of them.
+    """
+    ground = config.ground  # False (free air only); a variable, not a literal, so no extra compiled kernels
     n_targets = fx.shape[0]
     x0 = 0.5 * (fx.min() + fx.max())
     z0 = 0.5 * (fz.min() + fz.max())
@@ -399,19 +406,20 @@ def _feel(
     for k in range(n_targets):
         radius2 = max(radius2, (fx[k] - x0) ** 2 + (fz[k] - z0) ** 2)
     far_enough2 = FEEL_SEPARATION**2 * radius2
-    n_far = 0
-    while n_far < n_moving and (x[n_far] - x0) ** 2 + (z[n_far] - z0) ** 2 >= far_enough2:
-        n_far += 1
-    if n_far > 0:
-        coefficients = work.moving_coefficients
-        far_field_coefficients(x, z, gamma, dipole_x, dipole_z, 0, n_far, x0, z0, False, coefficients, work.far_scratch)
-        far_field_velocity(fx, fz, x0, z0, coefficients, fu, fw)
-    near = slice(n_far, n_moving)
-    n_near = n_moving - n_far
-    core = config.core_radius
-    induced_velocity(fx, fz, x[near], z[near], gamma[near], n_near, core, False, fu, fw, work.close[:n_targets])
-    dipole_velocity(fx, fz, x[near], z[near], dipole_x[near], dipole_z[near], False, fu, fw)
-    return n_far
+    split = first
+    while split < stop and (wake.x[split] - x0) ** 2 + (wake.z[split] - z0) ** 2 >= far_enough2:
+        split += 1
+    if split > first:
+        terms, scratch = work.moving_coefficients, work.far_scratch
+        far_field_coefficients(
+            wake.x, wake.z, wake.gamma, wake.dipole_x, wake.dipole_z, first, split, x0, z0, ground, terms, scratch
+        )  # fmt: skip
+        far_field_velocity(fx, fz, x0, z0, terms, fu, fw)
+    near = slice(split, stop)
+    x, z, gamma = wake.x[near], wake.z[near], wake.gamma[near]
+    induced_velocity(fx, fz, x, z, gamma, stop - split, config.core_radius, ground, fu, fw, work.close)
+    dipole_velocity(fx, fz, x, z, wake.dipole_x[near], wake.dipole_z[near], ground, fu, fw)
+    return split - first
 
 
 @njit(cache=True)
