@@ -195,10 +195,9 @@ def dipole_velocity(
     ground: bool,
     u: np.ndarray,
     w: np.ndarray,
-    n_dipoles: int = -1,
 ) -> None:
-    """Add to (u, w) at the points (x, z) the velocity of the first ``n_dipoles`` (default: all)
-    dipoles ``D = dipole_x + i dipole_z`` at (xe, ze) and, with ground, of their mirrored images.
+    """Add to (u, w) at the points (x, z) the velocity of dipoles ``D = dipole_x + i dipole_z`` at
+    (xe, ze) and, with ground, of their mirrored images.
 
     A merged wake group of vortices ``Gamma_j`` at ``z_j`` has ``D = sum_j Gamma_j (z_j - z_e)``
     about its position ``z_e``; its velocity beyond the group's own size is the vortex
@@ -210,8 +209,7 @@ def dipole_velocity(
     merged elements may be passed as its own targets. In real arithmetic, with the loop over points
     branch-free: it vectorises.
     """
-    n_sources = xe.shape[0] if n_dipoles < 0 else n_dipoles
-    for j in range(n_sources):
+    for j in range(xe.shape[0]):
         dx, dz = dipole_x[j] / _TWO_PI, dipole_z[j] / _TWO_PI
         if dx == 0.0 and dz == 0.0:
             continue
