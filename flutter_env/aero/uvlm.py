@@ -39,9 +39,9 @@ from flutter_env.state import Config, FarWake, Wake, Work
 # through the far wake's expansion instead of directly: its terms then fall off at least as
 # 1/6^k at the plate, and the 16 of FAR_FIELD_ORDER are exact to 4e-13 of their velocity.
 EXPANSION_SEPARATION = 6.0
-# Moving-wake elements at least this many times the free wake's radius from its centre (images
-# too) act on it through one expansion: its terms fall off as 1/3^k, so 16 are exact to 1e-8 of
-# that far part, itself a few per cent of the velocity.
+# Moving-wake elements at least this many times the free wake's radius from its centre act on it
+# through one expansion (free air only, so no images): its terms fall off as 1/3^k, so 16 are
+# exact to 1e-8 of that far part, itself a few per cent of the velocity.
 FEEL_SEPARATION = 3.0
 
 __all__ = ["plate_points", "solve_dense", "solve_plate", "advance_wake", "direct_wake_size", "update_far_field"]
@@ -503,8 +503,9 @@ def direct_wake_size(config: Config, wake: Wake, n_free: int, centre: np.ndarray
 
 @njit(cache=True)
 def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work: Work) -> None:
-    """Expansion about ``far.centre`` of the frozen wake and the residual vortex."""
-    n_frozen = wake.count[0] - n_free
+    """Expansion about ``far.centre`` of every wake element but the newest ``n_free`` (those that act
+    on the plate directly, :func:`direct_wake_size`), and of the residual vortex."""
+    n_expanded = wake.count[0] - n_free
     far_field_coefficients(
         wake.x,
         wake.z,
@@ -512,7 +513,7 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work
         wake.dipole_x,
         wake.dipole_z,
         0,
-        n_frozen,
+        n_expanded,
         far.centre[0],
         far.centre[1],
         config.ground,
