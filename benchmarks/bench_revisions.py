@@ -1,7 +1,7 @@
-"""Speed of ``Simulation.step`` and of the batched vector env in two source trees, measured side
-by side (prints figures).
+"""Speed of ``Simulation.step`` and of the batched vector env in two source trees, or the time
+they take to compile, measured side by side (prints figures).
 
-    python benchmarks/bench_revisions.py OLD_TREE [NEW_TREE] [--rounds 7]
+    python benchmarks/bench_revisions.py OLD_TREE [NEW_TREE] [--rounds 7] [--compile]
 
 Each tree is a checkout of this repository (``git worktree add /tmp/old main`` makes one;
 ``NEW_TREE`` defaults to this one). Every round runs each tree once, in alternating order, in a
@@ -10,6 +10,11 @@ times blocks of 1000 steps in a developed near-ground LCO (V = 1.95, H = 0.5) an
 ground (V = 2.15), then blocks of 75 steps of the batched vector env (16 plates, 2 threads, random
 actions, from its default LCO starts). The table gives the medians over rounds and the ratio
 new/old, so a shared, noisy machine affects both alike.
+
+With ``--compile`` each run starts from an empty numba cache of its own and times, in seconds,
+what a first use compiles: the first step of a simulation near the ground (its construction
+included), the first of a prescribed-motion one, and the first of the batched vector env
+(16 plates, 2 threads); the LCO starts come from the user's cache as usual.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -56,11 +62,38 @@ print(json.dumps(out))
 """
 
 
-def measure(tree: Path) -> dict[str, float]:
+_COMPILE_PROBE = r"""
+import json, os, time
+import numpy as np
+from flutter_env import Flow, Simulation, harmonic_motion
+out = {}
+start = time.perf_counter()
+Simulation(flow=Flow(reduced_speed=1.95, height=0.5)).step()
+out["step"] = time.perf_counter() - start
+start = time.perf_counter()
+Simulation(flow=Flow(reduced_speed=1.95, height=0.5), motion=harmonic_motion(0.3, pitch=0.05)).step()
+out["prescribed"] = time.perf_counter() - start
+from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+vec = PlateFlutterGroundVectorEnv(num_envs=16, num_threads=min(2, os.cpu_count() or 1))
+vec.reset(seed=0)
+start = time.perf_counter()
+vec.step(np.zeros((16, 1)))
+out["batched"] = time.perf_counter() - start
+vec.close()
+print(json.dumps(out))
+"""
+CASES = {False: ("ground", "far", "batched"), True: ("step", "prescribed", "batched")}
+
+
+def measure(tree: Path, compile_time: bool = False) -> dict[str, float]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    result = subprocess.run(
-        [sys.executable, "-c", _PROBE], env=env, cwd=tree, capture_output=True, text=True, check=True
-    )
+    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cold:
+        if compile_time:
+            env["NUMBA_CACHE_DIR"] = cold
+        result = subprocess.run(
+            [sys.executable, "-c", _COMPILE_PROBE if compile_time else _PROBE],
+            env=env, cwd=tree, capture_output=True, text=True, check=True,
+        )  # fmt: skip
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
@@ -69,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("old", type=Path, help="source tree of the reference revision")
     parser.add_argument("new", type=Path, nargs="?", default=Path(__file__).resolve().parents[1])
     parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--compile", action="store_true", help="time a first use's compilation instead")
     args = parser.parse_args(argv)
     if args.rounds < 1:
         parser.error("--rounds must be at least 1")
@@ -79,14 +113,18 @@ def main(argv: list[str] | None = None) -> int:
     for k in range(args.rounds):
         order = ("old", "new") if k % 2 == 0 else ("new", "old")
         for which in order:
-            results[which].append(measure(getattr(args, which)))
+            results[which].append(measure(getattr(args, which), args.compile))
         print(f"round {k + 1}/{args.rounds} done", file=sys.stderr, flush=True)
-    print(f"steps/s, median of {args.rounds} alternating rounds (each a median of 5 blocks)")
+    if args.compile:
+        print(f"seconds to compile a first use, median of {args.rounds} alternating rounds (empty caches)")
+    else:
+        print(f"steps/s, median of {args.rounds} alternating rounds (each a median of 5 blocks)")
     print(f"{'case':10s} {'old':>10s} {'new':>10s} {'new/old':>8s}")
-    for case in ("ground", "far", "batched"):
+    digits = 1 if args.compile else 0
+    for case in CASES[args.compile]:
         old = float(np.median([r[case] for r in results["old"]]))
         new = float(np.median([r[case] for r in results["new"]]))
-        print(f"{case:10s} {old:10,.0f} {new:10,.0f} {new / old:8.3f}")
+        print(f"{case:10s} {old:10,.{digits}f} {new:10,.{digits}f} {new / old:8.3f}")
     return 0
 
 

@@ -133,7 +133,7 @@ def claim(sync, generation, n_chunks) -> int:
             return chunk
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def step_batch(configs, states, works, controls, active, status, iterations, start, stop) -> None:
     """Step plates ``start:stop`` (``configs[i], states[i], works[i]``: typed Lists of one length)
     with ``controls[i]`` wherever ``active[i]``; write each status and corrector iteration count."""
@@ -142,7 +142,7 @@ def step_batch(configs, states, works, controls, active, status, iterations, sta
             status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def step_chunk(configs, states, works, controls, active, status, iterations, bounds, computed, generation, c) -> None:
     """Step chunk ``c`` (plates ``bounds[c]:bounds[c + 1]``) of step ``generation``, then mark
     it stepped: ``computed[c] = generation``."""

@@ -11,6 +11,16 @@ per iterate) needs about twice the quasi-Newton one's iterates (the speed table 
 The control moment is held over the step: the histories keep the state rate without control
 and its control influence separately, and the multistep formulas see ``f_k + b_k u`` with the
 control ``u`` of this step at every past level, so the input is a true zero-order hold.
+
+Compile time: numba optimises and emits each compiled function together with everything it
+calls, so every level of separately compiled helpers compiles the whole wake and load solution
+once more. The helpers that only the step calls are therefore inlined into it
+(``inline="always"``, here and in :mod:`~flutter_env.aero.uvlm`, :mod:`~flutter_env.integrator`
+and :mod:`~flutter_env.structure`), only the wake's advance, the load solution and the kernels
+are compiled on their own, one step function serves free and prescribed motion, and no call
+passes a literal integer (numba compiles a callee once more for each). With the array copies of
+:mod:`~flutter_env.arrays` this took a first step's compilation from 88 s to 39 s, side by side on
+the development machine (``benchmarks/bench_revisions.py --compile``); trajectories are bit-identical.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import numpy as np
 from numba import njit, typeof
 
 from flutter_env.aero.uvlm import advance_wake, direct_wake_size, solve_plate, update_far_field
+from flutter_env.arrays import copy_into
 from flutter_env.integrator import converged, correct, final_value, modify, predict, push, quasi_newton_iterate
 from flutter_env.state import Config, State, Work
 from flutter_env.structure import control_influence, structural_rhs
@@ -32,7 +43,6 @@ __all__ = [
     "NON_FINITE",
     "WAKE_BELOW_GROUND",
     "step",
-    "prescribed_step",
     "initial_solution",
     "compiled",
 ]
@@ -56,7 +66,7 @@ def compiled(kernel, *args) -> Callable:
     return kernel.overloads[types].entry_point
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def kinematics_of(config: Config, y: np.ndarray, out: np.ndarray) -> None:
     """Plate kinematics ``(z_ea, theta, h_rate, theta_rate)`` of a structural state."""
     out[0] = config.z_reference - y[0]
@@ -65,7 +75,7 @@ def kinematics_of(config: Config, y: np.ndarray, out: np.ndarray) -> None:
     out[3] = y[3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> int:
     """Convect and shed from the present level, then expand the far wake about the mid-chord; return
     the number of newest vortices that act on the plate directly."""
@@ -83,7 +93,7 @@ def _prepare_wake(config: Config, state: State, work: Work, kin: np.ndarray) -> 
     return n_direct
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _loads(
     config: Config, state: State, work: Work, kin: np.ndarray, n_free: int, gamma_prev: np.ndarray, order: int
 ) -> tuple[float, float]:
@@ -95,7 +105,7 @@ def _loads(
     return solve_plate(config, kin, state.wake, state.far, n_free, gamma_prev, order, work, state.circulation, time)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wake_status(config: Config, state: State) -> int:
     if config.ground:
         for k in range(state.wake.count[0]):
@@ -104,7 +114,7 @@ def _wake_status(config: Config, state: State) -> int:
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _finish(config: Config, state: State, work: Work, y_new: np.ndarray, cn: float, cm: float) -> None:
     """Store the new level: its state, its rate without control and the control influence."""
     rate = work.rate
@@ -120,21 +130,15 @@ def _finish(config: Config, state: State, work: Work, y_new: np.ndarray, cn: flo
     integrator.step[0] += 1
 
 
-@njit(cache=True)
-def step(config: Config, state: State, work: Work, control: float) -> tuple[int, int]:
-    """Advance the plate and the air by one step; return ``(status, corrector iterations)``.
-
-    ``control`` is the control moment coefficient held over the step. On return ``state``
-    describes the new level (also after a failed step, whose status says what went wrong).
-    """
+@njit(cache=True, inline="always")
+def _respond(
+    config: Config, state: State, work: Work, control: float, n_free: int, gamma_prev: np.ndarray, order: int
+) -> tuple[int, int]:
+    """The plate's response over the step: the iterated predictor-corrector, whose final value
+    it writes to ``work.y_new``; returns ``(status, corrector iterations)``."""
     integrator = state.integrator
     n = integrator.step[0]
     kin = work.kinematics
-    n_free = _prepare_wake(config, state, work, kin)
-    gamma_prev = work.gamma_prev
-    gamma_prev[:] = state.circulation
-    order = 2 if n >= 1 else 1
-
     f_eff = work.forcing
     for level in range(f_eff.shape[0]):
         for k in range(4):
@@ -161,14 +165,39 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
                 work.residual, work.last_residual, work.last_change, iterations == 1,
             )  # fmt: skip
         else:
-            iterate[:] = corrected
-    y_new = work.y_new
-    final_value(n, predicted, corrected, y_new)
-    kinematics_of(config, y_new, kin)
-    cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
+            copy_into(iterate, corrected)
+    final_value(n, predicted, corrected, work.y_new)
     if n >= 3:
         for k in range(4):
             integrator.predictor_error[k] = predicted[k] - corrected[k]
+    return status, iterations
+
+
+@njit(cache=True)
+def step(config: Config, state: State, work: Work, control: float) -> tuple[int, int]:
+    """Advance the plate and the air by one step; return ``(status, corrector iterations)``.
+
+    ``control`` is the control moment coefficient held over the step. With ``config.prescribed``
+    the plate does not respond: it moves to the state the caller wrote to ``work.y_new`` and only
+    the air advances (no corrector iterations). On return ``state`` describes the new level (also
+    after a failed step, whose status says what went wrong).
+
+    One compiled function serves both: each entry point links and optimises the whole wake and
+    load solution again, which a separate prescribed-motion step compiled in 7 s more.
+    """
+    n = state.integrator.step[0]
+    kin = work.kinematics
+    n_free = _prepare_wake(config, state, work, kin)
+    gamma_prev = work.gamma_prev
+    for level in range(gamma_prev.shape[0]):
+        copy_into(gamma_prev[level], state.circulation[level])
+    order = 2 if n >= 1 else 1
+    status, iterations = OK, 0
+    if not config.prescribed:
+        status, iterations = _respond(config, state, work, control, n_free, gamma_prev, order)
+    y_new = work.y_new
+    kinematics_of(config, y_new, kin)
+    cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
     _finish(config, state, work, y_new, cn, cm)
     if not (np.all(np.isfinite(y_new)) and math.isfinite(cn) and math.isfinite(cm)):
         return NON_FINITE, iterations
@@ -178,28 +207,16 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
 
 
 @njit(cache=True)
-def prescribed_step(config: Config, state: State, work: Work, y_new: np.ndarray) -> int:
-    """Advance the air by one step with the plate moved to the state ``y_new`` (prescribed motion)."""
-    kin = work.kinematics
-    n_free = _prepare_wake(config, state, work, kin)
-    gamma_prev = work.gamma_prev
-    gamma_prev[:] = state.circulation
-    order = 2 if state.integrator.step[0] >= 1 else 1
-    kinematics_of(config, y_new, kin)
-    cn, cm = _loads(config, state, work, kin, n_free, gamma_prev, order)
-    _finish(config, state, work, y_new, cn, cm)
-    if not (math.isfinite(cn) and math.isfinite(cm)):
-        return NON_FINITE
-    return _wake_status(config, state)
-
-
-@njit(cache=True)
 def initial_solution(config: Config, state: State, work: Work) -> None:
     """Level 0: the just-started flow (no wake yet; the impulsive d/dt pulse is not applied)."""
     kin = np.empty(4)
     integrator = state.integrator
     kinematics_of(config, integrator.y[0], kin)
-    cn, cm = _loads(config, state, work, kin, 0, state.circulation.copy(), 0)
+    # the empty wake's size and the level's number (both 0) as runtime integers: literal ones
+    # would make numba compile the whole load solution a second time
+    n_free = state.wake.count[0]
+    order = integrator.step[0]  # no backward difference at level 0
+    cn, cm = _loads(config, state, work, kin, n_free, state.circulation.copy(), order)
     structural_rhs(integrator.y[0], cn, cm, 0.0, config.structure, integrator.rate[0])
     control_influence(integrator.y[0], config.structure, integrator.control_influence[0])
     state.loads[0] = cn

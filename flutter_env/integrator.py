@@ -15,6 +15,8 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit
 
+from flutter_env.arrays import copy_into
+
 __all__ = [
     "predict",
     "modify",
@@ -33,62 +35,62 @@ class CorrectorDivergence(RuntimeError):
     """The iterated corrector did not converge within the allowed iterations."""
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict(step: int, y_hist: np.ndarray, f_hist: np.ndarray, dt: float, out: np.ndarray) -> None:
     """Predicted value at ``t_{n+1}``; ``step`` is n (steps already taken).
 
     Steps 0-2 use Adams-Bashforth of orders 1-3 (self-starting); later steps Milne's predictor
     ``p = y_{n-3} + 4 dt/3 (2 f_n - f_{n-1} + 2 f_{n-2})``.
     """
-    if step == 0:
-        out[:] = y_hist[0] + dt * f_hist[0]
-    elif step == 1:
-        out[:] = y_hist[0] + dt / 2.0 * (3.0 * f_hist[0] - f_hist[1])
-    elif step == 2:
-        out[:] = y_hist[0] + dt / 12.0 * (23.0 * f_hist[0] - 16.0 * f_hist[1] + 5.0 * f_hist[2])
-    else:
-        out[:] = y_hist[3] + 4.0 * dt / 3.0 * (2.0 * f_hist[0] - f_hist[1] + 2.0 * f_hist[2])
+    y, f = y_hist, f_hist
+    for k in range(out.shape[0]):
+        if step == 0:
+            out[k] = y[0, k] + dt * f[0, k]
+        elif step == 1:
+            out[k] = y[0, k] + dt / 2.0 * (3.0 * f[0, k] - f[1, k])
+        elif step == 2:
+            out[k] = y[0, k] + dt / 12.0 * (23.0 * f[0, k] - 16.0 * f[1, k] + 5.0 * f[2, k])
+        else:
+            out[k] = y[3, k] + 4.0 * dt / 3.0 * (2.0 * f[0, k] - f[1, k] + 2.0 * f[2, k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def modify(step: int, predicted: np.ndarray, pc_prev: np.ndarray, out: np.ndarray) -> None:
     """Hamming's modifier ``m = p - 112/121 (p_n - c_n)``: the first corrector iterate.
 
     ``pc_prev`` is the previous step's ``p - c`` (zero before the first Hamming step).
     """
-    if step < 3:
-        out[:] = predicted
-    else:
-        out[:] = predicted - MODIFIER * pc_prev
+    for k in range(out.shape[0]):
+        out[k] = predicted[k] if step < 3 else predicted[k] - MODIFIER * pc_prev[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def correct(step: int, y_hist: np.ndarray, f_hist: np.ndarray, f_new: np.ndarray, dt: float, out: np.ndarray) -> None:
     """Corrected value at ``t_{n+1}`` from ``f_new = f(t_{n+1}, current iterate)``.
 
     Steps 0-2: Adams-Moulton of orders 2-4 (trapezoid first); later Hamming's corrector
     ``c = [9 y_n - y_{n-2} + 3 dt (f_{n+1} + 2 f_n - f_{n-1})] / 8``.
     """
-    if step == 0:
-        out[:] = y_hist[0] + dt / 2.0 * (f_new + f_hist[0])
-    elif step == 1:
-        out[:] = y_hist[0] + dt / 12.0 * (5.0 * f_new + 8.0 * f_hist[0] - f_hist[1])
-    elif step == 2:
-        out[:] = y_hist[0] + dt / 24.0 * (9.0 * f_new + 19.0 * f_hist[0] - 5.0 * f_hist[1] + f_hist[2])
-    else:
-        out[:] = (9.0 * y_hist[0] - y_hist[2] + 3.0 * dt * (f_new + 2.0 * f_hist[0] - f_hist[1])) / 8.0
+    y, f, g = y_hist, f_hist, f_new
+    for k in range(out.shape[0]):
+        if step == 0:
+            out[k] = y[0, k] + dt / 2.0 * (g[k] + f[0, k])
+        elif step == 1:
+            out[k] = y[0, k] + dt / 12.0 * (5.0 * g[k] + 8.0 * f[0, k] - f[1, k])
+        elif step == 2:
+            out[k] = y[0, k] + dt / 24.0 * (9.0 * g[k] + 19.0 * f[0, k] - 5.0 * f[1, k] + f[2, k])
+        else:
+            out[k] = (9.0 * y[0, k] - y[2, k] + 3.0 * dt * (g[k] + 2.0 * f[0, k] - f[1, k])) / 8.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def final_value(step: int, predicted: np.ndarray, corrected: np.ndarray, out: np.ndarray) -> None:
     """Hamming's final value ``y = c + 9/121 (p - c)`` (the starter keeps ``c``)."""
-    if step < 3:
-        out[:] = corrected
-    else:
-        out[:] = corrected + FINAL * (predicted - corrected)
+    for k in range(out.shape[0]):
+        out[k] = corrected[k] if step < 3 else corrected[k] + FINAL * (predicted[k] - corrected[k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def quasi_newton_iterate(
     iterate: np.ndarray,
     corrected: np.ndarray,
@@ -153,15 +155,15 @@ def quasi_newton_iterate(
         last_residual[k] = residual[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def push(hist: np.ndarray, value: np.ndarray) -> None:
     """Shift a newest-first history by one and store ``value`` as the newest."""
     for i in range(hist.shape[0] - 1, 0, -1):
-        hist[i] = hist[i - 1]
-    hist[0] = value
+        copy_into(hist[i], hist[i - 1])
+    copy_into(hist[0], value)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def converged(a: np.ndarray, b: np.ndarray, scale: np.ndarray, tolerance: float) -> bool:
     """Whether ``|a - b| <= tolerance * (|b| + scale)`` in every component."""
     for i in range(a.shape[0]):

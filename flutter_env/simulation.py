@@ -165,7 +165,7 @@ class Simulation:
         self.n_elements = self.flow.n_elements
         self.settings = trajectory_settings(self.plate, self.flow, self.wake_settings, self.solver)
         self.fingerprint = fingerprint(self.settings)
-        self.config = make_config(self.plate, self.flow, self.wake_settings, self.solver)
+        self.config = make_config(self.plate, self.flow, self.wake_settings, self.solver, motion is not None)
 
         init = self.flow.initial
         y0 = self._to_internal(init.h, init.h_rate, init.theta, init.theta_rate)
@@ -183,11 +183,7 @@ class Simulation:
         self._initial = self.snapshot()
 
     def _resolve_kernel(self) -> None:
-        if self.motion is None:
-            self._step_kernel = coupled.compiled(coupled.step, self.config, self._state, self._work, 0.0)
-        else:
-            y = self._state.integrator.y[0]
-            self._step_kernel = coupled.compiled(coupled.prescribed_step, self.config, self._state, self._work, y)
+        self._step_kernel = coupled.compiled(coupled.step, self.config, self._state, self._work, 0.0)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -228,13 +224,10 @@ class Simulation:
             :meth:`reset` or :meth:`restore`.
         """
         control = self._begin_step(control_moment)
-        if self.motion is not None:
+        if self.motion is not None:  # the kernel moves the plate to the state in y_new
             s_new = (self.step_count + 1) * 2.0 / self.n_elements
-            y_new = self._to_internal(*self.motion(s_new))
-            status = self._step_kernel(self.config, self._state, self._work, y_new)
-            iterations = 0
-        else:
-            status, iterations = self._step_kernel(self.config, self._state, self._work, control)
+            self._work.y_new[:] = self._to_internal(*self.motion(s_new))
+        status, iterations = self._step_kernel(self.config, self._state, self._work, control)
         self._end_step(control, status, iterations)
 
     def _begin_step(self, control_moment: float) -> float:

@@ -96,6 +96,7 @@ class Config(NamedTuple):
     scale: np.ndarray  # (4,) absolute scales of (h, h', theta, theta') in the convergence test
     structure: Structure
     gust: GustField  # the tabulated gust (off in still air)
+    prescribed: bool  # the plate follows a prescribed motion (the air alone responds)
 
 
 class Integrator(NamedTuple):
@@ -189,7 +190,7 @@ class Work(NamedTuple):
     corrected: np.ndarray
     rate: np.ndarray
     influence: np.ndarray
-    y_new: np.ndarray
+    y_new: np.ndarray  # (4,) the new level's state: the corrector's final value, or the prescribed one
     residual: np.ndarray  # (4,) the quasi-Newton corrector's scaled residual, its last value and last step
     last_residual: np.ndarray
     last_change: np.ndarray
@@ -234,8 +235,10 @@ class Snapshot(NamedTuple):
     fingerprint: str
 
 
-def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings) -> Config:
-    """The configuration of a run (paper units)."""
+def make_config(
+    plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSettings, prescribed: bool = False
+) -> Config:
+    """The configuration of a run (paper units); ``prescribed`` for a plate in prescribed motion."""
     n = flow.n_elements
     v = flow.reduced_speed
     if wake.free_length is None:
@@ -267,6 +270,7 @@ def make_config(plate: Plate, flow: Flow, wake: WakeSettings, solver: SolverSett
         scale=np.array([h_scale, h_scale * omega, PITCH_SCALE, PITCH_SCALE * omega]),
         structure=structural_coefficients(plate, v, n, solver.geometric_nonlinearity),
         gust=gust_field(flow.gust, n, (1.0 + plate.a) * n / 2.0, flow.height),
+        prescribed=bool(prescribed),
     )
 
 

@@ -66,7 +66,7 @@ def structural_coefficients(plate: Plate, reduced_speed: float, n_elements: int,
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: Structure, out: np.ndarray) -> None:
     """``out = y'`` for the state ``y = (h, h', theta, theta')`` under loads ``C_n``, ``C_m``.
 
@@ -97,7 +97,7 @@ def structural_rhs(y: np.ndarray, cn: float, cm: float, control: float, k: Struc
     out[3] = (r2_ - x0 * c * r1 / half_n) / det
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_influence(y: np.ndarray, k: Structure, out: np.ndarray) -> None:
     """``out = d(y')/d(control)``: the state rate per unit control moment coefficient."""
     c = math.cos(y[2]) if k.nonlinear else 1.0

@@ -8,6 +8,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PHYSICS = {
     "flutter_env.params",
     "flutter_env.state",
+    "flutter_env.arrays",
     "flutter_env.aero.kernels",
     "flutter_env.aero.uvlm",
     "flutter_env.structure",

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from flutter_env.arrays import copy_into
+
 __all__ = [
     "vortex_velocity",
     "pair_velocity",
@@ -306,8 +308,8 @@ def far_field_coefficients(
                 d_r[m] = -dipole_x[j] if image else dipole_x[j]
                 d_i[m] = dipole_z[j]
                 m += 1
-        pow_r[:m] = q_r[:m]
-        pow_i[:m] = q_i[:m]
+        copy_into(pow_r[:m], q_r)
+        copy_into(pow_i[:m], q_i)
         for k in range(order):
             kk = float(k + 1)
             partial_r = sum_r[k]

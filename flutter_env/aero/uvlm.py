@@ -16,6 +16,9 @@ lumped vortices, ``Delta C_p = 2 [Q_t gamma + d(Delta phi)/dt]``: the Kutta-Jouk
 acts at each bound vortex with the tangential velocity relative to the plate there (all vortices
 but itself, images, free stream, minus plate motion); the potential jump is the step function
 ``Delta phi(s) = sum of bound circulations upstream of s``, differenced backward over the step.
+
+The helpers of :func:`advance_wake` and of the step are inlined where they are called
+(``inline="always"``): :mod:`flutter_env.coupled` says why.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from flutter_env.aero.kernels import (
     induced_velocity,
     normal_influence,
 )
+from flutter_env.arrays import add_into, copy_into
 from flutter_env.state import Config, FarWake, Wake, Work
 
 # Free vortices at least this many half chords from the mid-chord (images too) act on the plate
@@ -47,7 +51,7 @@ FEEL_SEPARATION = 3.0
 __all__ = ["plate_points", "solve_dense", "solve_plate", "advance_wake", "direct_wake_size", "update_far_field"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def plate_points(config: Config, z_ea: float, theta: float, s: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
     """Positions ``(x, z)`` of plate points given by their distances ``s`` from the leading edge."""
     c, sn = math.cos(theta), math.sin(theta)
@@ -57,7 +61,7 @@ def plate_points(config: Config, z_ea: float, theta: float, s: np.ndarray, x: np
         z[i] = z_ea - xi * sn
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve_dense(matrix: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
     """Solve ``matrix @ out = rhs`` by Gaussian elimination with partial pivoting, in place
     (``matrix`` and ``rhs`` are overwritten; no allocation in the time loop)."""
@@ -119,8 +123,8 @@ def solve_plate(
     xv, zv = work.vortex_x, work.vortex_z
     xp, zp, pu, pw = work.points_x, work.points_z, work.points_u, work.points_w
     plate_points(config, z_ea, theta, work.s_points, xp, zp)
-    xv[:n] = xp[n:]  # the bound vortices are sources too
-    zv[:n] = zp[n:]
+    copy_into(xv[:n], xp[n:])  # the bound vortices are sources too
+    copy_into(zv[:n], zp[n:])
     plate_points(config, z_ea, theta, work.s_shed, xv[n:], zv[n:])
     xc, zc, uc, wc = xp[:n], zp[:n], pu[:n], pw[:n]
     xb, zb, ub, wb = xp[n:], zp[n:], pu[n:], pw[n:]
@@ -160,7 +164,7 @@ def solve_plate(
     rhs[n] = -total_wake
     gamma_new = gamma_out[0]
     solve_dense(matrix, rhs, gamma_new)
-    gamma_out[1] = gamma_prev[0]
+    copy_into(gamma_out[1], gamma_prev[0])
 
     # tangential velocity relative to the plate at each bound vortex
     induced_velocity(xb, zb, xv, zv, gamma_new, n + 1, core, ground, ub, wb, close)
@@ -225,10 +229,10 @@ def advance_wake(
     sg = work.source_gamma[:n_src]
     plate_points(config, z_ea, theta, work.s_points[n:], sx[:n], sz[:n])
     plate_points(config, z_ea, theta, work.s_shed, sx[n : n + 1], sz[n : n + 1])
-    sg[: n + 1] = gamma[0]
-    sx[n + 1 :] = wake.x[first_free:n_wake]
-    sz[n + 1 :] = wake.z[first_free:n_wake]
-    sg[n + 1 :] = wake.gamma[first_free:n_wake]
+    copy_into(sg[: n + 1], gamma[0])
+    copy_into(sx[n + 1 :], wake.x[first_free:n_wake])
+    copy_into(sz[n + 1 :], wake.z[first_free:n_wake])
+    copy_into(sg[n + 1 :], wake.gamma[first_free:n_wake])
     # velocity of the shed vortex and the free wake (targets n .. n_src-1)
     tu = work.target_u[:n_src]
     tw = work.target_w[:n_src]
@@ -304,7 +308,7 @@ def advance_wake(
     return min(n_wake, n_free_max)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_src: int, time: float) -> None:
     """Move the moving-wake elements ``first:stop`` one step, and add their velocity at the free
     wake (the targets after the plate's in ``work``) so that the free sheet does not end in a cut.
@@ -386,7 +390,7 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
         z[k] += w_held[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _feel(
     config: Config, wake: Wake, first: int, stop: int, fx: np.ndarray, fz: np.ndarray, fu: np.ndarray,
     fw: np.ndarray, work: Work,
@@ -422,7 +426,7 @@ def _feel(
     return split - first
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shift(wake: Wake, to: int, start: int, stop: int) -> None:
     """Move elements ``start:stop`` down to ``to`` (``to < start``), in every field."""
     for k in range(stop - start):
@@ -453,7 +457,7 @@ def _height_after(z: float, w: float, ground: bool) -> float:
     return z + w
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _merge_into(wake: Wake, i: int, j: int) -> None:
     """Merge element j into element i: circulations summed, placed at their |circulation|-weighted
     centre (the centroid for a same-signed group), with the dipole moment about it kept exactly."""
@@ -476,7 +480,7 @@ def _merge_into(wake: Wake, i: int, j: int) -> None:
     wake.age[i] = wake.age[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _all_finite(values: np.ndarray, count: int) -> bool:
     for i in range(count):
         if not math.isfinite(values[i]):
@@ -484,7 +488,7 @@ def _all_finite(values: np.ndarray, count: int) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def direct_wake_size(config: Config, wake: Wake, n_free: int, centre: np.ndarray) -> int:
     """How many of the ``n_free`` newest vortices act on the plate directly: the others (the
     oldest, contiguous) lie, with their images, at least ``EXPANSION_SEPARATION`` half chords from
@@ -501,18 +505,21 @@ def direct_wake_size(config: Config, wake: Wake, n_free: int, centre: np.ndarray
     return n_wake - k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work: Work) -> None:
     """Expansion about ``far.centre`` of every wake element but the newest ``n_free`` (those that act
     on the plate directly, :func:`direct_wake_size`), and of the residual vortex."""
     n_expanded = wake.count[0] - n_free
+    # the bounds as runtime integers (np.int64), as _feel's are: a literal one would make numba
+    # compile the kernel once more for it
+    first = np.int64(0)
     far_field_coefficients(
         wake.x,
         wake.z,
         wake.gamma,
         wake.dipole_x,
         wake.dipole_z,
-        0,
+        first,
         n_expanded,
         far.centre[0],
         far.centre[1],
@@ -529,12 +536,12 @@ def update_far_field(config: Config, wake: Wake, far: FarWake, n_free: int, work
             far.residual_gamma,
             none,
             none,
-            0,
-            1,
+            first,
+            far.residual_x.shape[0],
             far.centre[0],
             far.centre[1],
             config.ground,
             extra,
             work.far_scratch,
         )
-        far.coefficients[:] += extra
+        add_into(far.coefficients, extra)
