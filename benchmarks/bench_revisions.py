@@ -20,6 +20,7 @@ included), the first of a prescribed-motion one, and the first of the batched ve
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -87,9 +88,10 @@ CASES = {False: ("ground", "far", "batched"), True: ("step", "prescribed", "batc
 
 def measure(tree: Path, compile_time: bool = False) -> dict[str, float]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cold:
+    cold = tempfile.TemporaryDirectory(prefix="numba-cold-") if compile_time else contextlib.nullcontext()
+    with cold as cache:
         if compile_time:
-            env["NUMBA_CACHE_DIR"] = cold
+            env["NUMBA_CACHE_DIR"] = cache
         result = subprocess.run(
             [sys.executable, "-c", _COMPILE_PROBE if compile_time else _PROBE],
             env=env, cwd=tree, capture_output=True, text=True, check=True,

@@ -183,7 +183,7 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
     after a failed step, whose status says what went wrong).
 
     One compiled function serves both: each entry point links and optimises the whole wake and
-    load solution again, which a separate prescribed-motion step compiled in 7 s more.
+    load solution again, which a separate prescribed-motion step compiled in 7 to 10 s more.
     """
     n = state.integrator.step[0]
     kin = work.kinematics
