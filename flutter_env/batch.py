@@ -57,6 +57,8 @@ CHUNK_MASK = (1 << CHUNK_BITS) - 1
 
 # polls of a waiting worker before it sleeps: 1.2 ms on the development machine (0.6 ns a poll)
 WAIT_POLLS = 2_000_000
+# a worker steps as many chunks as it can claim
+ANY_NUMBER = np.iinfo(np.int64).max
 
 
 def _element_pointer(context, builder, array_type, array_value, index_type, index_value):
@@ -139,36 +141,40 @@ def step_batch(configs, states, works, controls, active, status, iterations, sta
     with ``controls[i]`` wherever ``active[i]``; write each status and corrector iteration count."""
     for i in range(start, stop):
         if active[i]:
-            status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i])
-
-
-@njit(cache=True, nogil=True, inline="always")
-def step_chunk(configs, states, works, controls, active, status, iterations, bounds, computed, generation, c) -> None:
-    """Step chunk ``c`` (plates ``bounds[c]:bounds[c + 1]``) of step ``generation``, then mark
-    it stepped: ``computed[c] = generation``."""
-    step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
-    _store(computed, c, generation)
+            status[i], iterations[i] = coupled.step(configs[i], states[i], works[i], controls[i], np.bool_(False))
 
 
 @njit(cache=True, nogil=True)
-def serve(configs, states, works, controls, active, status, iterations, bounds, sync, computed, seen, polls) -> int:
-    """A worker's loop: claim and step the chunks of every step whose generation is newer than
-    ``seen`` until ``polls`` polls in a row find none, or the stop flag is set; returns the last
-    generation seen."""
+def serve(
+    configs, states, works, controls, active, status, iterations, bounds, sync, computed, mine, polls, most
+) -> int:
+    """Claim and step the chunks of every step whose generation is newer than ``mine[0]`` until
+    ``polls`` polls in a row find none, ``most`` chunks are stepped or the stop flag is set;
+    returns how many it stepped. A stepped chunk ``c`` is marked: ``computed[c] = generation``.
+
+    ``mine`` (int64, ``(2,)``) is the caller's own: the last generation seen, and the chunk it
+    is stepping (-1 between chunks; an error leaves it set). A worker's loop and the calling
+    thread's one chunk at a time (``polls = most = 1``) are this one kernel, because each entry
+    point compiles the whole step again (3 to 7 s on the development machine).
+    """
     n_chunks = bounds.shape[0] - 1
-    idle = 0
-    while idle < polls and _load(sync, STOP) == 0:
+    idle = stepped = 0
+    while idle < polls and stepped < most and _load(sync, STOP) == 0:
         generation = _load(sync, CLAIM) >> CHUNK_BITS
-        if generation == seen:
+        if generation == mine[0]:
             idle += 1
             continue
-        seen = generation
-        c = claim(sync, seen, n_chunks)
+        mine[0] = generation
+        c = claim(sync, generation, n_chunks)
         while c >= 0:
-            step_chunk(configs, states, works, controls, active, status, iterations, bounds, computed, seen, c)
-            c = claim(sync, seen, n_chunks)
+            mine[1] = c
+            step_batch(configs, states, works, controls, active, status, iterations, bounds[c], bounds[c + 1])
+            _store(computed, c, generation)
+            mine[1] = -1
+            stepped += 1
+            c = claim(sync, generation, n_chunks) if stepped < most else -1
         idle = 0
-    return seen
+    return stepped
 
 
 @njit(cache=True)
@@ -218,11 +224,12 @@ def _store_item(items, index, item) -> None:
 def _work(kernel: Callable, shared: tuple, sync: np.ndarray, wake: threading.Event, seen: int, failures: list) -> None:
     """A worker thread: machine-code waits (:func:`serve`) between sleeps on ``wake``; what the
     kernel raises goes to the calling thread through ``failures`` and the failure flag."""
+    mine = np.array([seen, -1], dtype=np.int64)
     try:
         while not sync[STOP]:
-            seen = kernel(*shared, seen, WAIT_POLLS)
+            kernel(*shared, mine, WAIT_POLLS, ANY_NUMBER)
             wake.clear()  # a step opened from here on sets it again; one opened before is in the word
-            if sync[CLAIM] >> CHUNK_BITS == seen:
+            if sync[CLAIM] >> CHUNK_BITS == mine[0]:
                 wake.wait()
     except BaseException as error:  # noqa: BLE001 (raised again in the calling thread)
         failures.append(error)
@@ -277,6 +284,7 @@ class SimulationBatch:
         self._bounds = np.unique(np.linspace(0, size, chunks + 1).round().astype(np.int64))
         self._computed = np.zeros(self._bounds.shape[0] - 1, dtype=np.int64)
         self._sync = np.zeros(3, dtype=np.int64)
+        self._mine = np.zeros(2, dtype=np.int64)  # the calling thread's generation and chunk (serve)
         self._start_afresh()
 
     def _start_afresh(self) -> None:
@@ -386,18 +394,18 @@ class SimulationBatch:
         arrays = (*lists, self._controls, self._active, self._status, self._iterations, self._bounds)
         shared = (*arrays, self._sync, self._computed)  # a worker's
         if self._kernels is None:
+            serve_kernel = coupled.compiled(serve, *shared, self._mine, 0, 0)
             self._kernels = (
-                coupled.compiled(claim, self._sync, 0, 0),
-                coupled.compiled(step_chunk, *arrays, self._computed, 0, 0),
+                serve_kernel,  # the calling thread's
+                serve_kernel,  # the workers'
                 coupled.compiled(is_computed, self._computed, 0, 0),
                 coupled.compiled(wait_computed, self._computed, 0, 0, self._sync),
-                coupled.compiled(serve, *shared, 0, 1),
             )
-        take, step, computed, wait, serve_kernel = self._kernels
+        step_one, serve_kernel, computed, wait = self._kernels
         n_chunks = self._computed.shape[0]
         n_workers = min(self.num_threads, n_chunks) - 1  # a single chunk is the calling thread's
         self._threads[:] = [thread for thread in self._threads if thread.is_alive()]  # none survive a fork
-        if n_workers > 0 and not self._threads:
+        if not self._threads:
             self._sync[STOP] = 0  # after a close
         while len(self._threads) < n_workers:
             thread = threading.Thread(
@@ -414,21 +422,19 @@ class SimulationBatch:
         if n_workers > 0 and not self._wake.is_set():
             self._wake.set()
         errors: list[SimulationError | None] = []
-        finished, own = 0, -1  # own: the chunk this thread is stepping
+        finished = 0
+        mine = self._mine
+        mine[1] = -1  # the chunk this thread is stepping
         try:
             while finished < n_chunks:
-                c = take(self._sync, generation, n_chunks)
-                if c >= 0:
-                    own = c
-                    step(*arrays, self._computed, generation, c)
-                    own = -1
-                elif not wait(self._computed, finished, generation, self._sync):
+                mine[0] = generation - 1  # so that it takes a chunk of this step, if one is left
+                if step_one(*shared, mine, 1, 1) == 0 and not wait(self._computed, finished, generation, self._sync):
                     raise self._failures.pop()  # a worker raised
                 while finished < n_chunks and computed(self._computed, finished, generation):
                     errors.extend(finish_chunk(finished))
                     finished += 1
         except BaseException:
-            self._end_early(generation, simulations, own)
+            self._end_early(generation, simulations, int(mine[1]))
             raise
         return errors
 

@@ -17,10 +17,11 @@ calls, so every level of separately compiled helpers compiles the whole wake and
 once more. The helpers that only the step calls are therefore inlined into it
 (``inline="always"``, here and in :mod:`~flutter_env.aero.uvlm`, :mod:`~flutter_env.integrator`
 and :mod:`~flutter_env.structure`), only the wake's advance, the load solution and the kernels
-are compiled on their own, one step function serves free and prescribed motion, and no call
-passes a literal integer (numba compiles a callee once more for each). With the array copies of
-:mod:`~flutter_env.arrays` this took a first step's compilation from 88 s to 39 s, side by side on
-the development machine (``benchmarks/bench_revisions.py --compile``); trajectories are bit-identical.
+are compiled on their own, one step function serves free and prescribed motion and the initial
+level, and no call passes a literal integer or boolean (numba compiles a callee once more for
+each). With the array copies of :mod:`~flutter_env.arrays` this took a first step's compilation
+from 88 s to 39 s, side by side on the development machine
+(``benchmarks/bench_revisions.py --compile``); trajectories are bit-identical.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ __all__ = [
     "NON_FINITE",
     "WAKE_BELOW_GROUND",
     "step",
-    "initial_solution",
     "compiled",
 ]
 
@@ -173,18 +173,41 @@ def _respond(
     return status, iterations
 
 
+@njit(cache=True, inline="always")
+def _start(config: Config, state: State, work: Work) -> None:
+    """Level 0: the just-started flow (no wake yet; the impulsive d/dt pulse is not applied)."""
+    integrator = state.integrator
+    kin = work.kinematics
+    kinematics_of(config, integrator.y[0], kin)
+    gamma_prev = work.gamma_prev
+    for level in range(gamma_prev.shape[0]):
+        copy_into(gamma_prev[level], state.circulation[level])
+    # the empty wake's size and the level's number (both 0), no backward difference at level 0
+    cn, cm = _loads(config, state, work, kin, state.wake.count[0], gamma_prev, integrator.step[0])
+    structural_rhs(integrator.y[0], cn, cm, 0.0, config.structure, integrator.rate[0])
+    control_influence(integrator.y[0], config.structure, integrator.control_influence[0])
+    state.loads[0] = cn
+    state.loads[1] = cm
+
+
 @njit(cache=True)
-def step(config: Config, state: State, work: Work, control: float) -> tuple[int, int]:
+def step(config: Config, state: State, work: Work, control: float, start: bool) -> tuple[int, int]:
     """Advance the plate and the air by one step; return ``(status, corrector iterations)``.
 
     ``control`` is the control moment coefficient held over the step. With ``config.prescribed``
     the plate does not respond: it moves to the state the caller wrote to ``work.y_new`` and only
     the air advances (no corrector iterations). On return ``state`` describes the new level (also
-    after a failed step, whose status says what went wrong).
+    after a failed step, whose status says what went wrong). With ``start`` (once, on a new state)
+    it solves level 0 instead, the loads and rates of the initial state, and returns ``(OK, 0)``.
 
-    One compiled function serves both: each entry point links and optimises the whole wake and
-    load solution again, which a separate prescribed-motion step compiled in 7 to 10 s more.
+    One compiled function serves all three: each entry point links and optimises the whole wake
+    and load solution again, which a separate prescribed-motion step compiled in 7 to 10 s more
+    and a separate level-0 solution in 1 to 1.4 s. A caller in compiled code passes ``start`` as
+    ``np.bool_``: a literal ``False`` would make numba compile the step once more.
     """
+    if start:
+        _start(config, state, work)
+        return OK, 0
     n = state.integrator.step[0]
     kin = work.kinematics
     n_free = _prepare_wake(config, state, work, kin)
@@ -204,20 +227,3 @@ def step(config: Config, state: State, work: Work, control: float) -> tuple[int,
     if status == OK:
         status = _wake_status(config, state)
     return status, iterations
-
-
-@njit(cache=True)
-def initial_solution(config: Config, state: State, work: Work) -> None:
-    """Level 0: the just-started flow (no wake yet; the impulsive d/dt pulse is not applied)."""
-    kin = np.empty(4)
-    integrator = state.integrator
-    kinematics_of(config, integrator.y[0], kin)
-    # the empty wake's size and the level's number (both 0) as runtime integers: literal ones
-    # would make numba compile the whole load solution a second time
-    n_free = state.wake.count[0]
-    order = integrator.step[0]  # no backward difference at level 0
-    cn, cm = _loads(config, state, work, kin, n_free, state.circulation.copy(), order)
-    structural_rhs(integrator.y[0], cn, cm, 0.0, config.structure, integrator.rate[0])
-    control_influence(integrator.y[0], config.structure, integrator.control_influence[0])
-    state.loads[0] = cn
-    state.loads[1] = cm

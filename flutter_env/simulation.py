@@ -173,8 +173,8 @@ class Simulation:
             y0 = self._to_internal(*motion(0.0))
         self._state = make_state(self.config, y0)
         self._work = make_work(self.config)
-        coupled.initial_solution(self.config, self._state, self._work)
         self._resolve_kernel()
+        self._step_kernel(self.config, self._state, self._work, 0.0, True)  # level 0's loads and rates
         self._hist = np.zeros((len(HISTORY_FIELDS), HISTORY_CAPACITY))
         self._n_hist = 0
         self.last_iterations = 0
@@ -183,7 +183,7 @@ class Simulation:
         self._initial = self.snapshot()
 
     def _resolve_kernel(self) -> None:
-        self._step_kernel = coupled.compiled(coupled.step, self.config, self._state, self._work, 0.0)
+        self._step_kernel = coupled.compiled(coupled.step, self.config, self._state, self._work, 0.0, False)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -227,7 +227,7 @@ class Simulation:
         if self.motion is not None:  # the kernel moves the plate to the state in y_new
             s_new = (self.step_count + 1) * 2.0 / self.n_elements
             self._work.y_new[:] = self._to_internal(*self.motion(s_new))
-        status, iterations = self._step_kernel(self.config, self._state, self._work, control)
+        status, iterations = self._step_kernel(self.config, self._state, self._work, control, False)
         self._end_step(control, status, iterations)
 
     def _begin_step(self, control_moment: float) -> float:

@@ -520,17 +520,17 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
     batch = engine.SimulationBatch(4, num_threads=2)
     batch.step(sims, np.zeros(4))
     batch.close()
-    _, step, is_computed, wait, _ = batch._kernels
+    _, _, is_computed, wait = batch._kernels
 
     def failing_worker(*args):
-        *shared, seen, _ = args
+        *shared, mine, _, _ = args
         sync = shared[8]
-        while sync[engine.CLAIM] >> engine.CHUNK_BITS == seen:  # the next step opens
+        while sync[engine.CLAIM] >> engine.CHUNK_BITS == mine[0]:  # the next step opens
             time.sleep(1e-4)
-        engine.claim(sync, seen + 1, 4)
+        engine.claim(sync, mine[0] + 1, 4)
         raise FloatingPointError("worker failed")
 
-    batch._kernels = (lambda *args: -1, step, is_computed, wait, failing_worker)  # the caller claims none
+    batch._kernels = (lambda *args: 0, failing_worker, is_computed, wait)  # the caller steps none
     with pytest.raises(FloatingPointError, match="worker failed"):
         batch.step(sims, np.zeros(4))
     assert _new_batch_threads(before) == set()  # the failed worker is gone
@@ -540,17 +540,19 @@ def test_an_error_in_a_worker_reaches_the_calling_thread():
 def test_plates_an_error_left_half_stepped_are_halted():
     # an error raised in the calling thread's own kernel: its plates are neither recorded nor
     # waited for, but halted, so they cannot step on from a half-made level
-    from flutter_env.batch import SimulationBatch
+    from flutter_env import batch as engine
 
     sims = [Simulation(flow=Flow(reduced_speed=1.9, height=0.5)) for _ in range(2)]
-    batch = SimulationBatch(2)
+    batch = engine.SimulationBatch(2)
     batch.step(sims, np.zeros(2))
-    take, _, is_computed, wait, serve = batch._kernels
+    _, serve, is_computed, wait = batch._kernels
 
     def failing_kernel(*args):
+        *shared, mine, _, _ = args
+        mine[1] = engine.claim(shared[8], mine[0] + 1, 1)  # the chunk it steps, when the error comes
         raise ZeroDivisionError("division by zero")
 
-    batch._kernels = (take, failing_kernel, is_computed, wait, serve)
+    batch._kernels = (failing_kernel, serve, is_computed, wait)
     with pytest.raises(ZeroDivisionError):
         batch.step(sims, np.zeros(2))
     assert all(sim.failed for sim in sims)

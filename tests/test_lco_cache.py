@@ -1,8 +1,10 @@
 """The LCO cache: faults are recovered, never turned into another result; missing cycles are remembered."""
 
+import shutil
 import threading
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,10 +32,15 @@ def cache(tmp_path, monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """The cycle computed from scratch (no cache involved)."""
+def reference_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("reference")
+
+
+@pytest.fixture(scope="module")
+def reference(reference_cache):
+    """The cycle computed from scratch (into an empty cache folder, ``reference_cache``)."""
     mp = pytest.MonkeyPatch()
-    mp.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.mktemp("reference")))
+    mp.setenv("FLUTTER_ENV_CACHE", str(reference_cache))
     try:
         return lco()
     finally:
@@ -90,9 +97,10 @@ SLOW = pytest.mark.slow  # each variant recomputes a cycle: two of them run with
     "damage",
     [_truncate, _garbage, pytest.param(_foreign, marks=SLOW), pytest.param(_old_format, marks=SLOW), _wrong_dtype],
 )
-def test_a_damaged_file_is_reported_moved_aside_and_recomputed(cache, reference, damage):
-    lco()
-    (path,) = cache.glob("lco-*.npz")
+def test_a_damaged_file_is_reported_moved_aside_and_recomputed(cache, reference, reference_cache, damage):
+    (written,) = reference_cache.glob("lco-*.npz")  # the file the reference's computation wrote
+    cache.mkdir()
+    path = Path(shutil.copy(written, cache))
     damage(path)
     with pytest.warns(RuntimeWarning, match=path.name) as record:
         result = lco()
