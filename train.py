@@ -94,6 +94,10 @@ def train(
         tensorboard_log=str(out / "tensorboard") if tensorboard else None,
         **config.ppo_arguments(),
     )
+    if not tensorboard:  # SB3's own default logger would leave an empty folder in the temp dir at every run
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
     every = max(config.eval_every // config.n_envs, 1)
     callbacks = [
         EvalCallback(

@@ -1,6 +1,7 @@
 """Controllers, the training job and the evaluation."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -104,6 +105,8 @@ def test_lqg_suppresses_the_design_lco(design_model):
 @pytest.mark.slow
 def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     out = tmp_path / "run"
+    temp = tmp_path / "temp"
+    temp.mkdir()
     proc = subprocess.run(
         [
             sys.executable,
@@ -119,7 +122,9 @@ def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
         check=True,
         capture_output=True,
         text=True,
+        env={**os.environ, "TMPDIR": str(temp)},
     )
+    assert not list(temp.glob("SB3-*"))  # SB3's default logger leaves none behind
     config = json.loads((out / "config.json").read_text())
     assert config["total_timesteps"] == 1024
     # output to a pipe, not a terminal: progress as plain lines, and the same in the log file
