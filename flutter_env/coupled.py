@@ -182,7 +182,8 @@ def _start(config: Config, state: State, work: Work) -> None:
     gamma_prev = work.gamma_prev
     for level in range(gamma_prev.shape[0]):
         copy_into(gamma_prev[level], state.circulation[level])
-    # the empty wake's size and the level's number (both 0), no backward difference at level 0
+    # the empty wake's size and the level's number (both 0: no backward difference at level 0) read
+    # at run time: literal zeros would make numba compile the whole load solution a second time
     cn, cm = _loads(config, state, work, kin, state.wake.count[0], gamma_prev, integrator.step[0])
     structural_rhs(integrator.y[0], cn, cm, 0.0, config.structure, integrator.rate[0])
     control_influence(integrator.y[0], config.structure, integrator.control_influence[0])
