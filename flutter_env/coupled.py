@@ -174,14 +174,11 @@ def _respond(
 
 
 @njit(cache=True, inline="always")
-def _start(config: Config, state: State, work: Work) -> None:
+def _start(config: Config, state: State, work: Work, gamma_prev: np.ndarray) -> None:
     """Level 0: the just-started flow (no wake yet; the impulsive d/dt pulse is not applied)."""
     integrator = state.integrator
     kin = work.kinematics
     kinematics_of(config, integrator.y[0], kin)
-    gamma_prev = work.gamma_prev
-    for level in range(gamma_prev.shape[0]):
-        copy_into(gamma_prev[level], state.circulation[level])
     # the empty wake's size and the level's number (both 0: no backward difference at level 0) read
     # at run time: literal zeros would make numba compile the whole load solution a second time
     cn, cm = _loads(config, state, work, kin, state.wake.count[0], gamma_prev, integrator.step[0])
@@ -206,15 +203,15 @@ def step(config: Config, state: State, work: Work, control: float, start: bool) 
     and a separate level-0 solution in 1 to 1.4 s. A caller in compiled code passes ``start`` as
     ``np.bool_``: a literal ``False`` would make numba compile the step once more.
     """
+    gamma_prev = work.gamma_prev  # the circulations before the step (the wake's advance reads, never writes them)
+    for level in range(gamma_prev.shape[0]):
+        copy_into(gamma_prev[level], state.circulation[level])
     if start:
-        _start(config, state, work)
+        _start(config, state, work, gamma_prev)
         return OK, 0
     n = state.integrator.step[0]
     kin = work.kinematics
     n_free = _prepare_wake(config, state, work, kin)
-    gamma_prev = work.gamma_prev
-    for level in range(gamma_prev.shape[0]):
-        copy_into(gamma_prev[level], state.circulation[level])
     order = 2 if n >= 1 else 1
     status, iterations = OK, 0
     if not config.prescribed:
