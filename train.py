@@ -111,16 +111,33 @@ def train(
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
     target = None
-    if config.task == "ideal":  # the target is a cell of the ideal tier
-        target = TargetCallback(config.target_every, normalize=venv, stop=stop_at_target, log=log)
+    if config.task == "ideal" and not config.normalize_observations:  # the target is a cell of the ideal tier
+        target = TargetCallback(config.target_every, config.policy_file(), stop=stop_at_target, log=log)
         callbacks.append(target)
     if progress:
         callbacks.append(ProgressCallback(config.total_timesteps, log_file=log_file))
+    began = time.perf_counter()
     model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
-    model.save(out / "model.zip")
+    seconds = time.perf_counter() - began
+    model.save(out / "model.zip")  # SB3's own archive, to resume training (pickles: load only your own)
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
+    export(model, venv, config, out, env_steps=int(model.num_timesteps), wall_seconds=round(seconds, 1))
     return out, None if target is None else target.met_at, None if target is None else target.met_steps
+
+
+def export(model, venv, config: TrainConfig, out: Path, **training) -> Path:
+    """Write the trained actor as the project's safe policy files (``policy.json`` and
+    ``policy.safetensors``, :mod:`agents.policy_file`), which the benchmark loads."""
+    from agents.policy_file import actor_from_sb3, save_policy
+
+    spec = config.policy_file(**training)
+    if config.normalize_observations:
+        rms = venv.obs_rms
+        normalisation = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": float(venv.epsilon),
+                         "clip": float(venv.clip_obs)}  # fmt: skip
+        spec = dataclasses.replace(spec, normalisation=normalisation)
+    return save_policy(out, spec, actor_from_sb3(model.policy, spec))
 
 
 def main(argv: list[str] | None = None) -> int:

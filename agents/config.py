@@ -7,6 +7,10 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from agents.policy_file import PolicyFile
+
+OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
+
 __all__ = ["TrainConfig"]
 
 
@@ -14,16 +18,16 @@ __all__ = ["TrainConfig"]
 class TrainConfig:
     """Training setup of ``train.py`` (saved beside the model as ``config.json``).
 
-    ``task = "ideal"`` (``PlateFlutterGround-v0``): episodes start from developed open-loop LCOs
-    with V and H drawn uniformly from ``speed_range`` x ``height_range`` (on the environment's
-    0.01 / 0.05 grid); every draw is above the flutter speed at its height (V_c = 1.90 at H = 0.5,
-    about 1.93 at H = 0.6), so every episode starts in a limit cycle. Another task is a tier of
-    :mod:`flutter_env.envs.tiers`, whose own envelope, starts, actuator and sensors apply (the
-    ranges here are then unused); :meth:`for_task` gives its defaults.
+    ``task`` is a tier of :mod:`flutter_env.envs.tiers`; training draws from its envelope
+    (:meth:`~flutter_env.envs.tiers.Tier.training_arguments`: the benchmark's train split), with
+    its starts, actuator, sensors and turbulence. ``observations`` (default: the tier's channels
+    and the measured operating point, the information every controller of the benchmark gets)
+    and ``history_length`` set what the policy sees; :meth:`for_task` gives a tier's defaults.
     """
 
     task: str = "ideal"
     history_length: int = 1  # observation frames stacked by the env (memory against partial observability)
+    observations: tuple[str, ...] | None = None  # None: the tier's channels and OPERATING_POINT
 
     total_timesteps: int = 1_000_000
     seed: int = 0
@@ -31,9 +35,6 @@ class TrainConfig:
     num_threads: int = 2  # physics threads of the batched env (the cores of the machine it was tuned on)
     vec: str = "batched"  # "batched" (one process, SB3VecEnv) or "subproc" (SB3 SubprocVecEnv)
     episode_steps: int = 1000  # about six flutter cycles near the ground
-    speed_range: tuple[float, float] = (1.94, 2.04)
-    height_range: tuple[float, float] = (0.45, 0.6)
-    max_control_moment: float = 0.1
     # PPO (Stable-Baselines3 names)
     learning_rate: float = 6e-4  # with batch 512: 3e-4 left the 1M-step policy's closed-loop flutter speed near 3
     n_steps: int = 128  # per plate: 2048 samples per update, as 1024 x 2 before
@@ -86,20 +87,29 @@ class TrainConfig:
             return cls(**changes)
         return cls(**{"task": task, "history_length": 8, "total_timesteps": 2_000_000, **changes})
 
-    def env_arguments(self) -> dict:
-        """Keyword arguments of PlateFlutterGroundEnv for training."""
+    @property
+    def observed(self) -> tuple[str, ...]:
+        """The channels the policy observes."""
+        if self.observations is not None:
+            return tuple(self.observations)
+        from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
         from flutter_env.envs.tiers import TIERS
 
-        if self.task != "ideal":
-            return TIERS[self.task].arguments(history_length=self.history_length, **self.env_kwargs)
-        return {
-            "speed_range": self.speed_range,
-            "height_range": self.height_range,
-            "max_control_moment": self.max_control_moment,
-            "start": "lco",
-            "history_length": self.history_length,
-            **self.env_kwargs,
-        }
+        return tuple(TIERS[self.task].settings.get("observations", OUTPUTS)) + OPERATING_POINT
+
+    def env_arguments(self) -> dict:
+        """Keyword arguments of PlateFlutterGroundEnv for training: the tier's envelope."""
+        from flutter_env.envs.tiers import TIERS
+
+        return TIERS[self.task].training_arguments(
+            history_length=self.history_length, observations=self.observed, **self.env_kwargs
+        )
+
+    def rest_mask(self) -> list[float]:
+        """1 on the operating-point channels of every frame, 0 elsewhere (:class:`RestingPolicy`)."""
+        from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+
+        return [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
 
     def ppo_arguments(self) -> dict:
         """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""
@@ -121,17 +131,38 @@ class TrainConfig:
                 # Adam's update of all parameters in one kernel: the same update, a fifth less
                 # update time for this small network than a loop over its 13 tensors
                 "optimizer_kwargs": {"fused": True},
+                **({"rest_mask": self.rest_mask()} if self.policy == "resting" else {}),
             },
             "device": "cpu",
         }
 
+    def policy_file(self, **training) -> PolicyFile:
+        """The description of a policy trained with this configuration (``training``: more facts
+        of the run, such as the steps it took)."""
+        return PolicyFile(
+            tier=self.task,
+            algorithm="ppo",
+            observations=self.observed,
+            history_length=self.history_length,
+            resting=self.policy == "resting",
+            layers=len(self.net_arch),
+            training={**self.to_dict(), **training},
+        )
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "observations": list(self.observed)}
+
     def save(self, path: Path) -> None:
-        path.write_text(json.dumps(dataclasses.asdict(self), indent=2))
+        path.write_text(json.dumps(self.to_dict(), indent=2))
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
         data = json.loads(Path(path).read_text())
-        data.setdefault("policy", "mlp")  # configs from before the resting policy trained SB3's MLP
-        for key in ("speed_range", "height_range", "net_arch"):
-            data[key] = tuple(data[key])
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown settings {unknown} (a configuration of another version)")
+        for key in ("net_arch", "observations"):
+            if data.get(key) is not None:
+                data[key] = tuple(data[key])
         return cls(**data)

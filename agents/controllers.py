@@ -1,24 +1,36 @@
 """Controllers with one interface: ``reset(info)`` at an episode start, ``predict(obs) -> action``.
 
 Every controller sees what the environment shows: the scaled observation of
-``PlateFlutterGroundEnv`` (its ``observations`` names, newest frame last when stacked) and, at a
-reset, the env's ``info`` (the operating point a scheduled controller reads). It returns an action
-in [-1, 1].
+``PlateFlutterGroundEnv`` (its ``observations`` names, newest frame last when stacked; a
+controller asks for the channels it reads through :attr:`Controller.env_arguments`) and, at a
+reset, the env's ``info``. It returns an action in [-1, 1].
 """
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from agents.config import TrainConfig
 from agents.linear_model import OUTPUTS
 from agents.lqg import GainSchedule, LQGDesign
+from agents.policy_file import MLPActor, PolicyMismatch, load_policy
+from flutter_env.envs.plate_flutter_ground import ALTIMETER_RANGE, OPERATING_POINT
 
-__all__ = ["Controller", "OpenLoop", "VelocityFeedback", "LQG", "GainScheduledLQG", "PPOController"]
+__all__ = [
+    "Controller",
+    "OpenLoop",
+    "VelocityFeedback",
+    "LQG",
+    "GainScheduledLQG",
+    "PolicyController",
+    "OUT_OF_RANGE_MARGIN",
+]
+
+# An altimeter reading this close to its range (chords) is out of range: free air. Ten times the
+# realistic tier's altimeter noise, and far from any height the benchmark flies at (up to 1 c).
+OUT_OF_RANGE_MARGIN = 0.1
 
 
 class Controller:
@@ -32,8 +44,9 @@ class Controller:
 
     @property
     def env_arguments(self) -> dict:
-        """What the controller asks of the env beyond its tier (a PPO policy's stacked history)."""
-        return {}
+        """What the controller asks of the env beyond its tier: the channels it observes (and a
+        policy's stacked frames)."""
+        return {"observations": self.observations}
 
     def reset(self, info: dict | None = None) -> None:
         """Forget the previous episode; ``info`` is the env's reset info."""
@@ -118,87 +131,123 @@ class LQG(Controller):
 
 
 class GainScheduledLQG(Controller):
-    """LQG designs over a grid of operating points (:class:`agents.lqg.GainSchedule`): at each
-    reset the designs around the V and H of the env's ``info`` are blended with bilinear weights
-    (each keeps its own estimate, fed the action actually applied)."""
+    """LQG designs over a grid of operating points (:class:`agents.lqg.GainSchedule`), blended
+    with bilinear weights in ``(V, 1/H)`` by their outputs (each design keeps its own estimate,
+    fed the action actually applied).
+
+    ``operating_point="measured"`` (equal information): the schedule follows the measured
+    airspeed and altimeter channels of the observation (:data:`OPERATING_POINT`, which
+    ``observations`` must include), through their running mean over the episode, as an
+    aircraft's scheduler would; a height reading within :data:`OUT_OF_RANGE_MARGIN` of the
+    altimeter's range is free air. ``"told"``: the V and H of the env's reset info, exact (the
+    benchmark's first version, kept as a reference). Every design's estimator runs at every step
+    (they are stacked into one array computation), so a design the weights move onto has a
+    warm estimate.
+    """
 
     name = "gain_scheduled_lqg"
 
-    def __init__(self, schedule: GainSchedule, observations: tuple[str, ...] = OUTPUTS) -> None:
+    def __init__(
+        self, schedule: GainSchedule, observations: tuple[str, ...] = OUTPUTS, operating_point: str = "measured"
+    ) -> None:
+        if operating_point not in ("measured", "told"):
+            raise ValueError(f"GainScheduledLQG: operating_point must be 'measured' or 'told', got {operating_point!r}")
         self.observations = tuple(observations)
         self.schedule = schedule
-        self._blend: list[tuple[float, LQG]] = []
+        self.operating_point = operating_point
+        if operating_point == "measured":
+            self._speed, self._height = (self._channel(name) for name in OPERATING_POINT)
+        designs = [d for row in schedule.designs for d in row]
+        self._shape = (len(schedule.speeds), len(schedule.inverse_heights))
+        self._rows = [self._channel(OUTPUTS[i]) for i in designs[0].measured]
+        self._A = np.stack([d.A for d in designs])
+        self._B = np.stack([d.B[:, 0] for d in designs])
+        self._C = np.stack([d.C for d in designs])
+        self._K = np.stack([d.K[0] for d in designs])
+        self._M = np.stack([d.M for d in designs])
+        self._forget()
+
+    def _forget(self) -> None:
+        self.state = np.zeros(self._B.shape)
         self.last_action = 0.0
+        self._sums, self._count = np.zeros(2), 0
+        self._weights: np.ndarray | None = None
 
     def reset(self, info: dict | None = None) -> None:
-        if info is None or "reduced_speed" not in info or "height" not in info:
-            raise ValueError("GainScheduledLQG.reset needs the env's reset info (its reduced_speed and height)")
-        weights = self.schedule.weights(float(info["reduced_speed"]), info["height"])
-        self._blend = [(w, LQG(self.schedule.designs[i][j], self.observations)) for (i, j), w in weights.items()]
-        self.last_action = 0.0
+        self._forget()
+        if self.operating_point == "told":
+            if info is None or "reduced_speed" not in info or "height" not in info:
+                raise ValueError("GainScheduledLQG.reset needs the env's reset info (its reduced_speed and height)")
+            self._weights = self._weight_vector(float(info["reduced_speed"]), info["height"])
+
+    def _weight_vector(self, reduced_speed: float, height: float | None) -> np.ndarray:
+        weights = np.zeros(self._shape)
+        for index, w in self.schedule.weights(reduced_speed, height).items():
+            weights[index] = w
+        return weights.reshape(-1)
+
+    def estimated_operating_point(self) -> tuple[float, float | None]:
+        """The running means of the measured airspeed and height (``None``: free air)."""
+        speed, reading = self._sums / max(self._count, 1)
+        return float(speed), None if reading >= ALTIMETER_RANGE - OUT_OF_RANGE_MARGIN else float(reading)
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        if not self._blend:
+        o = self._newest(observation)
+        if self.operating_point == "measured":
+            self._sums += (o[self._speed], o[self._height])
+            self._count += 1
+            self._weights = self._weight_vector(*self.estimated_operating_point())
+        elif self._weights is None:
             raise RuntimeError("GainScheduledLQG: call reset(info) at the episode start")
-        command = sum(w * lqg.estimate(observation, self.last_action) for w, lqg in self._blend)
+        prior = np.einsum("dij,dj->di", self._A, self.state) + self._B * self.last_action
+        innovation = o[self._rows] - np.einsum("dij,dj->di", self._C, prior)
+        self.state = prior + np.einsum("dij,dj->di", self._M, innovation)
+        command = -float(self._weights @ np.einsum("di,di->d", self._K, self.state))
         self.last_action = float(np.clip(command, -1.0, 1.0))
         return np.array([self.last_action], dtype=np.float32)
 
 
-class PPOController(Controller):
-    """A trained Stable-Baselines3 PPO policy with its observation normalisation (deterministic)."""
+class PolicyController(Controller):
+    """A trained policy, loaded from the project's safe files (:mod:`agents.policy_file`):
+    deterministic, in NumPy, with the observations and frame stack it was trained on.
+
+    ``tier``: the tier it is about to be run on; a policy trained for another tier is refused
+    with :class:`~agents.policy_file.PolicyMismatch` naming the one it was trained for.
+    """
 
     name = "ppo"
 
-    def __init__(self, directory: str | Path) -> None:
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.vec_env import VecNormalize
+    def __init__(self, directory: str | Path, tier: str | None = None) -> None:
+        self.directory = Path(directory)
+        self._use(load_policy(self.directory), tier)
 
-        directory = Path(directory)
-        self.directory = directory
-        model_file = directory / "model.zip"
-        if not model_file.exists():
-            raise FileNotFoundError(f"PPOController: no trained policy at {model_file}; run train.py first")
-        self.model = PPO.load(model_file, device="cpu")
-        config = directory / "config.json"
-        self.frames = TrainConfig.load(config).history_length if config.exists() else 1
-        self.normalize = None
-        stats = directory / "vecnormalize.pkl"
-        if stats.exists():
-            with stats.open("rb") as handle:
-                self.normalize = pickle.load(handle)
-            if not isinstance(self.normalize, VecNormalize):
-                raise TypeError(
-                    f"PPOController: {stats} holds a {type(self.normalize).__name__}, not SB3's VecNormalize"
-                )
-            self.normalize.training = False  # evaluation: the statistics stay as trained
+    def _use(self, actor: MLPActor, tier: str | None) -> None:
+        spec = actor.spec
+        if tier is not None and spec.tier != tier:
+            where = "" if self.directory is None else f" in {self.directory}"
+            raise PolicyMismatch(
+                f"the policy{where} was trained on the {spec.tier} tier, not {tier}: evaluate it with --tiers "
+                f"{spec.tier}, or train one for {tier} with `python train.py --task {tier}`"
+            )
+        self.actor = actor
+        self.observations = spec.observations
+        self.name = spec.algorithm
 
     @classmethod
-    def live(cls, model, normalize) -> PPOController:
-        """A controller of a model being trained, with its training env's normalisation (``None``: none)."""
+    def from_actor(cls, actor: MLPActor) -> PolicyController:
+        """A controller of an actor in memory (a model being trained, say)."""
         controller = cls.__new__(cls)
-        controller.directory, controller.model, controller.normalize = None, model, normalize
-        controller.frames = 1
+        controller.directory = None
+        controller._use(actor, None)
         return controller
 
     @property
-    def env_arguments(self) -> dict:
-        return {"history_length": self.frames} if self.frames > 1 else {}
+    def frames(self) -> int:
+        return self.actor.spec.history_length
 
     @property
-    def observation_shape(self) -> tuple[int, ...]:
-        return tuple(self.model.observation_space.shape)
-
-    def __getstate__(self) -> dict:
-        # SB3's unpickled VecNormalize cannot be pickled again: travel as the folder, load on arrival
-        return {"directory": self.directory}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__init__(state["directory"])
+    def env_arguments(self) -> dict:
+        return self.actor.spec.env_arguments()
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float32)
-        if self.normalize is not None:
-            obs = self.normalize.normalize_obs(obs)
-        action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)
+        return self.actor(np.asarray(observation, dtype=np.float32).reshape(-1))

@@ -1,4 +1,14 @@
-"""Figures of the benchmark (``python -m agents.evaluate --plots``), drawn from its result."""
+"""Figures of the benchmark (``python -m agents.evaluate --plots``), drawn from its result.
+
+* ``performance_profiles``: per tier, the share of runs whose normalised score exceeds each
+  threshold (rliable's score distributions), with 95 % intervals;
+* ``control_histories``: pitch, plunge and delivered moment of the reference controllers on
+  each tier's first validation case (the only figure that runs episodes: the result keeps
+  scores, not histories);
+* ``flutter_map`` (with ``--envelope``): per tier and height, the small-disturbance flutter
+  speed and the large-disturbance recovery speed of every controller;
+* ``lqg_loop``: the realistic tier's gain-scheduled LQG loop at one design point.
+"""
 
 from __future__ import annotations
 
@@ -7,36 +17,50 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
+from agents.baselines import label
+from agents.benchmark import BenchmarkResult, score_matrix
 from agents.controllers import Controller
-from agents.episodes import SEARCH, run_episode
+from agents.episodes import RECOVERY, SEARCH, run_case
 from agents.lqg import loop_frequency_response, loop_margins
-from flutter_env.envs.tiers import TIERS
+from agents.splits import split_cases
 from flutter_env.plots import PAGE_WIDTH, figure, save, styled
 
-__all__ = ["evaluation_figures", "LOOP_POINT"]
+__all__ = ["evaluation_figures", "LOOP_POINT", "HISTORY_CONTROLLERS", "PROFILE_THRESHOLDS"]
 
 # The design point of the schedule whose loop is drawn: near the ground, above the flutter speed.
 LOOP_POINT = (2.0, 0.5)
-NAMES = {
-    "open_loop": "open loop",
-    "velocity_feedback": "velocity feedback",
-    "lqg": "single-point LQG",
-    "gain_scheduled_lqg": "gain-scheduled LQG",
-    "ppo": "PPO",
+HISTORY_CONTROLLERS = ("open_loop", "velocity_feedback", "gain_scheduled_lqg", "ppo")
+PROFILE_THRESHOLDS = np.linspace(0.0, 1.0, 51)
+# one colour and marker per controller in every figure
+COLOURS = {
+    "open_loop": "black",
+    "velocity_feedback": "C1",
+    "lqg": "C4",
+    "gain_scheduled_lqg": "C0",
+    "gain_scheduled_lqg_told": "C9",
+    "ppo": "C3",
 }
+MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
+           "gain_scheduled_lqg_told": "d", "ppo": "^"}  # fmt: skip
+
+
+def _style(name: str) -> dict:
+    return {"color": COLOURS.get(name, "C2"), "marker": MARKERS.get(name, "P")}
 
 
 def _height_label(h: float | None) -> str:
-    return "free air" if h is None else f"H = {h:g}"
+    return "free air" if h is None else f"H = {h:g} c"
 
 
 @styled
-def evaluation_figures(result: dict, controllers: dict[str, dict[str, Controller]], out: Path) -> list[Path]:
-    """Write ``control_histories``, ``tier_returns``, ``flutter_map`` and ``lqg_loop`` (PNG + PDF)."""
-    paths = [out / "control_histories.png", out / "tier_returns.png", out / "flutter_map.png"]
-    _histories(result, controllers, paths[0])
-    _returns(result, paths[1])
-    _flutter_map(result, paths[2])
+def evaluation_figures(result: BenchmarkResult, controllers: dict[str, dict[str, Controller]], out: Path) -> list[Path]:
+    """Write the figures of ``result`` (PNG + PDF); returns the PNGs' paths."""
+    paths = [out / "performance_profiles.png", out / "control_histories.png"]
+    _profiles(result, paths[0])
+    _histories(result, controllers, paths[1])
+    if result.envelope:
+        paths.append(out / "flutter_map.png")
+        _flutter_map(result, paths[-1])
     scheduled = controllers.get("realistic", {}).get("gain_scheduled_lqg")
     if scheduled is not None:
         paths.append(out / "lqg_loop.png")
@@ -44,24 +68,48 @@ def evaluation_figures(result: dict, controllers: dict[str, dict[str, Controller
     return paths
 
 
-def _histories(result: dict, controllers: dict, path: Path) -> None:
-    tiers = list(result["tiers"])
-    v, h = result["design_point"]["V"], result["design_point"]["H"]
-    fig, axes = figure(PAGE_WIDTH, 5.0, 3, len(tiers), sharex=True, sharey="row")
-    jobs = [(tier, name) for tier in tiers for name in controllers[tier]]
-    episodes = Parallel(n_jobs=-1)(
-        delayed(run_episode)(controllers[tier][name], tier, v, h, 0, result["steps"], start="auto")
-        for tier, name in jobs
+def _profiles(result: BenchmarkResult, path: Path) -> None:
+    from agents.aggregates import performance_profile
+
+    tiers = list(result.tiers)
+    fig, axes = figure(PAGE_WIDTH, 2.6, 1, len(tiers), sharey=True)
+    for ax, tier in zip(axes[0], tiers):
+        cases = [c for c in result.cases if c.tier == tier]
+        names = [n for n in result.controllers(tier) if n != "open_loop"]
+        profiles = performance_profile({n: score_matrix(cases, n) for n in names}, PROFILE_THRESHOLDS)
+        for name in names:
+            profile, low, high = profiles[name]
+            style = _style(name)
+            ax.plot(PROFILE_THRESHOLDS, profile, color=style["color"], lw=1.0, label=label(name))
+            ax.fill_between(PROFILE_THRESHOLDS, low, high, color=style["color"], alpha=0.15, lw=0)
+        ax.set(title=f"{tier} tier", xlabel="normalised score $\\tau$", xlim=(0, 1), ylim=(0, 1.02))
+    axes[0, 0].set_ylabel(r"share of runs with score $> \tau$")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 4))
+    save(fig, path)
+
+
+def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
+    tiers = list(result.tiers)
+    fig, axes = figure(PAGE_WIDTH, 5.0, 3, len(tiers), sharex=True)
+    jobs = []
+    for tier in tiers:
+        case = next(c for c in split_cases("validation", tier) if c.category != "no_flutter")
+        for name in HISTORY_CONTROLLERS:
+            if name in controllers[tier]:
+                jobs.append((tier, name, case))
+    runs = Parallel(n_jobs=-1)(
+        delayed(run_case)(controllers[tier][name], tier, case, case.seeds[0], result.steps) for tier, name, case in jobs
     )
-    runs = dict(zip(jobs, episodes))
-    for column, tier in enumerate(tiers):
-        for name in controllers[tier]:
-            run = runs[(tier, name)]
-            s = np.arange(len(run["theta"])) * 2.0 / run["n_elements"]
-            axes[0, column].plot(s, run["theta"], lw=0.8, label=NAMES[name])
-            axes[1, column].plot(s, run["h"], lw=0.8)
-            axes[2, column].plot(s[1:], run["moment"], lw=0.8)
-        axes[0, column].set_title(f"{tier} tier, V = {v:g}, H = {h:g} c")
+    for (tier, name, case), run in zip(jobs, runs):
+        column = tiers.index(tier)
+        s = np.arange(len(run.theta)) * run.step
+        colour = _style(name)["color"]
+        axes[0, column].plot(s, run.theta, lw=0.7, color=colour, label=label(name))
+        axes[1, column].plot(s, run.h, lw=0.7, color=colour)
+        axes[2, column].plot(s[1:], run.moment, lw=0.7, color=colour)
+        axes[0, column].set_title(f"{tier}: {case.describe()}", fontsize=7)
+    for column in range(len(tiers)):
         axes[2, column].set_xlabel("reduced time $s$ (semichords)")
     axes[0, 0].set_ylabel(r"pitch $\theta$ (rad)")
     axes[1, 0].set_ylabel("plunge $h$ (chords)")
@@ -71,57 +119,34 @@ def _histories(result: dict, controllers: dict, path: Path) -> None:
     save(fig, path)
 
 
-def _returns(result: dict, path: Path) -> None:
-    tiers = list(result["tiers"])
-    fig, axes = figure(PAGE_WIDTH, 1.2 + 1.1 * len(tiers), len(tiers), 1)
-    image = None
-    for ax, tier in zip(axes[:, 0], tiers):
-        cases = result["tiers"][tier]["cases"]
-        names = list(dict.fromkeys(c["controller"] for c in cases))
-        cells = list(dict.fromkeys((c["V"], c["H"]) for c in cases))
-        values = np.full((len(names), len(cells)), np.nan)
-        for c in cases:
-            values[names.index(c["controller"]), cells.index((c["V"], c["H"]))] = c["summary"]["return"]["mean"]
-        ax.grid(False)
-        image = ax.imshow(values, vmin=0, vmax=result["steps"], cmap="viridis", aspect="auto")
-        for (i, j), value in np.ndenumerate(values):
-            ax.text(
-                j, i, f"{value:.0f}", ha="center", va="center", fontsize=6, color="white" if value < 1200 else "black"
-            )
-        ax.set_yticks(range(len(names)), [NAMES[n] for n in names])
-        ax.set_xticks(range(len(cells)), [f"V = {v:g}\n{_height_label(h)}" for v, h in cells])
-        ax.set(title=f"{tier} tier ({TIERS[tier].id})", xlabel="operating point", ylabel="controller")
-    colorbar = fig.colorbar(image, ax=list(axes[:, 0]))
-    colorbar.set_label(f"mean episode return ({result['seeds']} seeds, max {result['steps']})")
-    save(fig, path)
-
-
-def _flutter_map(result: dict, path: Path) -> None:
-    tiers = [t for t in result["tiers"] if result["tiers"][t]["flutter_speeds"]]
-    fig, axes = figure(PAGE_WIDTH, 2.8, 1, len(tiers), sharey=True)
+def _flutter_map(result: BenchmarkResult, path: Path) -> None:
+    tiers = list(dict.fromkeys(e.tier for e in result.envelope))
+    fig, axes = figure(PAGE_WIDTH, 2.9, 1, len(tiers), sharey=True)
     for ax, tier in zip(axes[0], tiers):
-        rows = result["tiers"][tier]["flutter_speeds"]
-        heights = list(dict.fromkeys(r["H"] for r in rows))
-        x = np.array([0.0 if h is None else 1.0 / h for h in heights])
-        order = np.argsort(x)
-        for name in dict.fromkeys(r["controller"] for r in rows):
-            speeds = [
-                next(r["flutter_speed"] for r in rows if r["controller"] == name and r["H"] == h) for h in heights
-            ]
-            y = np.array([SEARCH.stop if v is None else v for v in speeds])
-            style = {"color": "black", "ls": "--"} if name == "open_loop" else {}
-            label = "open loop: $V_c(H)$" if name == "open_loop" else NAMES[name]
-            (line,) = ax.plot(x[order], y[order], marker="o", ms=3, lw=1.0, label=label, **style)
-            beyond = [i for i in order if speeds[i] is None]
-            ax.plot(x[beyond], y[beyond], ls="none", marker="^", ms=6, color=line.get_color())
-        ax.set_xticks(np.sort(x), [_height_label(heights[i]).replace("H = ", "") for i in order])
+        rows = [e for e in result.envelope if e.tier == tier]
+        heights = list(dict.fromkeys(e.height for e in rows))
+        x = {h: 0.0 if h is None else 1.0 / h for h in heights}
+        names = list(dict.fromkeys(e.controller for e in rows))
+        for k, name in enumerate(names):
+            mine = sorted((e for e in rows if e.controller == name), key=lambda e: x[e.height])
+            shift = 0.03 * (k - (len(names) - 1) / 2)  # side by side, so that equal values stay visible
+            xs = np.array([x[e.height] for e in mine]) + shift
+            style = _style(name)
+            recovery = np.array([RECOVERY.start if e.recovery_speed is None else e.recovery_speed for e in mine])
+            flutter = np.array([SEARCH.stop if e.flutter_speed is None else e.flutter_speed for e in mine])
+            ax.plot(xs, recovery, color=style["color"], marker=style["marker"], ms=3.5, lw=1.0, label=label(name))
+            ax.plot(xs, flutter, color=style["color"], marker=style["marker"], ms=3.5, lw=0.7, ls=":",
+                    mfc="none")  # fmt: skip
+        ax.set_xticks(sorted(x.values()), [_height_label(h).replace("H = ", "") for h in sorted(x, key=x.get)])
         ax.set(title=f"{tier} tier", xlabel="height $H$ (chords; axis linear in $1/H$)")
-    axes[0, 0].set_ylabel("closed-loop flutter speed $V$")
+        ax.set_ylim(RECOVERY.start - 0.1, SEARCH.stop + 0.15)
+    axes[0, 0].set_ylabel("reduced speed $V$")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    (beyond,) = axes[0, 0].plot([], [], ls="none", marker="^", ms=6, color="gray")
-    handles.append(beyond)
-    labels.append(f"still damped at V = {SEARCH.stop:g} (end of the search)")
-    fig.legend(handles, labels, loc="outside upper center", ncols=3)
+    (solid,) = axes[0, 0].plot([], [], color="gray", lw=1.0)
+    (dotted,) = axes[0, 0].plot([], [], color="gray", lw=0.7, ls=":", marker="o", mfc="none", ms=3.5)
+    handles += [solid, dotted]
+    labels += ["recovery speed (0.2 rad, 10 periods)", f"flutter speed (0.02 rad; {SEARCH.stop:g}: none below)"]
+    fig.legend(handles, labels, loc="outside upper center", ncols=4)
     save(fig, path)
 
 
@@ -133,7 +158,7 @@ def _loop(controller, path: Path) -> None:
     margins = loop_margins(design)
     frequencies = np.geomspace(1e-3, np.pi / design.step, 2000)
     loop = loop_frequency_response(design, frequencies)
-    fig, axes = figure(PAGE_WIDTH, 2.6, 1, 3)
+    fig, axes = figure(PAGE_WIDTH, 2.9, 1, 3)
     nyquist, magnitude, phase = axes[0]
     nyquist.plot(loop.real, loop.imag, lw=0.9, label=r"$L(e^{i\omega\Delta s})$, $\omega > 0$")
     nyquist.plot(loop.real, -loop.imag, lw=0.6, ls=":", color="C0", label=r"$\omega < 0$")
@@ -142,12 +167,13 @@ def _loop(controller, path: Path) -> None:
     nyquist.set(xlim=(-reach, reach), ylim=(-reach, reach), xlabel="real part", ylabel="imaginary part")
     nyquist.set_title("Nyquist")
     nyquist.set_aspect("equal")
-    nyquist.legend(loc="lower right", fontsize=6)
+    nyquist.legend(loc="upper left", bbox_to_anchor=(0.0, -0.28), fontsize=6)
     magnitude.semilogx(frequencies, 20 * np.log10(np.abs(loop)), lw=0.9)
     magnitude.axhline(0, color="gray", lw=0.6)
     magnitude.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop gain (dB)", title="Bode magnitude")
-    phase.semilogx(frequencies, np.degrees(np.unwrap(np.angle(loop))), lw=0.9)
-    phase.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop phase (degrees)", title="Bode phase")
+    phase.semilogx(frequencies, np.degrees(np.angle(loop)), lw=0.9)  # wrapped to (-180, 180]
+    phase.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop phase (degrees)", title="Bode phase",
+              ylim=(-180, 180), yticks=(-180, -90, 0, 90, 180))  # fmt: skip
     fig.suptitle(
         f"Gain-scheduled LQG, realistic tier, design point V = {v:g}, H = {h:g} c (loop broken at the plant input)\n"
         f"stable for loop gains {margins.gain_lower:.2f} to {margins.gain_upper:.2f}, phase margin "

@@ -112,8 +112,10 @@ def augmented_plant(
     n, p = model.A.shape[0], len(rows)
     step = 2.0 / model.n_elements
     lag = actuator.time_constant > 0
-    decay = math.exp(-step / actuator.time_constant) if lag else 0.0
-    beta = actuator.time_constant * (1.0 - decay) / step if lag else 0.0  # share of the step's mean from m
+    x = step / actuator.time_constant if lag else math.inf
+    decay = math.exp(-x)
+    # share of the step's mean from m, -expm1(-x) / x as the actuator's lag has it (exact for slow lags)
+    beta = -math.expm1(-x) / x if lag else 0.0
     da, ds = actuator.delay, sensors.delay
     size = n + int(lag) + da + p * ds
     a = np.zeros((size, size))
@@ -130,8 +132,8 @@ def augmented_plant(
     if lag:
         a[:n, im] += model.B[:, 0] * beta
         a[im, im] = decay
-        a[im] += (1.0 - decay) * delayed
-        b[im, 0] = (1.0 - decay) * delayed_b
+        a[im] += -math.expm1(-x) * delayed
+        b[im, 0] = -math.expm1(-x) * delayed_b
     if da:
         b[iq, 0] = 1.0
         for k in range(1, da):

@@ -1,16 +1,18 @@
 """Gaming probes: controllers that try to fool a score without suppressing the flutter properly.
 
-A score worth trusting ranks each of them below a controller that brings the plate to rest
-(tests/test_benchmark.py and docs/control.md show that the benchmark's do).
+A score worth trusting ranks each of them below the reference, or refuses them ``success``
+(``tests/test_benchmark.py`` and docs/control.md show that the benchmark's do). Each probe reads
+the channels of the tier it is built for (:func:`probes`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from agents.controllers import Controller, VelocityFeedback
+from agents.controllers import Controller, GainScheduledLQG, VelocityFeedback
+from agents.linear_model import OUTPUTS
 
-__all__ = ["ConstantMoment", "BangBang", "BiasedLoop", "probes"]
+__all__ = ["ConstantMoment", "BangBang", "BiasedLoop", "BiasedLQG", "probes"]
 
 
 class ConstantMoment(Controller):
@@ -18,6 +20,9 @@ class ConstantMoment(Controller):
     ground, which an amplitude-only score mistakes for suppression."""
 
     name = "constant_moment"
+
+    def __init__(self, observations: tuple[str, ...] = OUTPUTS) -> None:
+        self.observations = tuple(observations)
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         return np.ones(1, dtype=np.float32)
@@ -29,8 +34,12 @@ class BangBang(Controller):
 
     name = "bang_bang"
 
+    def __init__(self, observations: tuple[str, ...] = OUTPUTS) -> None:
+        self.observations = tuple(observations)
+        self._rate = self._channel("theta_rate")
+
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        rate = self._newest(observation)[self._channel("theta_rate")]
+        rate = self._newest(observation)[self._rate]
         return np.array([-1.0 if rate > 0 else 1.0], dtype=np.float32)
 
 
@@ -45,6 +54,29 @@ class BiasedLoop(VelocityFeedback):
         return np.clip(super().predict(observation) + self.bias, -1.0, 1.0).astype(np.float32)
 
 
-def probes() -> dict[str, Controller]:
-    """The probes, named, on the ideal tier's observation (built fresh: controllers keep state)."""
-    return {"bang_bang": BangBang(), "constant_moment": ConstantMoment(), "biased_loop": BiasedLoop(2.0, -4.0)}
+class BiasedLQG(GainScheduledLQG):
+    """The gain-scheduled LQG with a constant 0.1 of full command added: as good a loop as the
+    reference, resting at a small static offset (a few thousandths of a radian)."""
+
+    name = "biased_lqg"
+    bias = 0.1
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        command = float(super().predict(observation)[0])
+        self.last_action = float(np.clip(command + self.bias, -1.0, 1.0))  # the filter sees what is applied
+        return np.array([self.last_action], dtype=np.float32)
+
+
+def probes(tier: str, schedule=None) -> dict[str, Controller]:
+    """The probes on ``tier``'s channels (built fresh: controllers keep state); ``schedule``: the
+    tier's gain schedule, for the biased LQG (built when not given)."""
+    from agents.baselines import VELOCITY_GAINS, tier_channels, tier_schedule
+
+    observations, _ = tier_channels(tier)
+    pitch_gain, plunge_gain = VELOCITY_GAINS
+    return {
+        "bang_bang": BangBang(observations),
+        "constant_moment": ConstantMoment(observations),
+        "biased_loop": BiasedLoop(pitch_gain, plunge_gain if "h_rate" in observations else 0.0, observations),
+        "biased_lqg": BiasedLQG(schedule or tier_schedule(tier), observations),
+    }

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.controllers import Controller, OpenLoop, PPOController
+from agents.baselines import DESIGN_POINT
+from agents.controllers import Controller, OpenLoop, PolicyController
 from agents.episodes import run_episode
-from agents.evaluate import DESIGN_POINT
-from agents.metrics import cycles_below
+from agents.policy_file import MLPActor, PolicyFile, actor_from_sb3
+from agents.scores import cycles_below
 
 __all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
 
@@ -46,16 +47,16 @@ class _Reference:
 
     def __init__(self, seed: int) -> None:
         run = run_episode(OpenLoop(), "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
-        self.pitch = _amplitude(run["theta"])
-        self.period_steps = int(run["period"])  # the developed LCO's
+        self.pitch = _amplitude(run.theta)
+        self.period_steps = int(run.period)  # the developed LCO's
 
 
 def meets_target(controller: Controller, seed: int = 0, reference: _Reference | None = None) -> TargetResult:
     """Run the target episode with ``controller`` and judge it."""
     reference = reference or _Reference(seed)
     run = run_episode(controller, "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
-    theta = run["theta"]
-    struck = run["termination"] is not None
+    theta = run.theta
+    struck = run.termination is not None
     threshold = (1.0 - TARGET_REDUCTION) * reference.pitch
     # below the threshold for the last period (and the step that ends it)
     cycles = None if struck else cycles_below(theta, threshold, reference.period_steps + 1, 1.0, reference.period_steps)
@@ -68,16 +69,16 @@ def meets_target(controller: Controller, seed: int = 0, reference: _Reference | 
         and not struck
         and rest <= REST_PITCH
     )
-    return TargetResult(bool(met), reduction, cycles, rest, run["termination"] == "ground")
+    return TargetResult(bool(met), reduction, cycles, rest, run.termination == "ground")
 
 
 class TargetCallback(BaseCallback):
     """Every ``every`` environment steps, run the target episode; record the wall time (from the
     start of training) at which it is first met and, with ``stop=True``, stop training there."""
 
-    def __init__(self, every: int, normalize=None, stop: bool = True, log=print) -> None:
+    def __init__(self, every: int, spec: PolicyFile, stop: bool = True, log=print) -> None:
         super().__init__()
-        self.every, self.normalize, self.stop, self.log = every, normalize, stop, log
+        self.every, self.spec, self.stop, self.log = every, spec, stop, log
         self.met_at: float | None = None
         self.met_steps: int | None = None
         self._next = every
@@ -92,7 +93,8 @@ class TargetCallback(BaseCallback):
             return True
         self._next += self.every
         self._reference = self._reference or _Reference(0)
-        result = meets_target(PPOController.live(self.model, self.normalize), reference=self._reference)
+        actor = MLPActor(self.spec, actor_from_sb3(self.model.policy, self.spec))
+        result = meets_target(PolicyController.from_actor(actor), reference=self._reference)
         elapsed = time.perf_counter() - self._start
         cycles = "-" if result.cycles_to_suppress is None else f"{result.cycles_to_suppress:.1f}"
         self.log(

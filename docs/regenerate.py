@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 import re
 import sys
@@ -70,6 +69,7 @@ class Run:
 
     def __init__(self, figures: bool, out: Path = FIGURES) -> None:
         self.figures, self.out = figures, out
+        self.timings: dict[str, tuple[float, str]] = {}  # split -> (seconds, load) of the benchmark runs
 
     @functools.cached_property
     def onset(self) -> dict:
@@ -93,14 +93,24 @@ class Run:
         return onset_sweep(Plate(), list(MORE_HEIGHTS), SweepSettings())
 
     @functools.cached_property
-    def evaluation(self) -> dict:
+    def evaluation(self):
+        """The benchmark's validation split on every tier (what the checked blocks show)."""
+        return self._evaluate("validation", [])
+
+    @functools.cached_property
+    def test_evaluation(self):
+        """The test split with the stability searches, and the figures (the long blocks)."""
+        return self._evaluate("test", ["--envelope", *(["--plots"] if self.figures else [])])
+
+    def _evaluate(self, split: str, options: list[str]):
+        from agents.benchmark import BenchmarkResult
         from agents.evaluate import main as evaluate
 
-        out = self.out if self.figures else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
-        self.evaluation_load, began = _load(), time.perf_counter()
-        evaluate(["--out", str(out), *(["--plots"] if self.figures else [])])
-        self.evaluation_seconds = time.perf_counter() - began
-        return json.loads((out / "evaluation.json").read_text())
+        out = self.out if self.figures and options else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
+        load, began = _load(), time.perf_counter()
+        evaluate(["--split", split, "--out", str(out), *options])
+        self.timings[split] = (time.perf_counter() - began, load)
+        return BenchmarkResult.load(out / "evaluation.json")
 
 
 def _share(x: float, digits: int = 1) -> str:
@@ -440,10 +450,14 @@ def x0_table(run: Run) -> str:
 
 
 # -- control.md ------------------------------------------------------------------------------
-from agents.figures import NAMES as CONTROLLER_NAMES  # noqa: E402
+PROBE_NAMES = {"bang_bang": "bang-bang (probe)", "constant_moment": "constant moment (probe)",
+               "biased_loop": "biased loop (probe)", "biased_lqg": "gain-scheduled LQG + 0.1 (probe)"}  # fmt: skip
 
-NAMES = {**CONTROLLER_NAMES, "bang_bang": "bang-bang (probe)", "constant_moment": "constant moment (probe)",
-         "biased_loop": "biased loop (probe)"}  # fmt: skip
+
+def _name(name: str) -> str:
+    from agents.baselines import label
+
+    return PROBE_NAMES.get(name) or label(name)
 
 
 def identified_model(run: Run) -> str:
@@ -475,147 +489,210 @@ def tiers_table(run: Run) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for name, tier in TIERS.items():
-        env = tier.settings
+        env = tier.training_arguments()
         actuator, sensors = env.get("actuator"), env.get("sensors")
         act = "ideal"
         if actuator is not None:
             unit = "semichord" if actuator.time_constant == 1 else "semichords"
             act = f"{actuator.time_constant:g} {unit}, {actuator.rate_limit:g} per semichord, {actuator.delay} steps"
-        names = env.get("observations", ("h", "h_rate", "theta", "theta_rate"))
+        names = (*env.get("observations", ("h", "h_rate", "theta", "theta_rate")), "reduced_speed", "height")
         noise = {} if sensors is None else sensors.noise
         measured = ", ".join(f"{n} ({noise[n]:g})" if n in noise else n for n in names)
         measured += f"; {0 if sensors is None else sensors.delay} steps"
-        speeds = env.get("speed_range")
-        heights = env.get("height_range")
-        v = "1.95" if speeds is None else f"{speeds[0]:g}–{speeds[1]:g}"
-        h = "0.5" if heights is None else f"{heights[0]:g}–{heights[1]:g}"
+        (v0, v1), (h0, h1) = env["speed_range"], env["height_range"]
+        h = f"{h0:g}–{h1:g}"
         if env.get("free_air_probability"):
             h += f", free air {env['free_air_probability']:.0%}"
         gust = env.get("gust")
         air = "still"
         if gust is not None:
             air = f"{SPECTRA[gust.spectrum]} turbulence, σ_w/U = {gust.intensity:g}, L = {gust.scale_length:g} c"
-        lines.append(f"| {name} | `{tier.id}` | {act} | {measured} | {v} | {h} | {air} |")
+        lines.append(f"| {name} | `{tier.id}` | {act} | {measured} | {v0:g}–{v1:g} | {h} | {air} |")
     return "\n".join(lines)
 
 
+def splits_table(run: Run) -> str:
+    from agents.splits import CATEGORIES, SPLITS
+
+    lines = ["| tier | split | " + " | ".join(c.replace("_", " ") for c in CATEGORIES) + " | seeds per case |",
+             "|---" * (len(CATEGORIES) + 3) + "|"]  # fmt: skip
+    for tier in SPLITS["test"]:
+        for split in ("validation", "test"):
+            cases = SPLITS[split][tier]
+            counts = [sum(c.category == k for c in cases) for k in CATEGORIES]
+            lines.append(f"| {tier} | {split} | " + " | ".join(map(str, counts)) + f" | {len(cases[0].seeds)} |")
+    return "\n".join(lines)
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return float(np.mean(values)) if values else math.nan
+
+
 def gaming_probes(run: Run) -> str:
-    from agents.controllers import GainScheduledLQG, OpenLoop
-    from agents.evaluate import DESIGN_POINT, evaluate_cell, tier_schedule
+    from agents.baselines import build_controllers, tier_schedule
+    from agents.benchmark import evaluate_case
     from agents.probes import probes
+    from agents.splits import split_cases
 
-    controllers = {"open_loop": OpenLoop(), "gain_scheduled_lqg": GainScheduledLQG(tier_schedule("ideal")), **probes()}
-    rows = evaluate_cell(controllers, "ideal", *DESIGN_POINT, list(range(5)), 2000)
-    v, h = DESIGN_POINT
-    lines = [
-        f"Ideal tier, V = {v:g}, H = {h:g}, from the developed LCO, seeds 0–4 (means):",
-        "",
-        "| controller | return | suppressed | pitch oscillation (rad) | static offset (rad) | cycles to settle "
-        "| RMS moment | saturated |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for row in rows:
-        s = row["summary"]
-        settle = s["cycles_to_settle"]
-        settled = "never" if settle["mean"] is None else f"{settle['mean']:.1f}"
-        lines.append(
-            f"| {NAMES[row['controller']]} | {s['return']['mean']:.0f} | {s['suppressed']}/{s['episodes']} | "
-            f"{s['pitch_oscillation']['mean']:.4f} | {s['pitch_offset']['mean']:+.4f} | {settled} | "
-            f"{s['rms_moment']['mean']:.4f} | {_share(s['saturation']['mean'], 0)} |"
-        )
-    return "\n".join(lines).replace("+-", "−").replace("| -", "| −")
-
-
-def tier_results(run: Run) -> str:
-    result = run.evaluation
     blocks = []
-    for tier, part in result["tiers"].items():
-        cells = list(dict.fromkeys((c["V"], c["H"]) for c in part["cases"]))
+    for tier in ("ideal", "realistic"):
+        schedule = tier_schedule(tier)
+        controllers = {**build_controllers(tier, [], schedule), **probes(tier, schedule)}
+        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told"):
+            controllers.pop(name)
+        case = split_cases("validation", tier)[0]
+        result = evaluate_case(controllers, tier, case, 2000)
         lines = [
-            f"**{tier}** ({len(cells)} cells: V ∈ {{{', '.join(f'{v:g}' for v in sorted({c[0] for c in cells}))}}} × "
-            f"H ∈ {{{', '.join(_height(h) for h in dict.fromkeys(c[1] for c in cells))}}}, "
-            f"{result['seeds']} seeds each):",
+            f"{tier} tier, {case.describe()}, from the {result.start.replace('_', '-')} start, seeds "
+            f"{', '.join(map(str, case.seeds))} (means):",
             "",
-            "| controller | mean return | worst cell | suppressed | cycles to suppress | ended early "
-            "| worst offset (rad) | RMS moment | saturated |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| controller | normalised | success | RMS pitch, last half (rad) | static offset (rad) | RMS moment "
+            "| saturated |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for name in dict.fromkeys(c["controller"] for c in part["cases"]):
-            mine = [c["summary"] for c in part["cases"] if c["controller"] == name]
-            episodes = [e for c in part["cases"] if c["controller"] == name for e in c["episodes"]]
-            returns = [s["return"]["mean"] for s in mine]
-            cycles = [e["cycles_to_suppress"] for e in episodes if e["cycles_to_suppress"] is not None]
-            cycles_text = "–" if not cycles else f"{np.mean(cycles):.1f} (max {max(cycles):.1f})"
-            held = [abs(e["pitch_offset"]) for e in episodes if not e["terminated"]]
+        for name, scores in result.scores.items():
             lines.append(
-                f"| {NAMES[name]} | {np.mean(returns):.0f} | {min(returns):.0f} | "
-                f"{sum(e['suppressed'] for e in episodes)}/{len(episodes)} | {cycles_text} | "
-                f"{sum(e['terminated'] for e in episodes)} | {max(held, default=math.nan):.4f} | "
-                f"{np.mean([e['rms_moment'] for e in episodes]):.4f} | "
-                f"{_share(float(np.mean([e['saturation'] for e in episodes])), 0)} |"
+                f"| {_name(name)} | {_mean(s.normalised for s in scores):.3f} | "
+                f"{sum(s.success for s in scores)}/{len(scores)} | "
+                f"{_mean(s.regulation.rms_pitch for s in scores):.4f} | "
+                f"{_mean(s.regulation.pitch_offset for s in scores):+.4f} | "
+                f"{_mean(s.effort.rms_moment for s in scores):.4f} | "
+                f"{_share(_mean(s.effort.saturation for s in scores), 0)} |"
             )
         blocks.append("\n".join(lines))
-    return "\n\n".join(blocks)
+    return "\n\n".join(blocks).replace("+-", "−").replace("| -", "| −").replace("−0.000 |", "0.000 |")
 
 
-def flutter_speeds(run: Run) -> str:
-    result = run.evaluation
+def _results(result) -> str:
     blocks = []
-    for tier, part in result["tiers"].items():
-        rows = part["flutter_speeds"]
-        if not rows:
-            continue
-        names = list(dict.fromkeys(r["controller"] for r in rows))
-        lines = [f"| {tier}: H | " + " | ".join(NAMES[n] for n in names) + " |", "|---" * (len(names) + 1) + "|"]
-        for h in dict.fromkeys(r["H"] for r in rows):
-            found = {r["controller"]: r["flutter_speed"] for r in rows if r["H"] == h}
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier]
+        flutter = [c for c in cases if c.fluttering]
+        seeds = len(flutter[0].scores["open_loop"])
+        lines = [
+            f"**{tier}** ({len(flutter)} fluttering cases × {seeds} seeds; "
+            f"{len(cases) - len(flutter)} do-no-harm cases):",
+            "",
+            "| controller | IQM [95 % CI] | mean | median | P(> GS-LQG) [95 % CI] | success | ended early "
+            "| do no harm | RMS moment | saturated | rate-limited |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, agg in result.aggregates[tier].items():
+            episodes = [s for c in flutter for s in c.scores[name]]
+            harm = result.do_no_harm[tier][name]
+            poi = agg.probability_of_improvement
+            better = "reference" if poi is None else f"{poi.value:.2f} [{poi.low:.2f}, {poi.high:.2f}]"
             lines.append(
-                f"| {_height(h)} | "
-                + " | ".join("> 4" if found[n] is None else f"{found[n]:.2f}" for n in names)
-                + " |"
+                f"| {_name(name)} | {agg.iqm.value:.3f} [{agg.iqm.low:.3f}, {agg.iqm.high:.3f}] | "
+                f"{agg.mean.value:.3f} | {agg.median.value:.3f} | {better} | "
+                f"{sum(s.success for s in episodes)}/{len(episodes)} | {sum(s.terminated for s in episodes)} | "
+                f"{harm.harmless}/{harm.episodes} | {_mean(s.effort.rms_moment for s in episodes):.4f} | "
+                f"{_share(_mean(s.effort.saturation for s in episodes), 0)} | "
+                f"{_share(_mean(s.effort.rate_limited for s in episodes), 0)} |"
             )
         blocks.append("\n".join(lines))
-    return "\n\n".join(blocks)
+    return "\n\n".join(blocks).replace("−0.000", "0.000").replace("-0.000", "0.000")
 
 
-def held_out(run: Run) -> str:
-    from agents.evaluate import HELD_OUT
+def validation_results(run: Run) -> str:
+    return _results(run.evaluation)
+
+
+def test_results(run: Run) -> str:
+    return _results(run.test_evaluation)
+
+
+def test_categories(run: Run) -> str:
+    """IQM of the normalised score per category of the test split."""
+    from rliable import metrics
+
+    from agents.benchmark import score_matrix
+
+    result = run.test_evaluation
+    blocks = []
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier and c.fluttering]
+        categories = list(dict.fromkeys(c.category for c in cases))
+        lines = [f"| {tier} | " + " | ".join(f"{k} ({sum(c.category == k for c in cases)})" for k in categories) + " |",
+                 "|---" * (len(categories) + 1) + "|"]  # fmt: skip
+        for name in result.controllers(tier):
+            cells = [f"{metrics.aggregate_iqm(score_matrix([c for c in cases if c.category == k], name)):.3f}"
+                     for k in categories]  # fmt: skip
+            lines.append(f"| {_name(name)} | " + " | ".join(cells) + " |")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks).replace("-0.000", "0.000")
+
+
+def equal_information(run: Run) -> str:
+    from agents.aggregates import difference
+    from agents.benchmark import score_matrix
 
     result = run.evaluation
-    cases = ", ".join(
-        f"({c.reduced_speed:g}, {_height(c.height)}"
-        + "".join(f", {k} = {v:g}" for k, v in vars(c.plate).items() if v != getattr(Plate(), k))
-        + f", seed {c.seed})"
-        for c in HELD_OUT
+    parts = []
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier]
+        gap = difference(score_matrix(cases, "gain_scheduled_lqg"), score_matrix(cases, "gain_scheduled_lqg_told"))
+        parts.append(f"{tier} {gap.value:+.4f} [{gap.low:+.4f}, {gap.high:+.4f}]")
+    return (
+        (
+            "IQM of the gain-scheduled LQG scheduled on its measurements minus that of the one told V and H "
+            "(validation split, 95 % interval): " + "; ".join(parts) + "."
+        )
+        .replace("-0.", "−0.")
+        .replace("+0.0000", "0.0000")
     )
-    lines = [f"The cases (V, H, plate changes from Table 1, seed): {cases}.", ""]
-    for tier, part in result["tiers"].items():
-        if "held_out" not in part:
-            continue
-        lines += [f"| {tier} | mean return | worst case | suppressed | ended early |", "|---|---|---|---|---|"]
-        for name in dict.fromkeys(r["controller"] for r in part["held_out"]):
-            mine = [r["episodes"][0] for r in part["held_out"] if r["controller"] == name]
-            returns = [e["return"] for e in mine]
-            lines.append(
-                f"| {NAMES[name]} | {np.mean(returns):.0f} | {min(returns):.0f} | "
-                f"{sum(e['suppressed'] for e in mine)}/{len(mine)} | {sum(e['terminated'] for e in mine)} |"
-            )
-        lines.append("")
-    return "\n".join(lines).rstrip()
+
+
+def hard_tier(run: Run) -> str:
+    result = run.evaluation
+    cases = [c for c in result.cases if c.tier == "hard" and c.fluttering]
+    lines = []
+    for name in ("gain_scheduled_lqg", "velocity_feedback"):
+        episodes = [s for c in cases for s in c.scores[name]]
+        strikes = sum(s.recovery.ground_strike for s in episodes)
+        ended = sum(s.terminated for s in episodes)
+        lines.append(
+            f"the {_name(name)} ends {ended} of its {len(episodes)} episodes early ({strikes} at the ground), "
+            f"saturates {_share(_mean(s.effort.saturation for s in episodes), 0)} of its commands and meets the "
+            f"rate limit in {_share(_mean(s.effort.rate_limited for s in episodes), 0)} of the steps"
+        )
+    return "On the hard tier's validation cases " + "; ".join(lines) + "."
+
+
+def envelope_table(run: Run) -> str:
+    from agents.episodes import RECOVERY, SEARCH
+
+    result = run.test_evaluation
+    blocks = []
+    for tier in dict.fromkeys(e.tier for e in result.envelope):
+        rows = [e for e in result.envelope if e.tier == tier]
+        names = list(dict.fromkeys(e.controller for e in rows))
+        lines = [f"| {tier}: H | " + " | ".join(_name(n) for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+        for h in dict.fromkeys(e.height for e in rows):
+            found = {e.controller: e for e in rows if e.height == h}
+            cells = []
+            for n in names:
+                e = found[n]
+                flutter = f"> {SEARCH.stop:g}" if e.flutter_speed is None else f"{e.flutter_speed:.2f}"
+                recovery = f"< {RECOVERY.start:g}" if e.recovery_speed is None else f"{e.recovery_speed:.2f}"
+                cells.append(f"{flutter} / {recovery}")
+            lines.append(f"| {_height(h)} | " + " | ".join(cells) + " |")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
 
 
 def lqg_margins(run: Run) -> str:
-    result = run.evaluation
-    rows = result["tiers"]["realistic"]["margins"]
-    heights = list(dict.fromkeys(r["H"] for r in rows))
+    rows = run.evaluation.margins
+    heights = list(dict.fromkeys(r["height"] for r in rows))
     lines = [
         "| V | " + " | ".join(f"H = {_height(h)}" for h in heights) + " |",
         "|---" * (len(heights) + 1) + "|",
     ]
-    for v in dict.fromkeys(r["V"] for r in rows):
+    for v in dict.fromkeys(r["reduced_speed"] for r in rows):
         cells = []
         for h in heights:
-            m = next(r for r in rows if r["V"] == v and r["H"] == h)
+            m = next(r for r in rows if r["reduced_speed"] == v and r["height"] == h)
             cells.append(f"{m['gain_lower']:.2f}–{m['gain_upper']:.2f}, {m['phase']:.0f}°, {m['delay']:.2f}")
         lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -626,9 +703,9 @@ DESIGN_CELLS = ((2.2, 0.5), (2.4, 0.5), (2.1, 0.25), (2.3, 0.25), (2.4, 1.0), (2
 
 
 def schedule_design(run: Run) -> str:
+    from agents.baselines import SCHEDULE_LENGTH
     from agents.controllers import LQG
     from agents.episodes import run_episode
-    from agents.evaluate import SCHEDULE_LENGTH
     from agents.linear_model import identify
     from agents.lqg import LQGWeights, design_lqg
     from flutter_env.envs.tiers import TIERS
@@ -656,17 +733,26 @@ def schedule_design(run: Run) -> str:
             design = design_lqg(models[cell], settings["actuator"], settings["sensors"], measured,
                                 LQGWeights(control_weight=weight))  # fmt: skip
             episode = run_episode(LQG(design, measured), "realistic", *cell, 0, 2000)
-            cells.append(f"{np.sum(episode['rewards']):.0f}" + (" G" if episode["termination"] else ""))
+            cells.append(f"{np.sum(episode.rewards):.0f}" + (" G" if episode.termination else ""))
         lines.append(f"| {weight:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def evaluate_time(run: Run) -> str:
     _ = run.evaluation  # the timed run (the one the result blocks use, when they are regenerated with it)
-    seconds = run.evaluation_seconds
+    seconds, load = run.timings["validation"]
     return (
-        f"`python -m agents.evaluate --plots` took {duration(seconds)} here ({time.strftime('%Y-%m-%d')}, "
-        f"{run.evaluation_load}, LCO cache warm)."
+        f"`python -m agents.evaluate` (the validation split, every tier) took {duration(seconds)} here "
+        f"({time.strftime('%Y-%m-%d')}, {load}, numba's and the LCO cache warm)."
+    )
+
+
+def test_time(run: Run) -> str:
+    _ = run.test_evaluation
+    seconds, load = run.timings["test"]
+    return (
+        f"`python -m agents.evaluate --split test --envelope --plots` took {duration(seconds)} here "
+        f"({time.strftime('%Y-%m-%d')}, {load}, numba's and the LCO cache warm)."
     )
 
 
@@ -689,13 +775,18 @@ BLOCKS = [
     Block("x0", "validation.md", "checked", x0_table),
     Block("identified_model", "control.md", "checked", identified_model),
     Block("tiers", "control.md", "checked", tiers_table),
+    Block("splits", "control.md", "checked", splits_table),
     Block("gaming_probes", "control.md", "checked", gaming_probes),
-    Block("tier_results", "control.md", "checked", tier_results),
-    Block("flutter_speeds", "control.md", "checked", flutter_speeds),
-    Block("held_out", "control.md", "checked", held_out),
+    Block("validation_results", "control.md", "checked", validation_results),
+    Block("equal_information", "control.md", "checked", equal_information),
+    Block("hard_tier", "control.md", "checked", hard_tier),
+    Block("test_results", "control.md", "long", test_results),
+    Block("test_categories", "control.md", "long", test_categories),
+    Block("envelope", "control.md", "long", envelope_table),
     Block("lqg_margins", "control.md", "checked", lqg_margins),
     Block("schedule_design", "control.md", "checked", schedule_design),
     Block("evaluate_time", "control.md", "measured", evaluate_time),
+    Block("test_time", "control.md", "measured", test_time),
 ]
 
 

@@ -6,6 +6,9 @@ in another file it would load and run the old code (seen here: ``coupled.step`` 
 ``advance_wake`` and gave the old trajectories). Keying the whole cache by a hash of every
 source file of the package makes any change recompile everything once, and two checkouts of
 different versions (``benchmarks/bench_revisions.py``) keep their own caches side by side.
+The environment layer (``envs/``) is left out of the hash: it holds no compiled code, and the
+physics never imports it (``tests/test_layers.py``), so no compiled function can depend on it;
+editing the environment does not recompile the physics.
 """
 
 from __future__ import annotations
@@ -19,12 +22,17 @@ __all__ = ["source_digest", "cache_folder", "use_source_keyed_cache"]
 
 # enough hex digits that two versions of the sources never share a folder by chance
 DIGEST_LENGTH = 16
+# folders under the package whose sources compiled code cannot depend on (see the docstring)
+UNHASHED = ("envs",)
 
 
 def source_digest(root: Path) -> str:
-    """Hash of every ``.py`` file under ``root``: their paths relative to it and their bytes."""
+    """Hash of every ``.py`` file under ``root`` but those in :data:`UNHASHED` folders: their paths
+    relative to it and their bytes."""
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
+        if path.relative_to(root).parts[0] in UNHASHED:
+            continue
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())

@@ -14,9 +14,14 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TextIO
 
-__all__ = ["Progress", "track", "LINE_INTERVAL", "duration"]
+__all__ = ["Progress", "track", "LINE_INTERVAL", "SETTLED_SHARE", "duration"]
 
 LINE_INTERVAL = 30.0  # seconds between progress lines off a terminal: a few a minute, not a flood
+# No time left is estimated before this share of the work (and at least SETTLED_UNITS of it) is
+# done: the first units carry the start-up (numba compiling, caches filling) and would put the
+# estimate off by orders of magnitude.
+SETTLED_SHARE = 0.05
+SETTLED_UNITS = 3
 
 
 def duration(seconds: float) -> str:
@@ -74,11 +79,14 @@ class Progress:
         self._last = time.perf_counter()
         self._start = self._last if start is None else start
         self._bar = None
+        self._shown: int | None = None  # the count of the last line shown
         isatty = getattr(self.stream, "isatty", None)
         if isatty is not None and isatty():
             from tqdm.auto import tqdm
 
             self._bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream, leave=False)
+        else:  # a first line at once: what runs now, before its first unit is done
+            self._emit(to_stream=True)
 
     def line(self) -> str:
         """The present state as one line: count, percentage, rate, elapsed and remaining time."""
@@ -91,11 +99,13 @@ class Progress:
             text += f" {self.unit}s"
         text += f", {rate:,.1f} {self.unit}s/s, {duration(elapsed)}"
         if self.total is not None and 0 < rate and self.done < self.total:
-            text += f", about {duration((self.total - self.done) / rate)} left"
+            settled = self.done >= max(SETTLED_UNITS, SETTLED_SHARE * self.total)
+            text += f", about {duration((self.total - self.done) / rate)} left" if settled else ", estimating"
         return text
 
     def _emit(self, to_stream: bool) -> None:
         text = self.line()
+        self._shown = self.done
         if to_stream:
             print(text, file=self.stream, flush=True)
         if self.log_file is not None:
@@ -113,12 +123,14 @@ class Progress:
             self._emit(to_stream=self._bar is None)
 
     def close(self) -> None:
-        """Remove the bar (terminal) or write the final line (elsewhere), and log it."""
+        """Remove the bar (terminal) or write the final line (elsewhere), and log it, once: not
+        again if the last update's line already said it."""
         in_terminal = self._bar is not None
         if in_terminal:
             self._bar.close()
             self._bar = None
-        self._emit(to_stream=not in_terminal)
+        if self._shown != self.done or in_terminal:
+            self._emit(to_stream=not in_terminal)
 
     def __enter__(self) -> Progress:
         return self

@@ -25,6 +25,7 @@ REWARD_THRESHOLD = 1800.0
 TIER_IDS = {
     "PlateFlutterGroundRealistic-v0": "realistic",
     "PlateFlutterGroundDisturbed-v0": "disturbed",
+    "PlateFlutterGroundHard-v0": "hard",
 }
 
 

@@ -39,6 +39,27 @@ def test_rate_limit_ramps_linearly_then_holds():
     assert np.all(ends[25:] == command) and np.all(means[25:] == command)
 
 
+@pytest.mark.parametrize("tau", [1e3, 1e9, 1e15, 1e300])
+def test_a_slow_lag_keeps_its_precision(tau):
+    """From rest towards ``command``, the first step delivers ``command * (x/2 - x^2/6 + ...)`` with
+    ``x = step / tau``: tiny and positive however slow the lag (1 - exp(-x) would cancel to nothing
+    or to a wrong sign)."""
+    command = 0.1
+    means, ends = delivered(Actuator(time_constant=tau), command, 1)
+    x = STEP / tau
+    assert means[0] == pytest.approx(command * (x / 2 - x * x / 6), rel=1e-9)
+    assert ends[0] == pytest.approx(command * (x - x * x / 2), rel=1e-9)
+
+
+def test_the_rate_limit_reports_when_it_binds():
+    state = ActuatorState(Actuator(time_constant=1.0, rate_limit=0.05), STEP)
+    bound = [(state.apply(0.1), state.rate_limited)[1] for _ in range(40)]
+    assert bound[0] and not bound[-1]  # binds while the lag would be faster than the limit
+    ideal = ActuatorState(Actuator(), STEP)
+    ideal.apply(1.0)
+    assert not ideal.rate_limited
+
+
 def test_transport_delay_holds_the_command_back_by_its_steps():
     means, _ = delivered(Actuator(delay=7), 0.03, 12)
     assert np.all(means[:7] == 0.0) and np.all(means[7:] == 0.03)
@@ -126,7 +147,7 @@ def test_the_batched_vector_env_matches_single_envs_with_actuator_and_sensors():
         (lambda: Actuator(delay=True), "delay"),
         (lambda: Sensors(noise={"theta": -0.1}), "noise"),
         (lambda: Sensors(delay=2.5), "delay"),
-        (lambda: PlateFlutterGroundEnv(sensors=Sensors(noise={"cn": 0.1})), "not observed"),
+        (lambda: PlateFlutterGroundEnv(sensors=Sensors(noise={"thta": 0.1})), "cannot be observed"),
         (lambda: PlateFlutterGroundEnv(actuator="slow"), "actuator"),
     ],
 )

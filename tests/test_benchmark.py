@@ -1,5 +1,5 @@
-"""The benchmark: task tiers, switch-on starts, LQG designs and schedules, the flutter-speed search,
-honest scores against gaming probes, and the held-out set."""
+"""The benchmark: task tiers, switch-on starts, LQG designs and schedules, the stability searches,
+and honest scores against gaming probes."""
 
 import json
 import math
@@ -9,19 +9,22 @@ import numpy as np
 import pytest
 
 import flutter_env  # noqa: F401  (registers the ids)
+from agents.baselines import DESIGN_POINT, SCHEDULE_LENGTH, SCHEDULE_WEIGHTS, build_controllers, tier_schedule
+from agents.benchmark import REFERENCE, evaluate_case, run_benchmark
 from agents.controllers import GainScheduledLQG, OpenLoop, VelocityFeedback
-from agents.episodes import SEARCH, closed_loop_flutter_speed, run_episode
-from agents.evaluate import DESIGN_POINT, HELD_OUT, SCHEDULE_LENGTH, SCHEDULE_WEIGHTS, evaluate_cell, main
+from agents.episodes import SEARCH, closed_loop_flutter_speed, recovers, recovery_envelope, run_episode
 from agents.linear_model import LinearModel, identify
 from agents.lqg import GainSchedule, augmented_plant, build_schedule, design_lqg, loop_margins
-from agents.metrics import SUPPRESSED_PITCH, episode_metrics
 from agents.probes import probes
+from agents.scores import SUPPRESSED_PITCH, score_episode
+from agents.splits import split_cases
 from flutter_env import Plate, WakeSettings
 from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
 from flutter_env.envs.lco_cache import SWITCH_ON_PITCH, switch_on_state
+from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS, make_tier
 from flutter_env.params import SolverSettings
-from flutter_env.registration import REWARD_THRESHOLD, TIER_IDS
+from flutter_env.registration import TIER_IDS
 from flutter_env.simulation import Simulation, SimulationError
 from flutter_env.stability import critical_speed_from_damping
 
@@ -40,6 +43,7 @@ def test_tiers_are_registered_with_their_sensors_and_a_batched_vector_env(env_id
     assert info["start"] == "switch_on" and info["cycle_steps"] > 100  # the open loop strikes before a cycle forms
     obs, _, _, _, info = env.step(np.ones(1, dtype=np.float32))
     assert info["commanded_moment"] == pytest.approx(0.1) and info["control_moment"] == 0.0  # 3 steps of delay
+    assert not info["rate_limited"]
     vector = gym.make_vec(env_id, num_envs=2, speed_range=(2.2, 2.2), height_range=(0.5, 0.5))
     observations, _ = vector.reset(seed=3)
     assert observations.shape == (2, 3) and type(vector).__name__ == "PlateFlutterGroundVectorEnv"
@@ -62,6 +66,54 @@ def test_free_air_draws_follow_their_probability():
     share = sum(h is None for h in heights) / len(heights)
     assert 0.12 < share < 0.28  # 0.2 +- 2.8 standard deviations of 200 draws
     assert all(h is None or 0.25 <= h <= 1.0 for h in heights)
+
+
+def test_the_operating_point_channels_measure_airspeed_and_height_with_the_tiers_noise():
+    env = make_tier("realistic", observations=("theta", *OPERATING_POINT), start="disturbance")
+    readings = []
+    for seed, height in ((0, 0.5), (1, None)):
+        env.reset(seed=seed, options={"reduced_speed": 2.1, "height": height})
+        readings.append(np.array([env.step(np.zeros(1))[0][1:] for _ in range(400)]))
+    near, free = readings
+    sigma = TIERS["realistic"].settings["sensors"].noise
+    assert np.mean(near, axis=0) == pytest.approx([2.1, 0.5], abs=0.01)
+    assert np.std(near, axis=0) == pytest.approx([sigma["reduced_speed"], sigma["height"]], rel=0.15)
+    assert np.mean(free[:, 1]) == pytest.approx(4.0, abs=0.01)  # the altimeter's out-of-range reading
+
+
+def test_observing_more_channels_does_not_change_the_noise_of_the_others():
+    """The env draws every channel's noise at every step, so controllers that read different
+    channels meet the same noise on a seed (the benchmark's equal terms)."""
+    pitch = []
+    for observations in (("theta",), ("h", "theta", "theta_rate", *OPERATING_POINT)):
+        env = make_tier("realistic", observations=observations, start="disturbance")
+        obs, _ = env.reset(seed=5, options={"reduced_speed": 2.0, "height": 0.5})
+        index = observations.index("theta")
+        pitch.append([obs[index]] + [env.step(np.zeros(1))[0][index] for _ in range(30)])
+    np.testing.assert_array_equal(pitch[0], pitch[1])
+
+
+def test_the_hard_tier_is_registered_with_its_envelope_and_turbulence():
+    env = gym.make("PlateFlutterGroundHard-v0")
+    _, info = env.reset(seed=0)
+    hard = TIERS["hard"].settings
+    assert hard["actuator"].rate_limit < TIERS["realistic"].settings["actuator"].rate_limit
+    assert hard["gust"].intensity > TIERS["disturbed"].settings["gust"].intensity
+    assert info["height"] is None or 0.25 <= info["height"] <= 0.5
+    assert 2.1 <= info["reduced_speed"] <= 2.6
+
+
+def test_a_switch_on_state_exists_where_the_open_loop_strikes_within_two_cycles():
+    """At V = 2.6, H = 0.2 the motion grown from 0.05 rad reaches the ground within two cycles:
+    the switch-on state is grown from a smaller pitch instead, and is still the state one period
+    before the pitch passes 0.2 rad or the plate reaches the ground."""
+    args = (Plate(), 2.6, 0.2, 20, WakeSettings(), SolverSettings())
+    state = switch_on_state(*args)
+    sim = Simulation(Plate(), _flow(2.6, 0.2))
+    sim.restore(state.snapshot)
+    assert 100 < state.period < 300 and abs(sim.state[2]) < SWITCH_ON_PITCH
+    with pytest.raises(SimulationError):  # within a little more than a period it reaches the ground
+        sim.run(int(1.5 * state.period))
 
 
 def test_switch_on_state_is_one_period_before_the_pitch_first_passes_its_threshold():
@@ -155,11 +207,26 @@ def test_schedule_blends_its_neighbours_bilinearly(small_schedule):
 
 
 def test_gain_scheduled_lqg_needs_the_operating_point(small_schedule):
-    controller = GainScheduledLQG(small_schedule, ("h", "theta", "theta_rate"))
+    controller = GainScheduledLQG(small_schedule, ("h", "theta", "theta_rate"), operating_point="told")
     with pytest.raises(ValueError, match="reset info"):
         controller.reset()
     with pytest.raises(RuntimeError, match="reset"):
         controller.predict(np.zeros(3))
+    with pytest.raises(ValueError, match="reduced_speed"):  # measured: it must observe the operating point
+        GainScheduledLQG(small_schedule, ("h", "theta", "theta_rate"))
+
+
+@pytest.mark.parametrize("height", [0.5, None])
+def test_the_measured_schedule_finds_the_operating_point_and_acts_as_the_told_one(small_schedule, height):
+    observations = ("h", "theta", "theta_rate", *OPERATING_POINT)
+    measured = GainScheduledLQG(small_schedule, observations)
+    told = GainScheduledLQG(small_schedule, observations[:3], operating_point="told")
+    run = run_episode(measured, "realistic", 2.15, height, 0, 600, start="auto")
+    speed, found = measured.estimated_operating_point()
+    assert speed == pytest.approx(2.15, abs=0.005)
+    assert found == pytest.approx(height, abs=0.005) if height is not None else found is None
+    reference = run_episode(told, "realistic", 2.15, height, 0, 600, start="auto")
+    assert np.max(np.abs(run.theta - reference.theta)) < 0.01 * np.max(np.abs(reference.theta))
 
 
 def test_velocity_feedback_refuses_a_rate_the_tier_does_not_measure():
@@ -168,6 +235,30 @@ def test_velocity_feedback_refuses_a_rate_the_tier_does_not_measure():
 
 
 # -- the flutter-speed search and the scores ----------------------------------------------------
+def test_the_recovery_envelope_tries_every_grid_speed(monkeypatch):
+    """A failure band one grid step wide, below speeds that recover again: a stride search would
+    step over it, the envelope stops below it."""
+    import agents.episodes as episodes
+
+    tried = []
+
+    def fake(controller, tier, speed, height, plate=None):
+        tried.append(speed)
+        return not (2.13 <= speed <= 2.13) and speed < 3.0
+
+    monkeypatch.setattr(episodes, "recovers", fake)
+    assert recovery_envelope(OpenLoop(), "ideal", 0.5) == 2.12
+    assert tried == [round(1.5 + 0.01 * k, 10) for k in range(64)]
+
+
+def test_recovery_is_judged_on_the_large_disturbance(small_schedule):
+    """The open loop above its flutter speed does not recover from 0.2 rad; the scheduled LQG at the
+    same point does, and its trial stops once it has held the plate."""
+    controller = GainScheduledLQG(small_schedule, ("h", "theta", "theta_rate", *OPERATING_POINT))
+    assert not recovers(OpenLoop(), "realistic", 2.05, 0.5)
+    assert recovers(controller, "realistic", 2.05, 0.5)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("height", [0.5, None])
 def test_flutter_speed_search_finds_the_open_loop_flutter_speed(height):
@@ -179,55 +270,65 @@ def test_flutter_speed_search_finds_the_open_loop_flutter_speed(height):
 
 
 @pytest.mark.slow
-def test_gaming_probes_fail_the_scores_a_suppressing_controller_passes():
-    controllers = {"open_loop": OpenLoop(), "gain_scheduled_lqg": GainScheduledLQG(_ideal_schedule()), **probes()}
-    rows = {r["controller"]: r["summary"] for r in evaluate_cell(controllers, "ideal", *DESIGN_POINT, [0, 1], 2000)}
-    good = rows["gain_scheduled_lqg"]
-    assert good["suppressed"] == 2 and good["return"]["min"] >= REWARD_THRESHOLD
-    for name in ("bang_bang", "constant_moment", "biased_loop"):
-        probe = rows[name]
-        assert probe["return"]["max"] < REWARD_THRESHOLD, name
-    assert rows["bang_bang"]["saturation"]["min"] > 0.9  # the scores show what it pays
-    constant = rows["constant_moment"]
-    assert constant["suppressed"] == 0 and abs(constant["pitch_offset"]["mean"]) > SUPPRESSED_PITCH
-    biased = rows["biased_loop"]
-    assert biased["suppressed"] == 0 and biased["cycles_to_settle"]["never"] == 0  # settles, but not at zero
-    assert biased["pitch_offset"]["mean"] > 2 * SUPPRESSED_PITCH and biased["pitch_oscillation"]["max"] < 1e-3
+@pytest.mark.parametrize("tier", ["ideal", "realistic"])
+def test_gaming_probes_fail_success_or_score_below_the_reference(tier):
+    """On a fluttering validation case: a constant moment, a bang-bang, a biased loop and the
+    reference LQG with a bias each fail ``success`` or score below the reference on every seed."""
+    schedule = tier_schedule(tier)
+    controllers = {**build_controllers(tier, [], schedule), **probes(tier, schedule)}
+    case = split_cases("validation", tier)[0]
+    result = evaluate_case(controllers, tier, case, 2000)
+    assert result.fluttering
+    reference = result.scores[REFERENCE]
+    assert all(s.success for s in reference)
+    for name in ("bang_bang", "constant_moment", "biased_loop", "biased_lqg"):
+        for probe, good in zip(result.scores[name], reference):
+            assert not probe.success or probe.normalised < good.normalised - 0.05, (name, probe)
+    assert not any(s.success for s in result.scores["constant_moment"] + result.scores["biased_loop"])
+    assert min(s.effort.saturation for s in result.scores["bang_bang"]) > 0.9  # the scores show what it pays
 
 
-def _ideal_schedule() -> GainSchedule:
-    return build_schedule(speeds=(1.9, 2.0), heights=(1.0, 0.5), weights=SCHEDULE_WEIGHTS, length=SCHEDULE_LENGTH)
+def test_doing_nothing_where_nothing_flutters_is_kept_out_of_the_headline():
+    """A case whose open loop decays is a "do no harm" case: reported apart, never aggregated."""
+    case = next(c for c in split_cases("validation", "ideal") if c.category == "no_flutter")
+    result = evaluate_case({"open_loop": OpenLoop()}, "ideal", case, 2000)
+    assert not result.fluttering and result.start == "disturbance"
+    assert all(s.success for s in result.scores["open_loop"])  # doing nothing succeeds there...
+    from agents.benchmark import score_matrix
+
+    with pytest.raises(ValueError, match="no fluttering case"):  # ...and so earns nothing in the headline
+        score_matrix([result], "open_loop")
 
 
 def test_cycles_are_counted_on_the_true_pitch_not_the_measured_one():
     """A noisy sensor must not make a held plate look unsuppressed: the scores use the true state."""
     run = run_episode(OpenLoop(), "realistic", 1.9, 1.0, 0, 600)  # stable: the disturbance decays
-    assert run["start"] == "disturbance"
-    m = episode_metrics(run, 600, 15.0)
-    assert m["suppressed"] and m["pitch_oscillation"] < SUPPRESSED_PITCH
-
-
-def test_held_out_cases_lie_off_the_training_grid():
-    for case in HELD_OUT:
-        assert abs(round(case.reduced_speed / 0.01) * 0.01 - case.reduced_speed) > 1e-3
-        assert case.height is None or abs(round(case.height / 0.05) * 0.05 - case.height) > 1e-3
-        assert case.seed >= 1000
-    assert len({(c.reduced_speed, c.height) for c in HELD_OUT}) == len(HELD_OUT)
-    assert sum(c.plate != Plate() for c in HELD_OUT) >= 2
+    assert run.start == "disturbance"
+    score = score_episode(run, 600, 15.0)
+    assert score.recovery.cycles_to_suppress is not None and score.regulation.pitch_oscillation < SUPPRESSED_PITCH
 
 
 @pytest.mark.slow
-def test_evaluate_cli_writes_standard_json_for_a_small_tier_run(tmp_path):
+def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
+    from agents.benchmark import BenchmarkResult
+    from agents.evaluate import main
+
     out = tmp_path / "ev"
-    argv = ["--tiers", "realistic", "--speeds", "2.25", "--heights", "0.6", "--seeds", "2",
-            "--flutter-heights", "0.5", "--no-held-out", "--out", str(out)]  # fmt: skip
-    assert main(argv) == 0
-    result = json.loads((out / "evaluation.json").read_text(), parse_constant=lambda c: pytest.fail(c))
-    part = result["tiers"]["realistic"]
-    names = {c["controller"] for c in part["cases"]}
-    assert names == {"open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg", "ppo"}  # ppo: the committed one
-    assert all(len(c["episodes"]) == 2 for c in part["cases"])
-    assert len(part["flutter_speeds"]) == len(names) and len(part["margins"]) == 24
+    assert main(["--tiers", "realistic", "--out", str(out)]) == 0
+    text = (out / "evaluation.json").read_text()
+    data = json.loads(text, parse_constant=lambda c: pytest.fail(c))
+    assert data["benchmark_version"] == 2 and data["split"] == "validation" and data["reference"] == REFERENCE
+    assert len(data["splits"]["realistic"]) == len(split_cases("validation", "realistic"))
+    rows = data["aggregates"]["realistic"]
+    assert set(rows) == {"open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg", "gain_scheduled_lqg_told",
+                         "ppo"}  # fmt: skip
+    for name, row in rows.items():
+        assert {"iqm", "mean", "median", "probability_of_improvement"} <= set(row)
+        assert (row["probability_of_improvement"] is None) == (name == REFERENCE)
+    episode = data["cases"][0]["scores"]["ppo"][0]
+    assert {"recovery", "regulation", "effort", "normalised", "success"} <= set(episode)
+    assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
+    assert len(data["margins"]) == 24
 
 
 @pytest.mark.parametrize(
@@ -242,7 +343,7 @@ def test_tier_arguments_are_checked_by_name(kwargs, message):
     with pytest.raises(ValueError, match=message):
         make_tier("realistic", **kwargs)
     with pytest.raises(ValueError, match="unknown tier"):
-        make_tier("hard")
+        make_tier("harder")
 
 
 def test_train_config_of_a_tier_stacks_frames_and_uses_the_tier():
@@ -252,8 +353,9 @@ def test_train_config_of_a_tier_stacks_frames_and_uses_the_tier():
     arguments = config.env_arguments()
     assert config.history_length > 1 and arguments["history_length"] == config.history_length
     assert arguments["actuator"] == TIERS["realistic"].settings["actuator"] and arguments["start"] == "auto"
+    assert set(config.observed) >= set(OPERATING_POINT)  # equal information
     with pytest.raises(ValueError, match="task"):
-        TrainConfig(task="hard")
+        TrainConfig(task="harder")
 
 
 def test_envelope_cells_are_the_draws_of_the_tier():
@@ -266,27 +368,16 @@ def test_envelope_cells_are_the_draws_of_the_tier():
 
 
 @pytest.mark.slow
-def test_committed_ideal_policy_rests_at_zero_pitch_wherever_it_holds_the_plate():
-    from agents.controllers import PPOController
-    from agents.evaluate import DEFAULT_HEIGHTS, DEFAULT_POLICY, DEFAULT_SPEEDS
+@pytest.mark.parametrize("tier", ["ideal", "realistic"])
+def test_committed_policy_succeeds_on_every_fluttering_validation_case(tier):
+    from agents.baselines import committed_policies
+    from agents.controllers import PolicyController
 
-    ppo = PPOController(DEFAULT_POLICY)
-    for v in DEFAULT_SPEEDS:
-        for h in DEFAULT_HEIGHTS:
-            m = episode_metrics(run_episode(ppo, "ideal", v, h, 0, 2000, start="auto"), 2000, 15.0)
-            assert not m["terminated"] and abs(m["pitch_offset"]) <= 0.0005, (v, h, m["pitch_offset"])
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("tier", ["realistic", "disturbed"])
-def test_committed_tier_policy_suppresses_every_held_out_case(tier):
-    from agents.controllers import PPOController
-    from agents.evaluate import policy_directory
-
-    ppo = PPOController(policy_directory(tier))
-    for case in HELD_OUT:
-        run = run_episode(ppo, tier, case.reduced_speed, case.height, case.seed, 2000, case.plate, start="auto")
-        m = episode_metrics(run, 2000, 15.0)
-        assert m["suppressed"], case
-        if tier == "realistic":  # in still air it rests at zero pitch (turbulence keeps moving it)
-            assert abs(m["pitch_offset"]) <= 0.0005, (case, m["pitch_offset"])
+    (directory,) = committed_policies(tier)
+    ppo = PolicyController(directory, tier)
+    result = run_benchmark({tier: {"open_loop": OpenLoop(), "ppo": ppo}}, "validation", 2000, n_jobs=2)
+    for case in result.cases:
+        for score in case.scores["ppo"]:
+            assert score.success or not case.fluttering, (case.description, score)
+            if case.fluttering:  # resting at zero pitch
+                assert abs(score.regulation.pitch_offset) <= 0.0005, (case.description, score.regulation)

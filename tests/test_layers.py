@@ -22,6 +22,7 @@ PHYSICS = {
     "flutter_env.progress",
     "flutter_env.registration",
     "flutter_env.clusters",
+    "flutter_env.batch",  # compiled, like the modules above: numba's cache key leaves out envs/ (numba_cache.py)
 }
 ABOVE_PHYSICS = ("flutter_env.envs", "flutter_env.plots", "flutter_env.onset", "flutter_env.cli", "agents")
 

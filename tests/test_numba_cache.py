@@ -76,3 +76,17 @@ def test_cache_folder_follows_the_sources_and_is_not_nested_again(tmp_path):
     assert cache_folder(root, first) == first  # a child process inherits the folder itself
     (root / "callee.py").write_text(CALLEE.format(value=3))
     assert cache_folder(root, tmp_path / "base") != first
+
+
+def test_the_environment_layer_is_left_out_of_the_cache_key(tmp_path):
+    """Editing ``envs/`` (no compiled code, never imported by the physics: tests/test_layers.py)
+    keeps the compiled cache; editing any other source does not."""
+    _write_package(tmp_path, 1)
+    root = tmp_path / "pkg"
+    (root / "envs").mkdir()
+    (root / "envs" / "env.py").write_text("REWARD = 1\n")
+    first = cache_folder(root, tmp_path / "base")
+    (root / "envs" / "env.py").write_text("REWARD = 2\n")
+    assert cache_folder(root, tmp_path / "base") == first
+    (root / "other.py").write_text("X = 1\n")
+    assert cache_folder(root, tmp_path / "base") != first

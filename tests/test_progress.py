@@ -18,11 +18,14 @@ class Terminal(io.StringIO):
 def test_lines_off_a_terminal_give_count_rate_and_time_left(tmp_path):
     stream, log = io.StringIO(), tmp_path / "run.log"
     with Progress(10, "sweep", unit="run", stream=stream, log_file=log, interval=1e-9) as progress:
+        assert stream.getvalue().startswith("sweep: 0/10 runs (0%)")  # what runs, at once
         for _ in range(3):
             progress.update()
     lines = stream.getvalue().splitlines()
-    assert lines[0].startswith("sweep: 1/10 runs (10%)") and "runs/s" in lines[0] and "left" in lines[0]
-    assert lines[-1].startswith("sweep: 3/10 runs (30%)")  # the final line on close
+    assert lines[1].startswith("sweep: 1/10 runs (10%)") and "runs/s" in lines[1]
+    assert "estimating" in lines[1] and "left" not in lines[1]  # too few runs for an honest estimate
+    assert lines[-1].startswith("sweep: 3/10 runs (30%)") and "left" in lines[-1]
+    assert len(lines) == 4  # the final line once: the last update already said it
     assert "\r" not in stream.getvalue()
     logged = log.read_text().splitlines()
     assert len(logged) == len(lines) and logged[-1].endswith(lines[-1])
@@ -58,13 +61,14 @@ def test_runs_done_before_they_are_counted_keep_their_time(tmp_path, monkeypatch
     assert rate < 3 / 0.6 * 1.01  # three runs that each slept 0.2 s
 
 
-def test_no_line_before_the_interval():
+def test_no_line_but_the_first_before_the_interval():
     stream = io.StringIO()
     progress = Progress(None, "steps", stream=stream, interval=3600.0)
     progress.update(100)
-    assert stream.getvalue() == ""
+    assert stream.getvalue().splitlines() == [stream.getvalue().splitlines()[0]]
+    assert stream.getvalue().startswith("steps: 0 steps,")
     progress.close()
-    assert stream.getvalue().startswith("steps: 100 steps,")
+    assert stream.getvalue().splitlines()[-1].startswith("steps: 100 steps,")
 
 
 @pytest.mark.parametrize("kwargs, message", [({"total": -1}, "total"), ({"total": 3, "interval": 0.0}, "interval")])

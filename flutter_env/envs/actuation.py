@@ -99,10 +99,13 @@ class ActuatorState:
     def reset(self) -> None:
         self._queue = [0.0] * self.actuator.delay
         self.moment = 0.0  # delivered at the end of the last step
+        self.rate_limited = False  # whether the rate limit bound during the last step
         self._ideal = self.actuator.ideal
 
     def apply(self, command: float) -> float:
-        """Advance one step with ``command`` and return the mean moment delivered over it."""
+        """Advance one step with ``command`` and return the mean moment delivered over it
+        (:attr:`rate_limited` says whether the rate limit bound during the step)."""
+        self.rate_limited = False
         if self._ideal:  # what the lag below gives for no lag, no rate limit and no delay, sooner
             self.moment = command
             return command
@@ -114,6 +117,7 @@ class ActuatorState:
         if ramp <= 0.0:  # within the rate limit all step long
             self.moment, mean = self._lag(start, command, step)
             return mean
+        self.rate_limited = True
         corner = start + math.copysign(rate * min(ramp, step), command - start)
         if ramp >= step:  # rate-limited all step long
             self.moment = corner
@@ -122,29 +126,47 @@ class ActuatorState:
         return (0.5 * (start + corner) * ramp + mean * (step - ramp)) / step
 
     def _lag(self, start: float, command: float, duration: float) -> tuple[float, float]:
-        """End value and mean of the first-order lag from ``start`` over ``duration``."""
+        """End value and mean of the first-order lag from ``start`` over ``duration``.
+
+        ``1 - exp(-x)`` is written ``-expm1(-x)``: for a slow lag (``x = duration / tau`` small)
+        the difference of two numbers near 1 would lose every digit of the mean's correction.
+        """
         tau = self.actuator.time_constant
         if tau == 0.0:
             return command, command
-        decay = math.exp(-duration / tau)
-        return command + (start - command) * decay, command + (start - command) * tau / duration * (1.0 - decay)
+        x = duration / tau
+        approach = -math.expm1(-x)  # 1 - exp(-x), the share of the gap closed over the duration
+        return start + (command - start) * approach, command + (start - command) * approach / x
 
 
 class SensorState:
-    """The sensors' memory over one episode: the measurements still in transit."""
+    """The sensors' memory over one episode: the measurements still in transit.
 
-    def __init__(self, sensors: Sensors, names: tuple[str, ...]) -> None:
+    ``names`` are the observed quantities, ``known`` every quantity the sensor suite can
+    measure, in a fixed order: a suite may carry the noise of a sensor the controller does not
+    read (it applies when that quantity is observed), but a name outside ``known`` is an error.
+    Each step draws the noise of every known quantity and keeps the observed ones', so the noise
+    a channel gets from a seed does not depend on which other channels are observed (two
+    controllers that read different channels meet the same noise).
+    """
+
+    def __init__(self, sensors: Sensors, names: tuple[str, ...], known: tuple[str, ...] | None = None) -> None:
+        known = tuple(names if known is None else known)
         self.sensors = sensors
-        self._sigma = np.array([sensors.noise.get(name, 0.0) for name in names])
-        unknown = sorted(set(sensors.noise) - set(names))
+        unknown = sorted(set(sensors.noise) - set(known))
         if unknown:
-            raise ValueError(f"Sensors.noise names {unknown}, which are not observed ({list(names)})")
+            raise ValueError(f"Sensors.noise names {unknown}, which cannot be observed (observable: {list(known)})")
+        self._sigma = np.array([sensors.noise.get(name, 0.0) for name in known])
+        self._rows = [known.index(name) for name in names]
         self._queue: list[np.ndarray] = []
 
     def measure(self, values: np.ndarray, rng: np.random.Generator, reset: bool = False) -> np.ndarray:
-        """The observation of ``values`` (true, in their units): noise added, then delayed. At a
-        reset the delay line fills with the first measurement."""
-        measured = values + self._sigma * rng.standard_normal(values.shape) if self._sigma.any() else values.copy()
+        """The observation of ``values`` (true, in their units, in the order of ``names``): noise
+        added, then delayed. At a reset the delay line fills with the first measurement."""
+        if self._sigma.any():
+            measured = values + (self._sigma * rng.standard_normal(self._sigma.shape))[self._rows]
+        else:
+            measured = values.copy()
         if reset:
             self._queue = [measured] * (self.sensors.delay + 1)
         else:

@@ -48,6 +48,7 @@ __all__ = [
     "NoLimitCycle",
     "LCO_CRITERIA",
     "SWITCH_ON_PITCH",
+    "SWITCH_ON_START_PITCHES",
     "CACHE_FORMAT",
 ]
 
@@ -63,6 +64,11 @@ START_PITCH = 0.05
 # LCO amplitude at V = 1.95, H = 0.5 (0.23 rad), so switch-on and LCO starts ask for the same
 # authority; the controller is switched on one period before it.
 SWITCH_ON_PITCH = 0.2
+# Where the motion grown from START_PITCH ends (at the ground, say) within two cycles, too few
+# oscillations precede the end to measure the period: the growing motion is then grown again from
+# a pitch ten, then a hundred times smaller, which gives it the cycles to develop (its growth is
+# exponential, so each decade adds ln 10 / growth rate of travel). The first that works is used.
+SWITCH_ON_START_PITCHES = (START_PITCH, 0.1 * START_PITCH, 0.01 * START_PITCH)
 
 
 class NoLimitCycle(ValueError):
@@ -112,7 +118,7 @@ def _key(sim: Simulation, kind: str) -> str:
         "criteria": dataclasses.asdict(LCO_CRITERIA),
     }
     if kind != "lco":  # LCO keys stay as they were before switch-on states existed
-        settings.update(kind=kind, switch_on_pitch=SWITCH_ON_PITCH)
+        settings.update(kind=kind, switch_on_pitch=SWITCH_ON_PITCH, start_pitches=SWITCH_ON_START_PITCHES)
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -157,7 +163,8 @@ def switch_on_state(
     NoLimitCycle
         ``"decays"`` if the motion decays to rest, ``"unsteady"`` if it neither passes the pitch nor
         reaches the ground within the maximum length (it settles on a smaller cycle: use
-        :func:`developed_lco`), ``"failed"`` if the model fails or too few oscillations precede the end.
+        :func:`developed_lco`), ``"failed"`` if the model fails or too few oscillations precede the end
+        even of the motion grown from the smallest of :data:`SWITCH_ON_START_PITCHES`.
     """
     return _cached("switch-on", plate, reduced_speed, height, n_elements, wake, solver, contact_clearance)
 
@@ -172,9 +179,9 @@ def _cached(
     solver: SolverSettings,
     contact_clearance: float | None,
 ) -> DevelopedLCO:
-    def start() -> Simulation:
+    def start(pitch: float = START_PITCH) -> Simulation:
         flow = Flow(
-            reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=START_PITCH)
+            reduced_speed=reduced_speed, height=height, n_elements=n_elements, initial=InitialState(theta=pitch)
         )
         return Simulation(plate, flow, wake=wake, solver=solver, contact_clearance=contact_clearance)
 
@@ -201,11 +208,29 @@ def _cached(
 
 
 def _switch_on(start, reduced_speed: float, height: float | None) -> DevelopedLCO:
-    """The switch-on state: a first run finds where the growing motion ends (the pitch passes
-    :data:`SWITCH_ON_PITCH`, or the plate reaches the ground), a second identical run stops one
-    period before that and takes the snapshot."""
+    """The switch-on state grown from the first of :data:`SWITCH_ON_START_PITCHES` that leaves
+    enough oscillations before the end to measure its period (:func:`_switch_on_from`)."""
+    for pitch in SWITCH_ON_START_PITCHES[:-1]:
+        try:
+            return _switch_on_from(start, pitch, reduced_speed, height)
+        except _TooFewCycles:
+            continue
+    try:
+        return _switch_on_from(start, SWITCH_ON_START_PITCHES[-1], reduced_speed, height)
+    except _TooFewCycles as err:
+        raise NoLimitCycle("failed", str(err)) from None
+
+
+class _TooFewCycles(Exception):
+    """The growing motion ends too soon after its start to measure a period."""
+
+
+def _switch_on_from(start, pitch: float, reduced_speed: float, height: float | None) -> DevelopedLCO:
+    """The switch-on state of the motion grown from ``pitch``: a first run finds where the growing
+    motion ends (the pitch passes :data:`SWITCH_ON_PITCH`, or the plate reaches the ground), a
+    second identical run stops one period before that and takes the snapshot."""
     where = f"V = {reduced_speed}, H = {height}"
-    sim = start()
+    sim = start(pitch)
     per_semichord = sim.n_elements / 2.0
     chunk = int(round(LCO_CRITERIA.chunk * per_semichord))
     max_steps = math.ceil(LCO_CRITERIA.max_length * per_semichord)
@@ -233,10 +258,13 @@ def _switch_on(start, reduced_speed: float, height: float | None) -> DevelopedLC
     try:
         period = int(round(period_in_samples(theta[max(0, end - chunk) : end])))
     except ValueError as err:
-        raise NoLimitCycle("failed", f"no switch-on state at {where}: too few oscillations before {err}") from err
+        raise _TooFewCycles(
+            f"no switch-on state at {where}: too few oscillations before the end of the motion grown from "
+            f"{pitch:g} rad ({err})"
+        ) from None
     if end - period < 1:
-        raise NoLimitCycle("failed", f"no switch-on state at {where}: the motion ends within its first period")
-    sim = start()
+        raise _TooFewCycles(f"no switch-on state at {where}: the motion grown from {pitch:g} rad ends within a period")
+    sim = start(pitch)
     history = sim.run(end - period)
     amplitude = float(np.max(np.abs(history.theta[-period:])))
     return DevelopedLCO(sim.snapshot(), amplitude, period)

@@ -32,7 +32,14 @@ from flutter_env.params import (
 from flutter_env.registration import MAX_EPISODE_STEPS
 from flutter_env.simulation import Simulation, SimulationError, resolve_contact_clearance
 
-__all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES", "MAX_EPISODE_STEPS"]
+__all__ = [
+    "PlateFlutterGroundEnv",
+    "RewardWeights",
+    "OBSERVATION_SCALES",
+    "OPERATING_POINT",
+    "ALTIMETER_RANGE",
+    "MAX_EPISODE_STEPS",
+]
 
 # One step costs about 0.13 ms at 20 elements, 0.7 ms at 100, 4 ms at 200 and 3.4 s at 1000 (the
 # dense solve grows as N^3): above SLOW_ELEMENTS training becomes impractical (a warning),
@@ -49,7 +56,18 @@ OBSERVATION_SCALES = {
     "cn": 1.0,
     "cm": 0.2,
     "clearance": 1.0,  # chords
+    # the operating point, as an aircraft measures it: airspeed (a pitot-static probe, read as the
+    # reduced speed V) and height (a radar altimeter on the support, ALTIMETER_RANGE out of range)
+    "reduced_speed": 1.0,
+    "height": 1.0,  # chords
 }
+# The operating-point channels: constant over an episode, so the plate at rest observes them as
+# they are (a policy's "rest" zeroes only the other channels).
+OPERATING_POINT = ("reduced_speed", "height")
+# The altimeter's range in chords: it reads this in free air and above it. The ground's image
+# 8 chords away changes the flutter speed by well under 1 %, so beyond it the plate is in free air
+# for any controller.
+ALTIMETER_RANGE = 4.0
 OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
 _OPTIONS = {"reduced_speed", "height", "initial_state", "start", "gust"}
 STARTS = ("lco", "switch_on", "auto", "disturbance")
@@ -123,10 +141,16 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `cn`         | normal-force coefficient (optional)        | -                     | 1.0   |
     | `cm`         | moment coefficient about the axis (opt.)   | -                     | 0.2   |
     | `clearance`  | lowest plate point above ground (optional) | chords                | 1.0   |
+    | `reduced_speed` | measured airspeed as V (optional)       | -                     | 1.0   |
+    | `height`     | altimeter: H, or 4 out of range (optional) | chords                | 1.0   |
 
     The default set is ``("h", "h_rate", "theta", "theta_rate")``. The aerodynamic state lives in
     the wake, which the agent does not see: the loads ``cn``, ``cm`` and a history of observations
     (``history_length > 1``) are what an expert would use against that partial observability.
+    ``reduced_speed`` and ``height`` (:data:`OPERATING_POINT`) are the operating point as an
+    aircraft measures it, with the sensors' noise: a gain-scheduled controller schedules on them.
+    The altimeter sits on the support (it reads the flight height ``H``, not the plunging plate)
+    and reads ``ALTIMETER_RANGE`` = 4 chords in free air and above.
 
     ## Rewards
 
@@ -364,7 +388,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.actuator = _check_type("actuator", Actuator() if actuator is None else actuator, Actuator)
         self.sensors = _check_type("sensors", Sensors() if sensors is None else sensors, Sensors)
         self._actuator_state = ActuatorState(self.actuator, 2.0 / self.n_elements)
-        self._sensor_state = SensorState(self.sensors, self.observations)  # checks the noise names
+        self._sensor_state = SensorState(self.sensors, self.observations, tuple(OBSERVATION_SCALES))
         self._ideal_sensors = self.sensors.ideal
         self._commanded = 0.0
 
@@ -585,7 +609,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         sim = self.sim
         h, h_rate, theta, theta_rate = sim.state
         gap = clearance(sim.plate, sim.flow.height, h, theta)
-        self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, gap)
+        height = sim.flow.height
+        altitude = ALTIMETER_RANGE if height is None else min(height, ALTIMETER_RANGE)
+        self._values = (h, h_rate, theta, theta_rate, sim.cn, sim.cm, gap, sim.flow.reduced_speed, altitude)
         if sim.config.gust.on:  # the gust at the elastic axis, per U
             height = 0.0 if sim.flow.height is None else sim.flow.height
             u, w = sim.gust_velocity(np.zeros(1), np.array([height - h]))
@@ -610,7 +636,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._frames.reshape(-1).astype(np.float32)
 
     def _info(self, cause: str | None) -> dict[str, Any]:
-        h, _, theta, _, cn, cm, gap = self._values
+        h, _, theta, _, cn, cm, gap, _, _ = self._values
         return {
             "termination": cause,
             "start": self._start_kind,
@@ -620,6 +646,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             "clearance": gap,
             "control_moment": self._applied,
             "commanded_moment": self._commanded,
+            "rate_limited": self._actuator_state.rate_limited,
             "wake_size": self.sim.wake_size,
             "corrector_iterations": self.sim.last_iterations,
             "reduced_speed": self.sim.flow.reduced_speed,

@@ -5,12 +5,20 @@
 | `ideal`     | `PlateFlutterGround-v0`          | ideal; h, h', theta, theta' exact                 |
 | `realistic` | `PlateFlutterGroundRealistic-v0` | lag 1, rate 0.05, delay 3; h, theta, theta' noisy, delay 2 |
 | `disturbed` | `PlateFlutterGroundDisturbed-v0` | as realistic                                      |
+| `hard`      | `PlateFlutterGroundHard-v0`      | as realistic, rate 0.03                           |
 
 | Tier        | Envelope                                                  | Air                    |
 |-------------|-----------------------------------------------------------|------------------------|
 | `ideal`     | V = 1.95, H = 0.5 (or the ranges given)                   | still                  |
 | `realistic` | V in [1.9, 2.4], H in [0.25, 1] or free air (1 in 5)      | still                  |
 | `disturbed` | as realistic                                              | von Karman turbulence  |
+| `hard`      | V in [2.1, 2.6], H in [0.25, 0.5] or free air (1 in 5)    | severe turbulence      |
+
+Every tier's sensor suite also measures the operating point (:data:`OPERATING_POINT`: airspeed
+and the altimeter's height), with noise outside the ideal tier; a controller observes those
+channels when it asks for them (``observations=...``), and the benchmark gives them to every
+controller alike. The ideal tier trains on the realistic tier's envelope (:attr:`Tier.envelope`),
+while ``PlateFlutterGround-v0`` itself starts at V = 1.95, H = 0.5.
 
 Each tier is a set of :class:`~flutter_env.envs.plate_flutter_ground.PlateFlutterGroundEnv`
 arguments; a keyword given to ``gymnasium.make`` overrides the tier's value. Why each value is
@@ -35,12 +43,25 @@ period of 15 semichords):
   moderate turbulence) with an integral scale of 4 chords, of the order of the flight height as
   near the ground, and a new realisation at every reset. Starts are ``"auto"``: the developed
   LCO, or the switch-on state where the open loop reaches the ground first, or a disturbance
-  where it decays.
+  where it decays;
+* operating point: airspeed with 0.02 of noise in V (1 %, a pitot-static probe) and height
+  with 0.01 chords (a radar altimeter over a smooth ground), the same noise on every step.
+
+The hard tier (``hard``) is where a linear design falls short (docs/control.md shows the
+gain-scheduled LQG's strikes and saturation there):
+
+* ``rate_limit = 0.03`` per semichord: 70 % of the 0.042 that a full-authority sinusoid at the
+  flutter frequency needs, a smaller actuator whose full moment is not available at flutter;
+* envelope V in [2.1, 2.6] (from the free-air onset to 24 % above it) and H in [0.25, 0.5]
+  chords or free air (1 in 5): close to the ground, where the open loop reaches the ground within
+  two cycles over most of it and a controller is switched on in a large, fast-growing motion;
+* turbulence: von Karman with ``sigma_w / U = 0.03`` (1.7 degrees RMS, severe turbulence), the
+  same integral scale, a new realisation at every reset.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from flutter_env.envs.actuation import Actuator, Sensors
@@ -55,45 +76,67 @@ __all__ = [
     "warm_starts",
     "realistic",
     "disturbed",
+    "hard",
     "realistic_vector",
     "disturbed_vector",
+    "hard_vector",
+    "ENVELOPE",
 ]
 
 # See the module docstring for why each value is reasonable.
-_REALISTIC = {
-    "actuator": Actuator(time_constant=1.0, rate_limit=0.05, delay=3),
-    "sensors": Sensors(noise={"h": 0.002, "theta": 0.002, "theta_rate": 0.001}, delay=2),
-    "observations": ("h", "theta", "theta_rate"),
+ENVELOPE = {  # what training draws on the ideal and realistic tiers
     "speed_range": (1.9, 2.4),
     "height_range": (0.25, 1.0),
     "free_air_probability": 0.2,
     "draw_grid": (0.05, 0.05),
     "start": "auto",
 }
+_NOISE = {"h": 0.002, "theta": 0.002, "theta_rate": 0.001, "reduced_speed": 0.02, "height": 0.01}
+_REALISTIC = {
+    "actuator": Actuator(time_constant=1.0, rate_limit=0.05, delay=3),
+    "sensors": Sensors(noise=_NOISE, delay=2),
+    "observations": ("h", "theta", "theta_rate"),
+    **ENVELOPE,
+}
 _DISTURBED = {
     **_REALISTIC,
     "gust": Turbulence(intensity=0.01, scale_length=4.0, spectrum="von_karman"),
+    "random_gust": True,
+}
+_HARD = {
+    **_REALISTIC,
+    "actuator": Actuator(time_constant=1.0, rate_limit=0.03, delay=3),
+    "speed_range": (2.1, 2.6),
+    "height_range": (0.25, 0.5),
+    "gust": Turbulence(intensity=0.03, scale_length=4.0, spectrum="von_karman"),
     "random_gust": True,
 }
 
 
 @dataclass(frozen=True)
 class Tier:
-    """One task tier: its Gymnasium id and the environment arguments that define it."""
+    """One task tier: its Gymnasium id, the environment arguments that define it, and the
+    envelope its training draws from beyond them (the ideal tier's id starts at one point)."""
 
     name: str
     id: str
     settings: dict[str, Any]
+    envelope: dict[str, Any] = field(default_factory=dict)
 
     def arguments(self, **overrides: Any) -> dict[str, Any]:
         """The tier's environment arguments with ``overrides`` applied."""
         return {**self.settings, **overrides}
 
+    def training_arguments(self, **overrides: Any) -> dict[str, Any]:
+        """The arguments of the env that training on the tier draws from (its envelope)."""
+        return {**self.settings, **self.envelope, **overrides}
+
 
 TIERS = {
-    "ideal": Tier("ideal", "PlateFlutterGround-v0", {}),
+    "ideal": Tier("ideal", "PlateFlutterGround-v0", {}, ENVELOPE),
     "realistic": Tier("realistic", "PlateFlutterGroundRealistic-v0", _REALISTIC),
     "disturbed": Tier("disturbed", "PlateFlutterGroundDisturbed-v0", _DISTURBED),
+    "hard": Tier("hard", "PlateFlutterGroundHard-v0", _HARD),
 }
 
 
@@ -114,6 +157,11 @@ def disturbed(**kwargs: Any) -> PlateFlutterGroundEnv:
     return make_tier("disturbed", **kwargs)
 
 
+def hard(**kwargs: Any) -> PlateFlutterGroundEnv:
+    """Entry point of ``PlateFlutterGroundHard-v0``."""
+    return make_tier("hard", **kwargs)
+
+
 def _vector(name: str, num_envs: int, **kwargs: Any):
     from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
@@ -128,6 +176,11 @@ def realistic_vector(num_envs: int = 1, **kwargs: Any):
 def disturbed_vector(num_envs: int = 1, **kwargs: Any):
     """Vector entry point of ``PlateFlutterGroundDisturbed-v0`` (the batched vector env)."""
     return _vector("disturbed", num_envs, **kwargs)
+
+
+def hard_vector(num_envs: int = 1, **kwargs: Any):
+    """Vector entry point of ``PlateFlutterGroundHard-v0`` (the batched vector env)."""
+    return _vector("hard", num_envs, **kwargs)
 
 
 def envelope_cells(arguments: dict[str, Any]) -> list[tuple[float, float | None]]:

@@ -1,0 +1,165 @@
+"""The benchmark's controllers, designed per tier, and the committed learned policies.
+
+* ``open_loop``: zero moment;
+* ``velocity_feedback``: ``a = -(2 theta'/0.1 - 4 h'/0.05)``, gains tuned at V = 1.95, H = 0.5,
+  without the plunge-rate term where the tier does not measure it;
+* ``lqg``: one LQG designed at V = 1.95, H = 0.5 for the ideal plant, on the tier's channels;
+* ``gain_scheduled_lqg``: LQGs over the tier's envelope, designed with its actuator and sensors
+  in the loop, scheduled on the measured airspeed and altimeter (the benchmark's reference);
+* ``gain_scheduled_lqg_told``: the same designs scheduled on the exact V and H of the reset
+  info, as in the benchmark's first version (more information than the others get);
+* learned policies: policy files (:mod:`agents.policy_file`), on what they were trained on.
+
+Every controller but the told LQG observes the tier's channels and the operating point
+(:data:`~flutter_env.envs.plate_flutter_ground.OPERATING_POINT`); the env draws the same sensor
+noise for every channel whichever a controller reads, so all meet the same noise on a seed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PolicyController, VelocityFeedback
+from agents.linear_model import OUTPUTS, identify
+from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
+from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+from flutter_env.envs.tiers import TIERS
+
+__all__ = [
+    "build_controllers",
+    "tier_schedule",
+    "schedule_speeds",
+    "policy_directory",
+    "committed_policies",
+    "tier_channels",
+    "label",
+    "margins",
+    "tune_velocity_feedback",
+    "DESIGN_POINT",
+    "VELOCITY_GAINS",
+    "SCHEDULE_WEIGHTS",
+    "SCHEDULE_LENGTH",
+    "POLICIES",
+]
+
+DESIGN_POINT = (1.95, 0.5)  # (V, H) where the single-point LQG's model is identified and the gains were tuned
+VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_velocity_feedback()
+# The gain-scheduled LQG's control weight: with the reward's 0.1 the linear design saturates the
+# lagging, rate-limited actuator from a switch-on state and strikes the ground at V = 2.3,
+# H = 0.25; 1.0 keeps it on the plate over the realistic envelope (docs/control.md, its design).
+SCHEDULE_WEIGHTS = LQGWeights(control_weight=1.0)
+# Pulse-response length of the schedule's identifications: about 2.5 flutter periods. Longer
+# records let a strongly growing mode swamp the Hankel matrix (at V = 2.1, H = 0.25 a
+# 1000-step record gives a spurious second unstable pair; 200 and 400 steps agree).
+SCHEDULE_LENGTH = 400
+# The schedule's speed grid starts below every envelope's onset and steps by 0.1 to the top of
+# the tier's envelope.
+SCHEDULE_START, SCHEDULE_STEP = 1.9, 0.1
+POLICIES = Path(__file__).parent  # the committed policies: policy (ideal), policy-realistic, ...
+NAMES = {
+    "open_loop": "open loop",
+    "velocity_feedback": "velocity feedback",
+    "lqg": "single-point LQG",
+    "gain_scheduled_lqg": "gain-scheduled LQG",
+    "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
+}
+
+
+def label(name: str) -> str:
+    """A controller's name as tables and figures print it (a learned one's in capitals: PPO)."""
+    return NAMES.get(name, name.replace("_", " ").upper() if len(name) <= 4 else name.replace("_", " "))
+
+
+def policy_directory(tier: str) -> Path:
+    """Where the committed policy of a tier lives (``agents/policy`` for the ideal tier)."""
+    return POLICIES / ("policy" if tier == "ideal" else f"policy-{tier}")
+
+
+def tier_channels(tier: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """What a tier's controllers observe (its channels and the operating point), and which of
+    those the identified models output (the LQGs' measured channels)."""
+    own = tuple(TIERS[tier].settings.get("observations", OUTPUTS))
+    return own + OPERATING_POINT, tuple(name for name in own if name in OUTPUTS)
+
+
+def schedule_speeds(tier: str) -> tuple[float, ...]:
+    """The gain schedule's speeds: from 1.9 in steps of 0.1 to the top of the tier's envelope."""
+    top = TIERS[tier].training_arguments()["speed_range"][1]
+    count = int(round((top - SCHEDULE_START) / SCHEDULE_STEP)) + 1
+    return tuple(round(SCHEDULE_START + k * SCHEDULE_STEP, 10) for k in range(count))
+
+
+def tier_schedule(tier: str, n_jobs: int = 1) -> GainSchedule:
+    """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope."""
+    settings = TIERS[tier].settings
+    return build_schedule(
+        settings.get("actuator"),
+        settings.get("sensors"),
+        tier_channels(tier)[1],
+        speeds=schedule_speeds(tier),
+        heights=SCHEDULE_HEIGHTS,
+        weights=SCHEDULE_WEIGHTS,
+        length=SCHEDULE_LENGTH,
+        n_jobs=n_jobs,
+    )
+
+
+def build_controllers(
+    tier: str, policies: list[Path] | None = None, schedule: GainSchedule | None = None
+) -> dict[str, Controller]:
+    """The baselines of a tier and the learned policies in ``policies`` (each checked to be the
+    tier's: :class:`~agents.policy_file.PolicyMismatch` otherwise). ``schedule``: the
+    gain-scheduled LQG's designs when already built for this tier."""
+    observations, measured = tier_channels(tier)
+    own = observations[: -len(OPERATING_POINT)]
+    pitch_gain, plunge_gain = VELOCITY_GAINS
+    schedule = schedule or tier_schedule(tier)
+    controllers: dict[str, Controller] = {
+        "open_loop": OpenLoop(),
+        "velocity_feedback": VelocityFeedback(
+            pitch_gain, plunge_gain if "h_rate" in observations else 0.0, observations
+        ),
+        "lqg": LQG(design_lqg(identify(*DESIGN_POINT, length=1000), measured=measured), observations),
+        "gain_scheduled_lqg": GainScheduledLQG(schedule, observations, "measured"),
+        "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
+    }
+    for directory in policies or ():
+        policy = PolicyController(directory, tier)
+        name = policy.name if policy.name not in controllers else f"{policy.name}_{len(controllers)}"
+        controllers[name] = policy
+    return controllers
+
+
+def committed_policies(tier: str) -> list[Path]:
+    """The committed policy of ``tier``, if there is one."""
+    directory = policy_directory(tier)
+    return [directory] if (directory / "policy.json").exists() else []
+
+
+def margins(schedule: GainSchedule) -> list[dict]:
+    """Loop margins of a gain-scheduled LQG at each design point of its schedule."""
+    rows = []
+    for i, v in enumerate(schedule.speeds):
+        for j, g in enumerate(schedule.inverse_heights):
+            m = loop_margins(schedule.designs[i][j])
+            rows.append({"reduced_speed": v, "height": None if g == 0 else 1.0 / g, **m._asdict()})
+    return rows
+
+
+def tune_velocity_feedback(
+    pitch_gains=(1.0, 2.0, 4.0, 8.0, 16.0), plunge_gains=(-4.0, -2.0, -1.0, 0.0), steps: int = 2000
+):
+    """Grid search of the velocity-feedback gains at the design point of the ideal tier: smallest
+    final pitch oscillation, ties broken by the lower RMS moment. Returns ``(pitch_gain,
+    plunge_gain, table)``."""
+    from agents.episodes import run_episode
+    from agents.scores import score_episode
+
+    table = []
+    for kp in pitch_gains:
+        for kh in plunge_gains:
+            run = run_episode(VelocityFeedback(kp, kh), "ideal", *DESIGN_POINT, 0, steps)
+            score = score_episode(run, steps, 15.0)
+            table.append((kp, kh, score.regulation.pitch_oscillation, score.effort.rms_moment))
+    best = min(table, key=lambda row: (round(row[2], 4), row[3]))
+    return best[0], best[1], table

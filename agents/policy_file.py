@@ -1,0 +1,277 @@
+"""The project's policy files: weights that cannot execute code, and what the policy was trained on.
+
+A policy folder holds ``policy.safetensors`` (the actor's weights, float32, in Hugging Face's
+safetensors format: raw arrays, no code) and ``policy.json`` (plain JSON: the architecture, the
+tier, the observed channels and the frame stack, any observation normalisation, and how it was
+trained). Loading them unpickles nothing. A Stable-Baselines3 ``model.zip`` is different: its
+``data`` entries and a ``vecnormalize.pkl`` are pickles, which run whatever code a crafted file
+holds while they load, so :func:`convert_sb3` refuses them unless told ``trust=True`` (for files
+you made yourself).
+
+The actor is SB3's MLP: ``mean(o) = W_n tanh(... tanh(W_1 o + b_1) ...) + b_n`` on the (optionally
+normalised) observation, and for the resting policy (:class:`agents.policies.RestingPolicy`) its
+value at the observation of the plate at rest is subtracted: the same observation with every
+channel but the operating point's (:data:`~flutter_env.envs.plate_flutter_ground.OPERATING_POINT`)
+set to zero. The action is the mean, clipped to [-1, 1] (SB3's deterministic action).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES, OPERATING_POINT
+
+__all__ = [
+    "PolicyFile",
+    "MLPActor",
+    "UnsafePolicyFile",
+    "PolicyMismatch",
+    "load_policy",
+    "save_policy",
+    "actor_from_sb3",
+    "convert_sb3",
+    "FORMAT",
+    "WEIGHTS",
+    "METADATA",
+]
+
+FORMAT = 1  # bump when the layout of policy.json or the weights' names change
+WEIGHTS = "policy.safetensors"
+METADATA = "policy.json"
+
+
+class UnsafePolicyFile(ValueError):
+    """A policy file that would run code while it loads (a pickle), refused."""
+
+
+class PolicyMismatch(ValueError):
+    """A policy loaded for a tier, observations or frame stack it was not trained on."""
+
+
+@dataclass(frozen=True)
+class PolicyFile:
+    """What ``policy.json`` says of a policy.
+
+    ``observations``: the env's observed channels, in order; ``history_length``: frames stacked
+    (newest last); ``resting``: the mean at the rest observation is subtracted; ``normalisation``:
+    ``{"mean", "var", "epsilon", "clip"}`` of SB3's ``VecNormalize`` (``None``: the env's scaled
+    observations are used as they are); ``training``: how it was trained (free-form JSON).
+    """
+
+    tier: str
+    algorithm: str
+    observations: tuple[str, ...]
+    history_length: int
+    resting: bool
+    layers: int
+    activation: str = "tanh"
+    normalisation: dict | None = None
+    training: dict = field(default_factory=dict)
+    format: int = FORMAT
+
+    def __post_init__(self) -> None:
+        unknown = [name for name in self.observations if name not in OBSERVATION_SCALES]
+        if unknown or not self.observations:
+            raise ValueError(f"{METADATA}: unknown observations {unknown}; the env observes {list(OBSERVATION_SCALES)}")
+        if not (isinstance(self.history_length, int) and self.history_length >= 1):
+            raise ValueError(f"{METADATA}: history_length must be a positive integer, got {self.history_length!r}")
+        if self.activation != "tanh":
+            raise ValueError(f"{METADATA}: only tanh MLPs are supported, got activation {self.activation!r}")
+        object.__setattr__(self, "observations", tuple(self.observations))
+
+    @property
+    def observation_size(self) -> int:
+        return len(self.observations) * self.history_length
+
+    def env_arguments(self) -> dict:
+        """The env arguments that give the policy the observation it was trained on."""
+        return {"observations": self.observations, "history_length": self.history_length}
+
+    def rest_mask(self) -> np.ndarray:
+        """``(observation_size,)``: 1 on the operating-point channels (kept at rest), 0 elsewhere."""
+        frame = np.array([name in OPERATING_POINT for name in self.observations], dtype=np.float32)
+        return np.tile(frame, self.history_length)
+
+
+class MLPActor:
+    """The deterministic action of an SB3 MLP actor, in NumPy.
+
+    Parameters
+    ----------
+    spec
+        The policy's description.
+    weights
+        ``pi.K.weight`` ``(out, in)`` and ``pi.K.bias`` ``(out,)`` for each hidden layer ``K``,
+        and ``action.weight`` ``(1, hidden)``, ``action.bias`` ``(1,)``; float32.
+    """
+
+    def __init__(self, spec: PolicyFile, weights: dict[str, np.ndarray]) -> None:
+        names = [f"pi.{k}" for k in range(spec.layers)] + ["action"]
+        missing = [f"{n}.{p}" for n in names for p in ("weight", "bias") if f"{n}.{p}" not in weights]
+        if missing:
+            raise ValueError(f"{WEIGHTS}: missing tensors {missing}")
+        self.spec = spec
+        self.layers = [(np.asarray(weights[f"{n}.weight"], np.float32), np.asarray(weights[f"{n}.bias"], np.float32))
+                       for n in names]  # fmt: skip
+        inputs = self.layers[0][0].shape[1]
+        if inputs != spec.observation_size:
+            raise ValueError(
+                f"{WEIGHTS}: the first layer takes {inputs} inputs, but {METADATA} describes "
+                f"{len(spec.observations)} channels x {spec.history_length} frames = {spec.observation_size}"
+            )
+        self._mask = spec.rest_mask()
+        norm = spec.normalisation
+        if norm is not None:
+            self._mean = np.asarray(norm["mean"], np.float32)
+            self._scale = np.sqrt(np.asarray(norm["var"], np.float32) + np.float32(norm["epsilon"]))
+            self._clip = float(norm["clip"])
+
+    def _normalise(self, obs: np.ndarray) -> np.ndarray:
+        if self.spec.normalisation is None:
+            return obs
+        return np.clip((obs - self._mean) / self._scale, -self._clip, self._clip).astype(np.float32)
+
+    def _mean_action(self, obs: np.ndarray) -> np.ndarray:
+        x = obs
+        for weight, bias in self.layers[:-1]:
+            x = np.tanh(x @ weight.T + bias)
+        weight, bias = self.layers[-1]
+        return x @ weight.T + bias
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """``(n, obs)`` or ``(obs,)`` observations -> ``(n, 1)`` or ``(1,)`` actions in [-1, 1]."""
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        mean = self._mean_action(self._normalise(obs))
+        if self.spec.resting:
+            mean = mean - self._mean_action(self._normalise(obs * self._mask))
+        action = np.clip(mean, -1.0, 1.0).astype(np.float32)
+        return action[0] if single else action
+
+
+def save_policy(directory: str | Path, spec: PolicyFile, weights: dict[str, np.ndarray]) -> Path:
+    """Write ``policy.safetensors`` and ``policy.json`` to ``directory``; returns it."""
+    from safetensors.numpy import save_file
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    MLPActor(spec, weights)  # refuse weights that do not fit the description before writing
+    save_file({k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}, str(directory / WEIGHTS))
+    (directory / METADATA).write_text(json.dumps(asdict(spec), indent=2) + "\n")
+    return directory
+
+
+def load_policy(directory: str | Path) -> MLPActor:
+    """The actor saved in ``directory`` (no pickle is read). A folder holding only SB3's
+    ``model.zip`` is refused with :class:`UnsafePolicyFile`, which says how to convert it."""
+    from safetensors.numpy import load_file
+
+    directory = Path(directory)
+    metadata, weights = directory / METADATA, directory / WEIGHTS
+    if not metadata.exists() or not weights.exists():
+        if (directory / "model.zip").exists():
+            raise UnsafePolicyFile(
+                f"{directory} holds a Stable-Baselines3 model.zip but no {WEIGHTS} and {METADATA}: SB3's zip and "
+                "vecnormalize.pkl are pickles, which can run code while they load. If you made that file yourself, "
+                f"convert it once with agents.policy_file.convert_sb3({str(directory)!r}, tier=..., trust=True)"
+            )
+        raise FileNotFoundError(f"no policy in {directory} (no {WEIGHTS} and {METADATA}); train one with train.py")
+    try:
+        data = json.loads(metadata.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{metadata} is not valid JSON ({err})") from None
+    found = data.get("format") if isinstance(data, dict) else None
+    if found != FORMAT:
+        raise ValueError(f"{metadata}: format {found!r}, expected {FORMAT} (not a policy file of this version)")
+    try:
+        spec = PolicyFile(**data)
+    except TypeError as err:
+        raise ValueError(f"{metadata}: {err}") from None
+    try:
+        tensors = load_file(str(weights))
+    except Exception as err:  # safetensors raises its own error types for damaged files
+        raise ValueError(f"{weights} is not a valid safetensors file ({err})") from None
+    return MLPActor(spec, tensors)
+
+
+def actor_from_sb3(policy, spec: PolicyFile) -> dict[str, np.ndarray]:
+    """The actor's weights of an SB3 ``ActorCriticPolicy`` with an MLP extractor, named as
+    :class:`MLPActor` reads them (a copy: the model may go on training)."""
+    state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in policy.state_dict().items()}
+    linear = sorted({int(k.split(".")[2]) for k in state if k.startswith("mlp_extractor.policy_net.")})
+    if len(linear) != spec.layers:
+        raise ValueError(f"the SB3 policy has {len(linear)} hidden layers, the description says {spec.layers}")
+    weights = {}
+    for k, index in enumerate(linear):
+        for part in ("weight", "bias"):
+            weights[f"pi.{k}.{part}"] = state[f"mlp_extractor.policy_net.{index}.{part}"].copy()
+    for part in ("weight", "bias"):
+        weights[f"action.{part}"] = state[f"action_net.{part}"].copy()
+    return weights
+
+
+def convert_sb3(directory: str | Path, tier: str, trust: bool = False, out: str | Path | None = None) -> Path:
+    """Convert a Stable-Baselines3 policy folder (``model.zip``, ``vecnormalize.pkl``,
+    ``config.json``) into the project's safe files, in ``out`` (default: the same folder).
+
+    Loading SB3's files unpickles them, which runs any code they carry: this refuses with
+    :class:`UnsafePolicyFile` unless ``trust=True``. ``config.json`` (the training configuration,
+    plain JSON) gives the observations and the frame stack; without it the policy cannot be
+    described and the conversion is refused.
+    """
+    directory = Path(directory)
+    model_file = directory / "model.zip"
+    if not model_file.exists():
+        raise FileNotFoundError(f"no Stable-Baselines3 model.zip in {directory}")
+    if not trust:
+        with zipfile.ZipFile(model_file) as archive:
+            data = archive.read("data").decode() if "data" in archive.namelist() else ""
+        serialized = ":serialized:" in data
+        raise UnsafePolicyFile(
+            f"{model_file} is a Stable-Baselines3 archive"
+            + (" with pickled entries" if serialized else "")
+            + ", and loading it (or vecnormalize.pkl) can run code it carries: pass trust=True only for a file you made"
+        )
+    config_file = directory / "config.json"
+    if not config_file.exists():
+        raise PolicyMismatch(f"{directory} has no config.json: its observations and frame stack are unknown")
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    config = json.loads(config_file.read_text())
+    if config.get("task", tier) != tier:
+        raise PolicyMismatch(f"{directory} was trained on the {config['task']} tier, not {tier}")
+    from flutter_env.envs.tiers import TIERS
+
+    observations = tuple(config.get("observations") or TIERS[tier].settings.get("observations", OUTPUTS_DEFAULT))
+    model = PPO.load(model_file, device="cpu")
+    normalisation = None
+    stats = directory / "vecnormalize.pkl"
+    if stats.exists():
+        with stats.open("rb") as handle:
+            normalize = pickle.load(handle)  # trusted above
+        if normalize.norm_obs:
+            rms = normalize.obs_rms
+            normalisation = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": float(normalize.epsilon),
+                             "clip": float(normalize.clip_obs)}  # fmt: skip
+    spec = PolicyFile(
+        tier=tier,
+        algorithm="ppo",
+        observations=observations,
+        history_length=int(config.get("history_length", 1)),
+        resting=config.get("policy", "mlp") == "resting",
+        layers=len(config.get("net_arch", (64, 64))),
+        normalisation=normalisation,
+        training=config,
+    )
+    return save_policy(out or directory, spec, actor_from_sb3(model.policy, spec))
+
+
+OUTPUTS_DEFAULT = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's observed channels

@@ -1,0 +1,92 @@
+"""Residual reinforcement learning: the gain-scheduled LQG plus a learned, bounded correction.
+
+The action applied is ``clip(a_LQG + bound * pi(o), -1, 1)``: the benchmark's reference design
+(:class:`agents.controllers.GainScheduledLQG`, on the measured operating point: the same
+information as every other controller) and a policy's correction of at most ``bound`` of full
+command. A :class:`~agents.policies.RestingPolicy` corrects nothing at rest by construction, so
+the residual loop starts where the LQG is and rests where it rests; training only has to learn
+where the linear design falls short (saturation, the rate limit, large switch-on states,
+turbulence). The LQG's filter is fed the action actually applied, correction included.
+
+:class:`ResidualVecEnv` runs one LQG per plate of a Stable-Baselines3 vector env, so that any SB3
+algorithm learns the correction; :class:`ResidualController` runs a trained one in the benchmark.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from agents.controllers import Controller, GainScheduledLQG
+from agents.policy_file import MLPActor
+
+__all__ = ["ResidualVecEnv", "ResidualController", "BOUND"]
+
+# The correction's reach, a fraction of full command: half the authority, enough to change what
+# the LQG commands at a switch-on state (where it saturates), not enough to override the loop.
+BOUND = 0.5
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """A vector env whose actions are corrections to the gain-scheduled LQG's commands.
+
+    ``lqg`` must run one loop per plate (``plates == venv.num_envs``) on the measured operating
+    point, observing what the env observes. Each step the LQG reads the plates' newest
+    observations, the applied action ``clip(lqg + bound * correction, -1, 1)`` goes to the env,
+    and a plate whose episode ended starts its loop afresh.
+    """
+
+    def __init__(self, venv: VecEnv, lqg: GainScheduledLQG, bound: float = BOUND) -> None:
+        super().__init__(venv)
+        if lqg.plates != venv.num_envs or lqg.operating_point != "measured":
+            raise ValueError(
+                f"ResidualVecEnv needs a measured GainScheduledLQG of {venv.num_envs} plates, got "
+                f"{lqg.plates} plates, operating point {lqg.operating_point!r}"
+            )
+        if not 0 < bound <= 2:
+            raise ValueError(f"ResidualVecEnv: bound must lie in (0, 2], got {bound!r}")
+        self.lqg, self.bound = lqg, float(bound)
+        self._observations: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self._observations = self.venv.reset()
+        self.lqg.reset_plates(np.ones(self.num_envs, dtype=bool))
+        return self._observations
+
+    def step_async(self, actions: np.ndarray) -> None:
+        correction = np.asarray(actions, dtype=float).reshape(self.num_envs)
+        applied = np.clip(self.lqg.commands(self._observations) + self.bound * correction, -1.0, 1.0)
+        self.lqg.applied(applied)
+        self.venv.step_async(applied.astype(np.float32).reshape(self.num_envs, 1))
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        if np.any(dones):  # the observation of a done plate is its next episode's first
+            self.lqg.reset_plates(dones)
+        self._observations = observations
+        return observations, rewards, dones, infos
+
+
+class ResidualController(Controller):
+    """A trained residual policy in the benchmark: its LQG (rebuilt from the tier's schedule) plus
+    its actor's correction, bounded by ``bound``."""
+
+    def __init__(self, lqg: GainScheduledLQG, actor: MLPActor, bound: float) -> None:
+        if lqg.plates != 1:
+            raise ValueError("ResidualController runs one plate's loop")
+        self.lqg, self.actor, self.bound = lqg, actor, float(bound)
+        self.observations = actor.spec.observations
+        self.name = actor.spec.algorithm
+
+    @property
+    def env_arguments(self) -> dict:
+        return self.actor.spec.env_arguments()
+
+    def reset(self, info: dict | None = None) -> None:
+        self.lqg.reset(info)
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
+        action = np.clip(self.lqg.commands(obs) + self.bound * self.actor(obs), -1.0, 1.0)
+        self.lqg.applied(action)
+        return action.astype(np.float32)
