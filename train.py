@@ -1,15 +1,17 @@
-"""Train PPO to suppress the near-ground flutter of the plate, then evaluate it.
+"""Train a controller to suppress the near-ground flutter of the plate, then evaluate it.
 
-    python train.py                                  # until the target is met (see README for times)
-    python train.py --total-timesteps 20000 --out runs/quick --no-evaluate
-    python train.py --task realistic --out runs/realistic   # a harder tier (flutter_env.envs.tiers)
+    python train.py                                   # PPO on the ideal tier, until it passes its validation split
+    python train.py --quick --no-evaluate             # a smoke run: until the near-ground target (about 60,000 steps)
+    python train.py --task realistic --algo residual_ppo --total-timesteps 1000000
 
-Writes ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and ``config.json`` to
-``--out``; evaluations and checkpoints as it goes; TensorBoard logs with ``--tensorboard``.
-Progress: a live bar in a terminal, a line every 30 s when the output goes to a file (``nohup``,
-batch jobs), and the same lines with the target checks in ``OUT/train.log``.
-Then runs ``agents.evaluate`` on the trained policy and the baselines, prints the table and writes
-the results to ``OUT/evaluation``.
+Training draws from the tier's envelope (the benchmark's train split) on the batched vector env.
+Every --validate-every steps it plays the tier's validation split (never the test split) and keeps
+the best policy seen there; by default it stops once the policy succeeds on every fluttering
+validation case (``--total-timesteps N`` trains exactly N steps instead). Writes to --out the
+policy as safe files (``policy.json``, ``policy.safetensors``: what the benchmark loads), SB3's
+``model.zip`` to resume from, ``config.json`` and ``train.log``; then runs ``agents.evaluate`` on
+the validation split and writes its results to ``OUT/evaluation``. Ctrl-C stops training, saves the
+best policy so far and exits.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ import os
 import time
 from pathlib import Path
 
-from agents.config import TrainConfig
+from agents.config import ALGORITHMS, TrainConfig
 from flutter_env import cli
+
+DEFAULT_OUT = Path("runs/train")
 
 
 def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
@@ -38,35 +42,67 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
     return build
 
 
+class Log:
+    """Lines on stdout and, time-stamped, in the run's ``train.log``."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __call__(self, line: str) -> None:
+        print(line, flush=True)
+        with self.path.open("a") as handle:
+            handle.write(time.strftime("%Y-%m-%d %H:%M:%S ") + line + "\n")
+
+
+def controller_factory(config: TrainConfig):
+    """How an actor being trained becomes a benchmark controller: alone, or on its LQG."""
+    from agents.controllers import GainScheduledLQG, PolicyController
+
+    if config.algo != "residual_ppo":
+        return PolicyController.from_actor, None
+    from agents.baselines import tier_schedule
+    from agents.residual import ResidualController
+
+    schedule = tier_schedule(config.task, n_jobs=2)
+
+    def make(actor):
+        return ResidualController(GainScheduledLQG(schedule, config.observed), actor, config.residual_bound)
+
+    return make, schedule
+
+
 def train(
-    config: TrainConfig, out: Path, tensorboard: bool = False, progress: bool = True, stop_at_target: bool = True
-) -> tuple[Path, float | None, int | None]:
-    """Train and save; return the output folder and the wall time (s) and steps at which the
-    policy first met the target (``agents.target``; ``None`` if it did not). With
-    ``stop_at_target`` training ends there."""
+    config: TrainConfig,
+    out: Path,
+    tensorboard: bool = False,
+    progress: bool = True,
+    stop: str = "validation",
+) -> dict:
+    """Train and save. ``stop``: ``"validation"`` (when the validation split is passed),
+    ``"target"`` (the near-ground target of ``agents.target``) or ``"budget"`` (all of
+    ``config.total_timesteps``). Returns what happened: steps, seconds, when the stop criterion
+    was met, the best validation and the files written."""
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     from agents.progress import ProgressCallback
+    from agents.selection import ValidationCallback
     from agents.target import TargetCallback
+    from flutter_env.envs.tiers import warm_starts
 
     torch.set_num_threads(1)  # the cores belong to the environments; the MLP is small
     out.mkdir(parents=True, exist_ok=True)
     config.save(out / "config.json")
-    log_file = out / "train.log"
-    from flutter_env.envs.tiers import warm_starts
-
-    warm_starts(config.env_arguments(), log_file=log_file if progress else None)  # in parallel, not per reset
-
-    def log(line: str) -> None:  # the target checks, on stdout and in the log
-        print(line, flush=True)
-        with log_file.open("a") as handle:
-            handle.write(time.strftime("%Y-%m-%d %H:%M:%S ") + line + "\n")
-
+    log = Log(out / "train.log")
+    log(f"train.py: {config.algo} on the {config.task} tier; computing the envelope's starts (cached after the "
+        "first run), then compiling and training")  # fmt: skip
+    warm_starts(config.env_arguments(), log_file=out / "train.log" if progress else None)
+    make_controller, schedule = controller_factory(config)
     if config.vec == "batched":  # every plate's physics in one process, on config.num_threads threads
-        from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+        from flutter_env.envs.sb3 import SB3VecEnv
+        from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
         plates = PlateFlutterGroundVectorEnv(
             num_envs=config.n_envs,
@@ -78,15 +114,14 @@ def train(
     else:
         env_fns = [make_env(config, i, config.episode_steps) for i in range(config.n_envs)]
         venv = SubprocVecEnv(env_fns) if config.n_envs > 1 else DummyVecEnv(env_fns)
+    if schedule is not None:
+        from agents.controllers import GainScheduledLQG
+        from agents.residual import ResidualVecEnv
+
+        venv = ResidualVecEnv(venv, GainScheduledLQG(schedule, config.observed, plates=config.n_envs),
+                              config.residual_bound)  # fmt: skip
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
-    # wrapped like the training env, so that its normalisation statistics can be synchronised
-    eval_env = VecNormalize(
-        VecMonitor(DummyVecEnv([make_env(config, 1000, config.episode_steps)])),
-        norm_obs=config.normalize_observations,
-        norm_reward=False,
-        training=False,
-    )
     model = PPO(
         env=venv,
         seed=config.seed,
@@ -99,37 +134,52 @@ def train(
 
         model.set_logger(Logger(folder=None, output_formats=[]))
     every = max(config.eval_every // config.n_envs, 1)
+    spec = config.policy_file()
+    validation = ValidationCallback(config.validate_every, spec, config.task, make_controller,
+                                    stop=stop == "validation", log=log)  # fmt: skip
     callbacks = [
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=config.eval_episodes,
-            eval_freq=every,
-            best_model_save_path=None,
-            log_path=str(out / "eval"),
-            deterministic=True,
-        ),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
+        validation,
     ]
     target = None
-    if config.task == "ideal" and not config.normalize_observations:  # the target is a cell of the ideal tier
-        target = TargetCallback(config.target_every, config.policy_file(), stop=stop_at_target, log=log)
+    if stop == "target":
+        target = TargetCallback(config.target_every, spec, stop=True, log=log)
         callbacks.append(target)
     if progress:
-        callbacks.append(ProgressCallback(config.total_timesteps, log_file=log_file))
+        until = {"validation": "until the validation split passes, at most", "target": "until the target, at most"}
+        desc = f"training ({until[stop]} {config.total_timesteps:,} steps)" if stop in until else "training"
+        callbacks.append(ProgressCallback(config.total_timesteps, log_file=out / "train.log", desc=desc))
     began = time.perf_counter()
-    model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
+    interrupted = False
+    try:
+        model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
+    except KeyboardInterrupt:
+        interrupted = True
     seconds = time.perf_counter() - began
+    if validation.best is None and not interrupted:
+        validation.check()  # at least one validation: the policy kept is the best one seen there
     model.save(out / "model.zip")  # SB3's own archive, to resume training (pickles: load only your own)
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
-    export(model, venv, config, out, env_steps=int(model.num_timesteps), wall_seconds=round(seconds, 1))
-    return out, None if target is None else target.met_at, None if target is None else target.met_steps
+    weights = validation.best_weights
+    best = None if validation.best is None else dataclasses.asdict(validation.best)
+    files = export(model, venv, config, out, weights, env_steps=int(model.num_timesteps),
+                   wall_seconds=round(seconds, 1), validation=best, interrupted=interrupted)  # fmt: skip
+    return {
+        "steps": int(model.num_timesteps),
+        "seconds": seconds,
+        "interrupted": interrupted,
+        "best": validation.best,
+        "passed_at": validation.passed_at,
+        "target_at": None if target is None else (target.met_at, target.met_steps),
+        "files": files,
+    }
 
 
-def export(model, venv, config: TrainConfig, out: Path, **training) -> Path:
-    """Write the trained actor as the project's safe policy files (``policy.json`` and
-    ``policy.safetensors``, :mod:`agents.policy_file`), which the benchmark loads."""
-    from agents.policy_file import actor_from_sb3, save_policy
+def export(model, venv, config: TrainConfig, out: Path, weights=None, **training) -> list[Path]:
+    """Write the actor (``weights``, default the model's present ones) as the project's safe
+    policy files (``policy.json`` and ``policy.safetensors``, :mod:`agents.policy_file`)."""
+    from agents.policy_file import METADATA, WEIGHTS, actor_from_sb3, save_policy
 
     spec = config.policy_file(**training)
     if config.normalize_observations:
@@ -137,31 +187,52 @@ def export(model, venv, config: TrainConfig, out: Path, **training) -> Path:
         normalisation = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": float(venv.epsilon),
                          "clip": float(venv.clip_obs)}  # fmt: skip
         spec = dataclasses.replace(spec, normalisation=normalisation)
-    return save_policy(out, spec, actor_from_sb3(model.policy, spec))
+    save_policy(out, spec, weights if weights is not None else actor_from_sb3(model.policy, spec))
+    return [out / METADATA, out / WEIGHTS, out / "model.zip", out / "config.json", out / "train.log"]
 
 
 def main(argv: list[str] | None = None) -> int:
     from flutter_env.envs.tiers import TIERS
+    from flutter_env.progress import duration
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    # --help comes last: the defaults shown depend on --task and --algo, parsed first
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, add_help=False
+    )
     parser.add_argument("--task", choices=list(TIERS), default="ideal",
                         help="the tier to train on (default: ideal, PlateFlutterGround-v0)")  # fmt: skip
+    parser.add_argument("--algo", choices=ALGORITHMS, default="ppo",
+                        help="ppo: the policy acts alone (default); residual_ppo: it corrects the tier's "
+                        "gain-scheduled LQG")  # fmt: skip
     known, _ = parser.parse_known_args(argv)
-    defaults = TrainConfig.for_task(known.task)
+    defaults = TrainConfig.for_task(known.task, known.algo)
     parser.add_argument(
-        "--total-timesteps",
-        type=cli.positive_int,
-        help="train this long (default: up to 1,000,000 steps on the ideal tier, stopping once the target is "
-        "met; 2,000,000 on the others)",
-    )
-    parser.add_argument("--seed", type=int, default=defaults.seed)
+        "--total-timesteps", type=cli.positive_int, metavar="N",
+        help=f"train exactly N environment steps, keeping the best on validation (default: up to "
+        f"{defaults.total_timesteps:,}, stopping once the validation split is passed)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--quick", action="store_true",
+        help="a smoke run: stop at the near-ground target of agents/target.py (ideal tier only)",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=cli.non_negative_int, default=defaults.seed, help="training seed (default 0)")
+    parser.add_argument("--reward", choices=("exp", "log"), default=defaults.reward_form,
+                        help=f"the env reward's form: exp(-cost), or the benchmark's log scale of the cost "
+                        f"(default {defaults.reward_form})")  # fmt: skip
+    parser.add_argument(
+        "--validate-every", type=cli.positive_int, default=defaults.validate_every, metavar="N",
+        help=f"environment steps between validations (default {defaults.validate_every:,})",
+    )  # fmt: skip
     parser.add_argument("--vec", choices=("batched", "subproc"), default=defaults.vec,
                         help="batched: one process, the physics on --threads threads (default); subproc: SB3's "
                         "SubprocVecEnv, a process per environment")  # fmt: skip
-    parser.add_argument("--n-envs", type=cli.positive_int, help="environments (default: 16 batched, the cores subproc)")
+    parser.add_argument("--n-envs", type=cli.positive_int, metavar="N",
+                        help=f"environments (plates) (default: {defaults.n_envs} batched, the cores subproc; "
+                        f"at most {MAX_ENVS})")  # fmt: skip
     parser.add_argument("--threads", type=cli.positive_int, default=min(defaults.num_threads, os.cpu_count() or 1),
-                        help="physics threads of the batched env (default: 2, at most the cores)")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
+                        help=f"physics threads of the batched env (default: {defaults.num_threads}, at most the "
+                        "cores)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
     parser.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs to OUT/tensorboard")
     parser.add_argument(
         "--no-progress",
@@ -169,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         help="no progress (default: a bar in a terminal, a line every 30 s elsewhere, and OUT/train.log)",
     )
     parser.add_argument("--no-evaluate", action="store_true", help="skip the evaluation after training")
+    parser.add_argument("-h", "--help", action="help", help="show this message and exit")
     args = parser.parse_args(argv)
     if args.tensorboard:
         try:
@@ -177,6 +249,12 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--tensorboard needs the tensorboard package: pip install tensorboard")
     if args.threads > (os.cpu_count() or 1):
         parser.error(f"--threads {args.threads}: this machine has {os.cpu_count()} cores")
+    if args.quick and args.task != "ideal":
+        parser.error("--quick: the near-ground target is a case of the ideal tier; use it with --task ideal")
+    if args.quick and args.total_timesteps is not None:
+        parser.error("--quick and --total-timesteps exclude each other")
+    if args.n_envs is not None and args.n_envs > MAX_ENVS:
+        parser.error(f"--n-envs {args.n_envs}: at most {MAX_ENVS} (each plate holds its wake and histories)")
     cli.output_folder(parser, args.out)
     n_envs = args.n_envs or (defaults.n_envs if args.vec == "batched" else os.cpu_count() or 1)
     config = dataclasses.replace(
@@ -186,23 +264,37 @@ def main(argv: list[str] | None = None) -> int:
         n_envs=n_envs,
         vec=args.vec,
         num_threads=args.threads,
+        validate_every=args.validate_every,
+        reward_form=args.reward,
         n_steps=max(defaults.n_steps * defaults.n_envs // n_envs, 16),  # the same 2048 samples per update
     )
-    out, met_at, met_steps = train(
-        config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress,
-        stop_at_target=args.total_timesteps is None,
-    )  # fmt: skip
-    if config.task != "ideal":
-        print(f"trained policy written to {out}")
-    elif met_at is None:
-        print(f"trained policy written to {out}; the target was not met")
+    stop = "target" if args.quick else "budget" if args.total_timesteps is not None else "validation"
+    found = train(config, args.out, tensorboard=args.tensorboard, progress=not args.no_progress, stop=stop)
+    best = found["best"]
+    what = f"{config.algo} on the {config.task} tier, {found['steps']:,} steps in {duration(found['seconds'])}"
+    if found["interrupted"]:
+        what += " (interrupted)"
+    if stop == "target":
+        met = found["target_at"]
+        verdict = "target not met" if met[0] is None else f"target met after {met[0]:.0f} s ({met[1]:,} steps)"
+    elif found["passed_at"] is not None:
+        verdict = f"passed the validation split after {found['passed_at'][1]:,} steps"
     else:
-        print(f"trained policy written to {out}; target met after {met_at:.0f} s ({met_steps:,} steps)")
-    if not args.no_evaluate:
+        verdict = "did NOT pass the validation split (see the evaluation below for where it fails)"
+    if best is not None:
+        verdict += (f"; policy kept: {best.steps:,} steps, {best.successes}/{best.episodes} validation "
+                    f"episodes succeed, mean score {best.mean_score:.3f}")  # fmt: skip
+    print(f"trained {what}: {verdict}\nwrote {', '.join(str(p) for p in found['files'])}")
+    if not args.no_evaluate and not found["interrupted"]:
         from agents.evaluate import main as evaluate
 
-        evaluate(["--tiers", config.task, "--policy", str(out), "--out", str(out / "evaluation")])
+        evaluate(["--tiers", config.task, "--policy", str(args.out), "--out", str(args.out / "evaluation")])
     return 0
+
+
+# Plates of one run: each holds its wake, histories and work arrays (a few MB); this many already
+# take minutes per rollout on 2 cores.
+MAX_ENVS = 1024
 
 
 if __name__ == "__main__":

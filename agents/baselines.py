@@ -31,6 +31,8 @@ __all__ = [
     "schedule_speeds",
     "policy_directory",
     "committed_policies",
+    "committed_controller",
+    "learned_controller",
     "tier_channels",
     "label",
     "margins",
@@ -124,10 +126,34 @@ def build_controllers(
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
     }
     for directory in policies or ():
-        policy = PolicyController(directory, tier)
+        policy = learned_controller(directory, tier, schedule)
         name = policy.name if policy.name not in controllers else f"{policy.name}_{len(controllers)}"
         controllers[name] = policy
     return controllers
+
+
+def learned_controller(directory: Path, tier: str, schedule: GainSchedule | None = None) -> Controller:
+    """The controller of a policy folder for ``tier``: the policy alone, or for a residual policy
+    its correction on the tier's gain-scheduled LQG (``schedule``: built when not given)."""
+    from agents.residual import ResidualController
+
+    policy = PolicyController(directory, tier)
+    residual = policy.actor.spec.residual
+    if residual is None:
+        return policy
+    lqg = GainScheduledLQG(schedule or tier_schedule(tier), policy.observations)
+    return ResidualController(lqg, policy.actor, residual["bound"])
+
+
+def committed_controller(tier: str) -> Controller:
+    """The committed learned policy of ``tier`` as a controller: ``env_arguments`` give the env the
+    observations and stacked frames it was trained on (``make_tier(tier, **c.env_arguments)``)."""
+    policies = committed_policies(tier)
+    if not policies:
+        raise FileNotFoundError(
+            f"no committed policy for the {tier} tier: train one with `python train.py --task {tier}`"
+        )
+    return learned_controller(policies[0], tier)
 
 
 def committed_policies(tier: str) -> list[Path]:

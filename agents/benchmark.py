@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -191,37 +191,37 @@ def _case_dict(case: Case) -> dict:
     }
 
 
-def evaluate_case(controllers: dict[str, Controller], tier: str, case: Case, steps: int) -> CaseResult:
-    """Every controller over the case's seeds, scored against the open loop (``controllers``
-    must hold :data:`OPEN_LOOP`). Cycles are counted in the open loop's period (of the start
-    cycle, or measured on its decaying motion after a disturbance start)."""
-    if OPEN_LOOP not in controllers:
-        raise ValueError(f"evaluate_case needs the open loop among the controllers ({OPEN_LOOP!r})")
-    order = [OPEN_LOOP, *(name for name in controllers if name != OPEN_LOOP)]
-    runs = {name: [run_case(controllers[name], tier, case, seed, steps) for seed in case.seeds] for name in order}
-    reference = runs[OPEN_LOOP][0]
-    samples = reference.period or period_in_samples(reference.theta)
-    period = samples * reference.step
+def evaluate_case(
+    controllers: dict[str, Controller], tier: str, case: Case, steps: int, open_loop: CaseResult | None = None
+) -> CaseResult:
+    """Every controller over the case's seeds, scored against the open loop: ``controllers``
+    hold :data:`OPEN_LOOP`, or ``open_loop`` is an earlier result of this case holding its
+    scores (training's validation reuses it). Cycles are counted in the open loop's period (of
+    the start cycle, or measured on its decaying motion after a disturbance start)."""
+    done = {}  # the runs made already: the open loop's first, for its period and start
+    if open_loop is None:
+        if OPEN_LOOP not in controllers:
+            raise ValueError(f"evaluate_case needs the open loop among the controllers ({OPEN_LOOP!r})")
+        reference = done[OPEN_LOOP, case.seeds[0]] = run_case(controllers[OPEN_LOOP], tier, case, case.seeds[0], steps)
+        period = (reference.period or period_in_samples(reference.theta)) * reference.step
+        start, fluttering = reference.start, reference.start != "disturbance"
+    else:
+        period, start, fluttering = open_loop.open_loop_period, open_loop.start, open_loop.fluttering
     scores: dict[str, list[EpisodeScore]] = {}
-    for name in order:
-        raw = [score_episode(run, steps, period) for run in runs[name]]
-        scores[name] = raw
-    fluttering = reference.start != "disturbance"
-    for name in order:
-        scores[name] = [
-            _with(s, seed, normalised_score(s, open_loop), fluttering)
-            for s, seed, open_loop in zip(scores[name], case.seeds, scores[OPEN_LOOP])
+    for name, controller in controllers.items():
+        runs = [done.get((name, seed)) or run_case(controller, tier, case, seed, steps) for seed in case.seeds]
+        scores[name] = [replace(score_episode(run, steps, period), seed=seed) for run, seed in zip(runs, case.seeds)]
+    reference_scores = scores[OPEN_LOOP] if open_loop is None else open_loop.scores[OPEN_LOOP]
+    scores = {
+        name: [
+            replace(s, normalised=normalised_score(s, r), fluttering=fluttering) for s, r in zip(mine, reference_scores)
         ]
+        for name, mine in scores.items()
+    }
     return CaseResult(
-        tier, case.name, case.category, case.describe(), case.reduced_speed, case.height, reference.start,
-        fluttering, period, {name: scores[name] for name in controllers},
+        tier, case.name, case.category, case.describe(), case.reduced_speed, case.height, start, fluttering, period,
+        scores,
     )  # fmt: skip
-
-
-def _with(score: EpisodeScore, seed: int, normalised: float, fluttering: bool) -> EpisodeScore:
-    from dataclasses import replace
-
-    return replace(score, seed=seed, normalised=normalised, fluttering=fluttering)
 
 
 def score_matrix(cases: list[CaseResult], controller: str) -> np.ndarray:

@@ -10,8 +10,9 @@ from pathlib import Path
 from agents.policy_file import PolicyFile
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
+ALGORITHMS = ("ppo", "residual_ppo")
 
-__all__ = ["TrainConfig"]
+__all__ = ["TrainConfig", "ALGORITHMS"]
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,13 @@ class TrainConfig:
     """
 
     task: str = "ideal"
+    # "ppo": the policy acts alone; "residual_ppo": it corrects the tier's gain-scheduled LQG
+    # (agents.residual), by at most residual_bound of full command
+    algo: str = "ppo"
+    residual_bound: float = 0.5
+    # the env reward's form (flutter_env.envs.plate_flutter_ground.RewardWeights): "exp", exp(-c),
+    # or "log", the benchmark's log scale of the same cost
+    reward_form: str = "exp"
     history_length: int = 1  # observation frames stacked by the env (memory against partial observability)
     observations: tuple[str, ...] | None = None  # None: the tier's channels and OPERATING_POINT
 
@@ -51,12 +59,16 @@ class TrainConfig:
     normalize_observations: bool = False  # the resting policy needs the rest observation at 0
     eval_every: int = 50_000
     target_every: int = 20_000  # steps between target checks (agents.target), which stop training when met
+    # steps between runs of the tier's validation split (agents.selection): the best policy on it is
+    # the one kept, and training stops once it succeeds on every fluttering case (stop_at_validation)
+    validate_every: int = 100_000
+    stop_at_validation: bool = True
     eval_episodes: int = 4
     env_kwargs: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = ("total_timesteps", "n_envs", "num_threads", "episode_steps", "n_steps", "batch_size", "n_epochs",
-                 "eval_every", "target_every")  # fmt: skip
+                 "eval_every", "target_every", "validate_every")  # fmt: skip
         from flutter_env.envs.tiers import TIERS
 
         if self.task not in TIERS:
@@ -70,6 +82,12 @@ class TrainConfig:
                 "TrainConfig: the resting policy needs observations that are 0 at rest; "
                 "set normalize_observations=False (the env's observations are already scaled)"
             )
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"TrainConfig.algo must be one of {list(ALGORITHMS)}, got {self.algo!r}")
+        if self.reward_form not in ("exp", "log"):
+            raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
+        if not 0 < self.residual_bound <= 2:
+            raise ValueError(f"TrainConfig.residual_bound must lie in (0, 2], got {self.residual_bound!r}")
         if self.vec not in ("batched", "subproc"):
             raise ValueError(f"TrainConfig.vec must be 'batched' or 'subproc', got {self.vec!r}")
         for name in names:
@@ -79,13 +97,17 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.gamma must lie in (0, 1], got {self.gamma!r}")
 
     @classmethod
-    def for_task(cls, task: str, **changes) -> TrainConfig:
-        """The defaults of a task. The harder tiers measure no plunge rate, with noise and delays:
-        8 stacked frames (0.8 semichords) let the policy form rates and see its delayed moment
-        act; they get 2M steps, and no early stop (the target is the ideal tier's)."""
-        if task == "ideal":
-            return cls(**changes)
-        return cls(**{"task": task, "history_length": 8, "total_timesteps": 2_000_000, **changes})
+    def for_task(cls, task: str, algo: str = "ppo", **changes) -> TrainConfig:
+        """The defaults of a task and algorithm. The harder tiers measure no plunge rate, with
+        noise and delays: 8 stacked frames (0.8 semichords) let the policy form rates and see its
+        delayed moment act; they get 2M steps. A residual policy starts from the LQG's loop, so
+        its exploration starts small (log-std -2: a correction of 0.07 of full command)."""
+        base = {"task": task, "algo": algo}
+        if task != "ideal":
+            base.update(history_length=8, total_timesteps=2_000_000)
+        if algo == "residual_ppo":
+            base.update(log_std_init=-2.0)
+        return cls(**{**base, **changes})
 
     @property
     def observed(self) -> tuple[str, ...]:
@@ -99,10 +121,14 @@ class TrainConfig:
 
     def env_arguments(self) -> dict:
         """Keyword arguments of PlateFlutterGroundEnv for training: the tier's envelope."""
+        from flutter_env.envs.plate_flutter_ground import RewardWeights
         from flutter_env.envs.tiers import TIERS
 
         return TIERS[self.task].training_arguments(
-            history_length=self.history_length, observations=self.observed, **self.env_kwargs
+            history_length=self.history_length,
+            observations=self.observed,
+            reward_weights=RewardWeights(form=self.reward_form),
+            **self.env_kwargs,
         )
 
     def rest_mask(self) -> list[float]:
@@ -139,13 +165,15 @@ class TrainConfig:
     def policy_file(self, **training) -> PolicyFile:
         """The description of a policy trained with this configuration (``training``: more facts
         of the run, such as the steps it took)."""
+        residual = {"base": "gain_scheduled_lqg", "bound": self.residual_bound} if self.algo == "residual_ppo" else None
         return PolicyFile(
             tier=self.task,
-            algorithm="ppo",
+            algorithm=self.algo,
             observations=self.observed,
             history_length=self.history_length,
             resting=self.policy == "resting",
             layers=len(self.net_arch),
+            residual=residual,
             training={**self.to_dict(), **training},
         )
 

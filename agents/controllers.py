@@ -143,12 +143,20 @@ class GainScheduledLQG(Controller):
     benchmark's first version, kept as a reference). Every design's estimator runs at every step
     (they are stacked into one array computation), so a design the weights move onto has a
     warm estimate.
+
+    ``plates`` > 1 runs that many independent loops at once (one per plate of a vector env):
+    :meth:`commands` takes ``(plates, observation)`` arrays, :meth:`applied` the actions
+    applied, :meth:`reset_plates` starts some of them afresh. ``predict`` is the one-plate form.
     """
 
     name = "gain_scheduled_lqg"
 
     def __init__(
-        self, schedule: GainSchedule, observations: tuple[str, ...] = OUTPUTS, operating_point: str = "measured"
+        self,
+        schedule: GainSchedule,
+        observations: tuple[str, ...] = OUTPUTS,
+        operating_point: str = "measured",
+        plates: int = 1,
     ) -> None:
         if operating_point not in ("measured", "told"):
             raise ValueError(f"GainScheduledLQG: operating_point must be 'measured' or 'told', got {operating_point!r}")
@@ -158,53 +166,77 @@ class GainScheduledLQG(Controller):
         if operating_point == "measured":
             self._speed, self._height = (self._channel(name) for name in OPERATING_POINT)
         designs = [d for row in schedule.designs for d in row]
-        self._shape = (len(schedule.speeds), len(schedule.inverse_heights))
         self._rows = [self._channel(OUTPUTS[i]) for i in designs[0].measured]
         self._A = np.stack([d.A for d in designs])
         self._B = np.stack([d.B[:, 0] for d in designs])
         self._C = np.stack([d.C for d in designs])
         self._K = np.stack([d.K[0] for d in designs])
         self._M = np.stack([d.M for d in designs])
-        self._forget()
-
-    def _forget(self) -> None:
-        self.state = np.zeros(self._B.shape)
-        self.last_action = 0.0
-        self._sums, self._count = np.zeros(2), 0
-        self._weights: np.ndarray | None = None
+        self.plates = plates
+        self.state = np.zeros((plates, *self._B.shape))
+        self.last_action = np.zeros(plates)
+        self._sums, self._count = np.zeros((plates, 2)), np.zeros(plates)
+        self._weights = np.full((plates, len(designs)), np.nan)  # nan: not scheduled yet
 
     def reset(self, info: dict | None = None) -> None:
-        self._forget()
+        self.reset_plates(np.ones(self.plates, dtype=bool), [info] * self.plates)
+
+    def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
+        """Start the loops of the ``plates`` (a boolean mask) afresh; ``infos``: the env's reset
+        info of each plate (needed when told the operating point)."""
+        plates = np.asarray(plates, dtype=bool)
+        self.state[plates] = 0.0
+        self.last_action[plates] = 0.0
+        self._sums[plates], self._count[plates] = 0.0, 0
+        self._weights[plates] = np.nan
         if self.operating_point == "told":
-            if info is None or "reduced_speed" not in info or "height" not in info:
-                raise ValueError("GainScheduledLQG.reset needs the env's reset info (its reduced_speed and height)")
-            self._weights = self._weight_vector(float(info["reduced_speed"]), info["height"])
+            for i in np.nonzero(plates)[0]:
+                info = None if infos is None else infos[i]
+                if info is None or "reduced_speed" not in info or "height" not in info:
+                    raise ValueError("GainScheduledLQG.reset needs the env's reset info (its reduced_speed and height)")
+                self._weights[i] = self._weight_vector(float(info["reduced_speed"]), info["height"])
 
     def _weight_vector(self, reduced_speed: float, height: float | None) -> np.ndarray:
-        weights = np.zeros(self._shape)
-        for index, w in self.schedule.weights(reduced_speed, height).items():
-            weights[index] = w
-        return weights.reshape(-1)
+        g = 0.0 if height is None else 1.0 / height
+        return self.schedule.weight_matrix(np.array([reduced_speed]), np.array([g]))[0]
 
-    def estimated_operating_point(self) -> tuple[float, float | None]:
-        """The running means of the measured airspeed and height (``None``: free air)."""
-        speed, reading = self._sums / max(self._count, 1)
-        return float(speed), None if reading >= ALTIMETER_RANGE - OUT_OF_RANGE_MARGIN else float(reading)
+    def _estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(plates,)`` running means of the measured airspeed, and the inverse heights they
+        give (0: a reading at the altimeter's range, free air)."""
+        means = self._sums / np.maximum(self._count, 1)[:, None]
+        speed, reading = means[:, 0], means[:, 1]
+        free = reading >= ALTIMETER_RANGE - OUT_OF_RANGE_MARGIN
+        return speed, np.where(free, 0.0, 1.0 / np.where(free, 1.0, reading))
+
+    def estimated_operating_point(self, plate: int = 0) -> tuple[float, float | None]:
+        """The running means of a plate's measured airspeed and height (``None``: free air)."""
+        speed, inverse = self._estimates()
+        return float(speed[plate]), None if inverse[plate] == 0 else float(1.0 / inverse[plate])
+
+    def commands(self, observations: np.ndarray) -> np.ndarray:
+        """``(plates,)`` unclipped commands for ``(plates, observation)`` newest observations, the
+        estimates updated with the actions last applied (:meth:`applied`)."""
+        o = np.asarray(observations, dtype=float).reshape(self.plates, -1)[:, -len(self.observations) :]
+        if self.operating_point == "measured":
+            self._sums += o[:, [self._speed, self._height]]
+            self._count += 1
+            self._weights = self.schedule.weight_matrix(*self._estimates())
+        elif np.isnan(self._weights).any():
+            raise RuntimeError("GainScheduledLQG: call reset(info) at the episode start")
+        # every design's estimator of every plate: (designs, s, s) matrices on (plates, designs, s) states
+        prior = (self._A @ self.state[..., None])[..., 0] + self._B * self.last_action[:, None, None]
+        innovation = o[:, None, self._rows] - (self._C @ prior[..., None])[..., 0]
+        self.state = prior + (self._M @ innovation[..., None])[..., 0]
+        return -np.einsum("nd,ndi,di->n", self._weights, self.state, self._K)
+
+    def applied(self, actions: np.ndarray) -> None:
+        """The actions the plates received (what each filter is fed at the next step)."""
+        self.last_action = np.asarray(actions, dtype=float).reshape(self.plates).copy()
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        o = self._newest(observation)
-        if self.operating_point == "measured":
-            self._sums += (o[self._speed], o[self._height])
-            self._count += 1
-            self._weights = self._weight_vector(*self.estimated_operating_point())
-        elif self._weights is None:
-            raise RuntimeError("GainScheduledLQG: call reset(info) at the episode start")
-        prior = np.einsum("dij,dj->di", self._A, self.state) + self._B * self.last_action
-        innovation = o[self._rows] - np.einsum("dij,dj->di", self._C, prior)
-        self.state = prior + np.einsum("dij,dj->di", self._M, innovation)
-        command = -float(self._weights @ np.einsum("di,di->d", self._K, self.state))
-        self.last_action = float(np.clip(command, -1.0, 1.0))
-        return np.array([self.last_action], dtype=np.float32)
+        action = np.clip(self.commands(observation), -1.0, 1.0)
+        self.applied(action)
+        return action.astype(np.float32)
 
 
 class PolicyController(Controller):
@@ -217,9 +249,11 @@ class PolicyController(Controller):
 
     name = "ppo"
 
-    def __init__(self, directory: str | Path, tier: str | None = None) -> None:
-        self.directory = Path(directory)
-        self._use(load_policy(self.directory), tier)
+    def __init__(self, directory: str | Path | None = None, tier: str | None = None, actor: MLPActor | None = None):
+        if (directory is None) == (actor is None):
+            raise ValueError("PolicyController takes a policy folder or an actor in memory, one of them")
+        self.directory = None if directory is None else Path(directory)
+        self._use(load_policy(self.directory) if actor is None else actor, tier)
 
     def _use(self, actor: MLPActor, tier: str | None) -> None:
         spec = actor.spec
@@ -236,10 +270,7 @@ class PolicyController(Controller):
     @classmethod
     def from_actor(cls, actor: MLPActor) -> PolicyController:
         """A controller of an actor in memory (a model being trained, say)."""
-        controller = cls.__new__(cls)
-        controller.directory = None
-        controller._use(actor, None)
-        return controller
+        return cls(actor=actor)
 
     @property
     def frames(self) -> int:

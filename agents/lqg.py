@@ -236,16 +236,28 @@ class GainSchedule:
     def weights(self, reduced_speed: float, height: float | None) -> dict[tuple[int, int], float]:
         """Bilinear weights of the grid points around an operating point (clamped to the grid)."""
         g = 0.0 if height is None else 1.0 / height
-        (i, u), (j, w) = _bracket(self.speeds, reduced_speed), _bracket(self.inverse_heights, g)
-        corners = {(i, j): (1 - u) * (1 - w), (i + 1, j): u * (1 - w), (i, j + 1): (1 - u) * w, (i + 1, j + 1): u * w}
-        return {index: weight for index, weight in corners.items() if weight > 0}
+        row = self.weight_matrix(np.array([reduced_speed]), np.array([g]))[0].reshape(len(self.speeds), -1)
+        return {(int(i), int(j)): float(row[i, j]) for i, j in zip(*np.nonzero(row > 0))}
+
+    def weight_matrix(self, reduced_speeds: np.ndarray, inverse_heights: np.ndarray) -> np.ndarray:
+        """``(n, designs)`` bilinear weights of ``n`` operating points (``(n,)`` speeds and inverse
+        heights, 0 in free air; clamped to the grid), designs in the order of ``designs``, speed
+        by speed."""
+        (i, u), (j, w) = _bracket(self.speeds, reduced_speeds), _bracket(self.inverse_heights, inverse_heights)
+        n, columns = len(i), len(self.inverse_heights)
+        weights = np.zeros((n, len(self.speeds) * columns))
+        rows = np.arange(n)
+        for di, dj, share in ((0, 0, (1 - u) * (1 - w)), (1, 0, u * (1 - w)), (0, 1, (1 - u) * w), (1, 1, u * w)):
+            weights[rows, (i + di) * columns + j + dj] += share
+        return weights
 
 
-def _bracket(grid: tuple[float, ...], value: float) -> tuple[int, float]:
-    """Index of the grid interval holding ``value`` (clamped) and the fraction across it."""
-    value = min(max(value, grid[0]), grid[-1])
-    i = int(min(np.searchsorted(grid, value, side="right") - 1, len(grid) - 2))
-    return i, float((value - grid[i]) / (grid[i + 1] - grid[i]))
+def _bracket(grid: tuple[float, ...], values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the grid interval holding each value (clamped) and the fraction across it."""
+    grid_array = np.asarray(grid)
+    values = np.clip(np.asarray(values, dtype=float), grid_array[0], grid_array[-1])
+    i = np.minimum(np.searchsorted(grid_array, values, side="right") - 1, len(grid) - 2)
+    return i, (values - grid_array[i]) / (grid_array[i + 1] - grid_array[i])
 
 
 # The schedule's grid: the realistic tier's envelope (V in [1.9, 2.4]) in steps of 0.1, and

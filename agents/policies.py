@@ -46,6 +46,11 @@ class RestingPolicy(ActorCriticPolicy):
     def __init__(self, *args, rest_mask: list[float] | None = None, **kwargs) -> None:
         self._rest_mask = rest_mask
         super().__init__(*args, **kwargs)
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            raise TypeError("RestingPolicy is for continuous (Box) actions with a Gaussian distribution")
+        with th.no_grad():  # initialised to 0 already (orthogonal init); frozen, for it cancels at rest
+            self.action_net.bias.zero_()
+        self.action_net.bias.requires_grad_(False)
 
     def _build_mlp_extractor(self) -> None:
         size = int(self.features_dim)
@@ -56,11 +61,3 @@ class RestingPolicy(ActorCriticPolicy):
             self.features_dim, net_arch=self.net_arch, activation_fn=self.activation_fn, device=self.device,
             rest_mask=mask,
         )  # fmt: skip
-
-    def _build(self, lr_schedule) -> None:
-        if not isinstance(self.action_dist, DiagGaussianDistribution):
-            raise TypeError("RestingPolicy is for continuous (Box) actions with a Gaussian distribution")
-        super()._build(lr_schedule)
-        with th.no_grad():
-            self.action_net.bias.zero_()
-        self.action_net.bias.requires_grad_(False)

@@ -60,7 +60,9 @@ class PolicyFile:
     ``observations``: the env's observed channels, in order; ``history_length``: frames stacked
     (newest last); ``resting``: the mean at the rest observation is subtracted; ``normalisation``:
     ``{"mean", "var", "epsilon", "clip"}`` of SB3's ``VecNormalize`` (``None``: the env's scaled
-    observations are used as they are); ``training``: how it was trained (free-form JSON).
+    observations are used as they are); ``residual``: ``{"base": "gain_scheduled_lqg", "bound": b}``
+    for a correction to the tier's gain-scheduled LQG (:mod:`agents.residual`), ``None`` for a
+    policy that acts alone; ``training``: how it was trained (free-form JSON).
     """
 
     tier: str
@@ -71,6 +73,7 @@ class PolicyFile:
     layers: int
     activation: str = "tanh"
     normalisation: dict | None = None
+    residual: dict | None = None
     training: dict = field(default_factory=dict)
     format: int = FORMAT
 
@@ -82,6 +85,11 @@ class PolicyFile:
             raise ValueError(f"{METADATA}: history_length must be a positive integer, got {self.history_length!r}")
         if self.activation != "tanh":
             raise ValueError(f"{METADATA}: only tanh MLPs are supported, got activation {self.activation!r}")
+        if self.residual is not None and (
+            self.residual.get("base") != "gain_scheduled_lqg" or not 0 < self.residual.get("bound", 0) <= 2
+        ):
+            raise ValueError(f"{METADATA}: residual must be {{'base': 'gain_scheduled_lqg', 'bound': (0, 2]}}, "
+                             f"got {self.residual!r}")  # fmt: skip
         object.__setattr__(self, "observations", tuple(self.observations))
 
     @property

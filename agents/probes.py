@@ -62,9 +62,9 @@ class BiasedLQG(GainScheduledLQG):
     bias = 0.1
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        command = float(super().predict(observation)[0])
-        self.last_action = float(np.clip(command + self.bias, -1.0, 1.0))  # the filter sees what is applied
-        return np.array([self.last_action], dtype=np.float32)
+        action = np.clip(self.commands(observation) + self.bias, -1.0, 1.0)
+        self.applied(action)  # the filter sees what is applied
+        return action.astype(np.float32)
 
 
 def probes(tier: str, schedule=None) -> dict[str, Controller]:

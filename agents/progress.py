@@ -18,12 +18,14 @@ class ProgressCallback(BaseCallback):
     ``interval`` seconds elsewhere (``nohup``, a batch job), and every line in ``log_file``.
 
     ``total`` is rounded up to whole rollouts (what an on-policy algorithm runs); the time left
-    assumes all of it, and training that stops at the target ends sooner.
+    assumes all of it, and training that stops early ends sooner (``desc`` says so).
     """
 
-    def __init__(self, total: int, log_file: str | Path | None = None, interval: float | None = None) -> None:
+    def __init__(
+        self, total: int, log_file: str | Path | None = None, interval: float | None = None, desc: str = "training"
+    ) -> None:
         super().__init__()
-        self.total, self.log_file, self.interval = total, log_file, interval
+        self.total, self.log_file, self.interval, self.desc = total, log_file, interval, desc
         self._progress: Progress | None = None
         self._seen = 0
 
@@ -32,7 +34,7 @@ class ProgressCallback(BaseCallback):
         # on-policy algorithms collect whole rollouts: the last one may run past ``total``
         rollout = getattr(self.model, "n_steps", 1) * self.model.n_envs
         total = math.ceil(self.total / rollout) * rollout
-        self._progress = Progress(total, "training", unit="step", log_file=self.log_file, **extra)
+        self._progress = Progress(total, self.desc, unit="step", log_file=self.log_file, **extra)
         self._seen = self.num_timesteps
 
     def _on_step(self) -> bool:

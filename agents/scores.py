@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from flutter_env.envs.plate_flutter_ground import RewardWeights
+from flutter_env.envs.plate_flutter_ground import LOG_CEILING, LOG_FLOOR, RewardWeights
 
 __all__ = [
     "EpisodeRun",
@@ -69,12 +69,12 @@ SCORE_WEIGHTS = RewardWeights()
 # The regulation window is the last half of the episode: 100 semichords (about 6 flutter periods)
 # of the default 2000-step episode, after at least as long for the recovery.
 REGULATION_SHARE = 0.5
-# The pitch limit of the env (0.5 rad), as a cost: what each step after an early end is charged.
-FAILURE_PITCH = 0.5
-FAILURE_COST = (FAILURE_PITCH / SCORE_WEIGHTS.theta_ref) ** 2
-# The cost of a 0.001 rad RMS pitch: a tenth of the success threshold and half the realistic
-# tier's pitch-sensor noise, finer than any sensor here resolves.
-COST_FLOOR = (0.001 / SCORE_WEIGHTS.theta_ref) ** 2
+# The cost of a plate at the env's 0.5 rad pitch limit, (0.5 / 0.1)^2 = 25: what each step after an
+# early end is charged (the env's log reward reaches 0 there).
+FAILURE_COST = LOG_CEILING
+# The cost of a 0.001 rad RMS pitch, (0.001 / 0.1)^2: a tenth of the success threshold and half the
+# realistic tier's pitch-sensor noise, finer than any sensor here resolves (the log reward's floor).
+COST_FLOOR = LOG_FLOOR
 # success: RMS pitch over the regulation window below 0.01 rad (0.57 degrees, a sixteenth of the
 # near-ground LCO's RMS), and a static offset below 0.005 rad (a loop resting there would hold a
 # fifth of the full moment's deflection against its own bias).

@@ -71,7 +71,8 @@ def subproc(n_envs: int = 2):
 
 
 def batched(plates: int, threads: int):
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+    from flutter_env.envs.sb3 import SB3VecEnv
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
     return SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=plates, num_threads=threads))
 

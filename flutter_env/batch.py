@@ -22,7 +22,7 @@ thread's. What a worker raises is raised again in the calling thread.
 
 Each plate keeps its own state, wake, histories and failures: the compiled kernel is the same
 :func:`flutter_env.coupled.step` the single simulation calls, and the Python around it is the
-simulation's own (``Simulation._begin_step`` / ``_end_step``), so a plate stepped in a batch
+simulation's own (``Simulation.begin_step`` / ``end_step``), so a plate stepped in a batch
 takes exactly the trajectory, to the bit, that it takes alone.
 """
 
@@ -312,7 +312,7 @@ class SimulationBatch:
     def _typed_lists(self, simulations: Sequence[Simulation]) -> tuple:
         """The typed Lists, with every slot whose plate's objects changed stored again."""
         if self._lists is None:
-            self._stored = [(sim.config, sim._state, sim._work) for sim in simulations]
+            self._stored = [(sim.config, sim.dynamic_state, sim.work_area) for sim in simulations]
             first = self._stored[0]
             self._lists = tuple(List.empty_list(typeof(item)) for item in first)
             for triple in self._stored:
@@ -324,8 +324,8 @@ class SimulationBatch:
             return self._lists
         for i, sim in enumerate(simulations):
             old = self._stored[i]
-            if sim._state is not old[1] or sim._work is not old[2] or sim.config is not old[0]:
-                new = (sim.config, sim._state, sim._work)
+            if sim.dynamic_state is not old[1] or sim.work_area is not old[2] or sim.config is not old[0]:
+                new = (sim.config, sim.dynamic_state, sim.work_area)
                 for k in range(3):
                     if new[k] is not old[k]:
                         self._setters[k](self._lists[k], i, new[k])
@@ -361,7 +361,7 @@ class SimulationBatch:
             raise ValueError("SimulationBatch.step: prescribed-motion simulations step alone")
         active = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         self._controls[:] = [
-            sim._begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls.tolist(), active.tolist())
+            sim.begin_step(c) if on else 0.0 for sim, c, on in zip(simulations, controls.tolist(), active.tolist())
         ]
         self._active[:] = active
         self._recorded[:] = False
@@ -446,7 +446,7 @@ class SimulationBatch:
                 if stepped:
                     self._finish(simulations, i)
                 elif self._active[i]:  # left half-stepped by an error in its kernel
-                    simulations[i]._halt(SimulationError("interrupted", "an error interrupted this plate's step"))
+                    simulations[i].halt(SimulationError("interrupted", "an error interrupted this plate's step"))
         if self._sync[FAILED]:
             self.close()  # the failed worker is gone; the next step starts the workers anew
             self._sync[FAILED] = 0
@@ -457,7 +457,7 @@ class SimulationBatch:
             return None
         self._recorded[i] = True
         try:
-            simulations[i]._end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
+            simulations[i].end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
             return err
         return None

@@ -16,6 +16,7 @@ __all__ = [
     "positive_float",
     "non_negative_float",
     "positive_int",
+    "non_negative_int",
     "height",
     "speed",
     "n_jobs",
@@ -59,6 +60,14 @@ def positive_int(text: str) -> int:
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (a seed, say)."""
+    value = _integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a non-negative integer")
     return value
 
 

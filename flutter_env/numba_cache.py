@@ -54,16 +54,44 @@ def cache_folder(root: Path, base: str | os.PathLike | None = None) -> Path:
     return base if base.name == name else base / name
 
 
+def _writable(folder: Path) -> bool:
+    """Whether ``folder`` exists or can be made, and takes a file."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
 def use_source_keyed_cache(root: Path) -> Path:
     """Point numba's cache at :func:`cache_folder`, for this process and its children.
 
     Must run before the modules with ``@njit(cache=True)`` are imported: numba picks a
     function's cache folder when it is decorated. Sets ``NUMBA_CACHE_DIR`` (which numba reads
     when it is first imported, without importing it here) and, if numba is already imported,
-    ``numba.config.CACHE_DIR``. Where the folder cannot be written numba falls back to its own
-    choice (``__pycache__`` beside the sources).
+    ``numba.config.CACHE_DIR``. Where the folder cannot be written (a read-only home, say) it
+    warns and uses a folder of the same name in the system's temporary directory, and failing
+    that a new temporary folder: numba itself would otherwise stop at the first compiled
+    function with "no locator available" when the sources are read-only too.
     """
     folder = cache_folder(root)
+    if not _writable(folder):
+        import tempfile
+        import warnings
+
+        fallback = Path(tempfile.gettempdir()) / f"flutter_env-{folder.name}"
+        if not _writable(fallback):
+            fallback = Path(tempfile.mkdtemp(prefix=f"flutter_env-{folder.name}-"))
+        warnings.warn(
+            f"numba's cache folder {folder} cannot be written; compiled code goes to {fallback} instead "
+            "(set NUMBA_CACHE_DIR to a writable folder to keep it between sessions)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        folder = fallback
     os.environ["NUMBA_CACHE_DIR"] = str(folder)
     numba = sys.modules.get("numba")
     if numba is not None:  # its configuration was read when it was imported

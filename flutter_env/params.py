@@ -51,6 +51,12 @@ def _require(condition: bool, owner: object, name: str, message: str) -> None:
         raise ValueError(f"{type(owner).__name__}.{name} = {value!r}: {message}")
 
 
+# The heaviest plate accepted: a million times the air it displaces. Aeroelastic sections run
+# from about 5 to 1000; far beyond, the air's loads vanish beside the inertia (no flutter in any
+# air) and the flutter eigenproblem's terms overflow.
+MAX_MASS_RATIO = 1e6
+
+
 @dataclass(frozen=True)
 class Plate:
     """Structural data of the rigid plate on plunge and pitch springs (Table 1 by default).
@@ -86,7 +92,7 @@ class Plate:
 
     def __post_init__(self) -> None:
         _check_finite(self)
-        _require(self.mu > 0, self, "mu", "the mass ratio must be positive")
+        _require(0 < self.mu <= MAX_MASS_RATIO, self, "mu", f"the mass ratio must lie in (0, {MAX_MASS_RATIO:g}]")
         _require(self.sigma > 0, self, "sigma", "the frequency ratio must be positive")
         _require(-1.0 < self.a < 1.0, self, "a", "the elastic axis must lie inside the chord (-1 < a < 1)")
         _require(

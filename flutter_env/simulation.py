@@ -23,6 +23,7 @@ from flutter_env.params import Flow, Plate, SolverSettings, WakeSettings, cleara
 from flutter_env.state import (
     Snapshot,
     State,
+    Work,
     copy_state,
     fingerprint,
     grow_wake,
@@ -223,15 +224,21 @@ class Simulation:
             simulation is left at the failed level and refuses further steps (``"halted"``) until
             :meth:`reset` or :meth:`restore`.
         """
-        control = self._begin_step(control_moment)
+        control = self.begin_step(control_moment)
         if self.motion is not None:  # the kernel moves the plate to the state in y_new
             s_new = (self.step_count + 1) * 2.0 / self.n_elements
             self._work.y_new[:] = self._to_internal(*self.motion(s_new))
         status, iterations = self._step_kernel(self.config, self._state, self._work, control, False)
-        self._end_step(control, status, iterations)
+        self.end_step(control, status, iterations)
 
-    def _begin_step(self, control_moment: float) -> float:
-        """Check the control moment and that the simulation may step; return it as a float."""
+    def begin_step(self, control_moment: float) -> float:
+        """Check the control moment and that the simulation may step; return it as a float.
+
+        The step protocol: :meth:`step` is ``begin_step``, the compiled step on
+        :attr:`dynamic_state` and :attr:`work_area`, then :meth:`end_step`; a
+        :class:`~flutter_env.batch.SimulationBatch` runs the compiled step of many plates itself
+        between the two calls, so a plate stepped in a batch is stepped exactly as alone.
+        """
         if type(control_moment) is not float:  # a float (the batch's) needs no more than the finite test
             not_real = (str, bytes, complex, np.complexfloating, bool, np.bool_)
             if isinstance(control_moment, not_real) or np.ndim(control_moment) != 0:
@@ -249,7 +256,7 @@ class Simulation:
             raise ValueError("Simulation.step: a prescribed-motion simulation takes no control moment")
         return control
 
-    def _end_step(self, control: float, status: int, iterations: int) -> None:
+    def end_step(self, control: float, status: int, iterations: int) -> None:
         """Record the new level, report a failure or ground contact, and keep room in the wake.
 
         Called after the compiled step advanced the state (here or in a
@@ -288,10 +295,10 @@ class Simulation:
         self.restore(self._initial)
 
     def _fail(self, error: SimulationError) -> None:
-        self._halt(error)
+        self.halt(error)
         raise error
 
-    def _halt(self, error: SimulationError) -> None:
+    def halt(self, error: SimulationError) -> None:
         """Refuse further steps (until reset or restore), for ``error``."""
         self._failure = error
 
@@ -336,6 +343,11 @@ class Simulation:
     def reduced_time(self) -> float:
         """Semichords travelled since the start."""
         return self.step_count * 2.0 / self.n_elements
+
+    @property
+    def work_area(self) -> Work:
+        """The scratch arrays of the compiled step (see :mod:`flutter_env.state`), for a batch."""
+        return self._work
 
     @property
     def dynamic_state(self) -> State:

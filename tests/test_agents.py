@@ -167,12 +167,37 @@ def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
     assert_usage_error(main, args, message, capsys)
 
 
-@pytest.mark.parametrize("args", [["--total-timesteps", "0"], ["--n-envs", "0"], ["--n-envs", "two"]])
-def test_train_cli_rejects_bad_input_before_any_work(args, capsys, monkeypatch):
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--total-timesteps", "0"], "--total-timesteps"),
+        (["--n-envs", "0"], "--n-envs"),
+        (["--n-envs", "two"], "--n-envs"),
+        (["--n-envs", "1000000"], "at most"),
+        (["--seed", "-1"], "--seed"),
+        (["--algo", "sac"], "--algo"),
+        (["--quick", "--task", "realistic"], "--quick"),
+        (["--reward", "square"], "--reward"),
+    ],
+)
+def test_train_cli_rejects_bad_input_before_any_work(args, message, capsys, monkeypatch):
     monkeypatch.syspath_prepend(str(ROOT))  # train.py sits at the repository root
     from train import main
 
-    assert_usage_error(main, args, args[0], capsys)
+    assert_usage_error(main, args, message, capsys)
+
+
+def test_train_help_lists_every_option(capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT))
+    from train import main
+
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    options = ("--task", "--algo", "--total-timesteps", "--quick", "--seed", "--reward", "--validate-every", "--vec",
+               "--n-envs", "--threads", "--out", "--tensorboard", "--no-progress", "--no-evaluate")  # fmt: skip
+    for option in options:
+        assert option in text, option
 
 
 def test_train_writes_its_evaluation_beside_the_policy(tmp_path, monkeypatch):
@@ -182,7 +207,9 @@ def test_train_writes_its_evaluation_beside_the_policy(tmp_path, monkeypatch):
     import train
 
     calls = []
-    monkeypatch.setattr(train, "train", lambda config, out, **kwargs: (out, 1.0, 2048))
+    done = {"steps": 2048, "seconds": 1.0, "interrupted": False, "best": None, "passed_at": (1.0, 2048),
+            "target_at": None, "files": []}  # fmt: skip
+    monkeypatch.setattr(train, "train", lambda config, out, **kwargs: done)
     monkeypatch.setattr(agents.evaluate, "main", calls.append)
     assert train.main(["--out", str(tmp_path / "run")]) == 0
     (argv,) = calls

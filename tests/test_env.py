@@ -598,13 +598,13 @@ def test_an_interrupted_batch_step_records_every_plate_it_stepped():
 def test_plates_a_vector_step_did_not_conclude_end_their_episodes():
     envs = PlateFlutterGroundVectorEnv(num_envs=3, num_threads=2, start="disturbance")
     envs.reset(seed=0)
-    conclude = envs.envs[1]._conclude
+    conclude = envs.envs[1].finish_step
 
     def interrupted(*args):
-        envs.envs[1]._conclude = conclude
+        envs.envs[1].finish_step = conclude
         raise KeyboardInterrupt
 
-    envs.envs[1]._conclude = interrupted
+    envs.envs[1].finish_step = interrupted
     with pytest.raises(KeyboardInterrupt):
         envs.step(np.zeros((3, 1)))
     with pytest.warns(UserWarning, match="interrupted the batched step"):
@@ -686,7 +686,8 @@ def test_lco_start_with_a_gust_arrives_after_the_episode_start():
 
 
 def test_sb3_adapter_equals_single_envs_through_an_autoreset():
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+    from flutter_env.envs.sb3 import SB3VecEnv
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
     venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=3, max_episode_steps=25, start="disturbance"))
     venv.seed(11)
@@ -734,10 +735,71 @@ def _vector_rollout_n(envs, steps: int, pause_every: int = 0) -> list[np.ndarray
 def test_sb3_ppo_trains_on_the_batched_env():
     from stable_baselines3 import PPO
 
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv, SB3VecEnv
+    from flutter_env.envs.sb3 import SB3VecEnv
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
     venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, max_episode_steps=100, start="disturbance"))
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=512)
     assert model.num_timesteps == 512
     venv.close()
+
+
+def test_the_log_reward_follows_the_benchmarks_log_scale_of_the_cost():
+    from flutter_env.envs.plate_flutter_ground import LOG_CEILING, LOG_FLOOR, RewardWeights
+
+    log = RewardWeights(form="log")
+    assert log.reward(0.0) == 1.0 and log.reward(LOG_CEILING) == pytest.approx(0.0) and log.reward(1e3) == 0.0
+    # halving the residual motion (quartering the cost) pays the same near rest as in the LCO's range
+    small = log.reward(1e-2 / 4) - log.reward(1e-2)
+    large = log.reward(1.0 / 4) - log.reward(1.0)
+    assert small == pytest.approx(large, rel=0.03) and small > 0
+    exp = RewardWeights()
+    assert exp.reward(1e-2 / 4) - exp.reward(1e-2) < 0.1 * small  # where exp(-c) hardly moves
+    assert log.reward(math.nan) == 0.0 and LOG_FLOOR > 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, name",
+    [
+        ({"h_ref": 1e-300}, ValueError, "h_ref"),
+        ({"theta_ref": "0.1"}, TypeError, "theta_ref"),
+        ({"plunge": True}, TypeError, "plunge"),
+        ({"effort": math.inf}, ValueError, "effort"),
+        ({"form": "square"}, ValueError, "form"),
+    ],
+)
+def test_reward_weights_the_physics_cannot_represent_are_refused_by_name(kwargs, error, name):
+    from flutter_env.envs.plate_flutter_ground import RewardWeights
+
+    with pytest.raises(error, match=name):
+        RewardWeights(**kwargs)
+
+
+def test_the_sb3_adapter_is_a_class_that_pickles():
+    import pickle
+
+    from flutter_env.envs.sb3 import SB3VecEnv
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+    from flutter_env.envs.vector import SB3VecEnv as Former  # the import of earlier releases
+
+    assert Former is SB3VecEnv and isinstance(SB3VecEnv, type)
+    venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=2, start="disturbance"))
+    venv.seed(4)
+    clone = pickle.loads(pickle.dumps(venv))
+    np.testing.assert_array_equal(clone.reset(), venv.reset())
+    venv.close()
+    clone.close()
+
+
+def test_vector_seeds_are_all_checked_before_any_plate_is_reset():
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+
+    envs = PlateFlutterGroundVectorEnv(num_envs=4, start="disturbance", max_episode_steps=None)
+    envs.reset(seed=[np.int64(7), 8, 9, 10])  # NumPy integers are seeds too
+    before = [env.sim for env in envs.envs]
+    with pytest.raises(ValueError, match="non-negative"):
+        envs.reset(seed=[100, 101, -1, 103])
+    assert [env.sim for env in envs.envs] == before  # plates 0 and 1 were not reset either
+    assert not envs.reached_limit(10**9)  # no limit: never truncated
+    envs.close()

@@ -112,13 +112,39 @@ def test_a_damaged_file_is_reported_moved_aside_and_recomputed(cache, reference,
         same_cycle(lco(), reference)
 
 
-def test_an_unwritable_cache_location_warns_and_keeps_the_result(tmp_path, monkeypatch, reference):
+def test_an_unwritable_cache_location_warns_and_keeps_the_result_for_the_process(tmp_path, monkeypatch, reference):
     blocker = tmp_path / "a-file"
     blocker.write_text("a file where the cache folder should be")
     monkeypatch.setenv("FLUTTER_ENV_CACHE", str(blocker / "lco-cache"))
     with pytest.warns(RuntimeWarning, match="could not write"):
         result = lco()
     same_cycle(result, reference)
+    with pytest.warns(RuntimeWarning, match="could not write"), pytest.raises(NoLimitCycle):
+        lco(reduced_speed=1.7)  # a missing cycle is kept too
+
+    def no_second_run(*args, **kwargs):
+        raise AssertionError("recomputed a cycle this process computed already")
+
+    monkeypatch.setattr(lco_cache, "settle", no_second_run)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # kept in memory: no second attempt, no second warning
+        same_cycle(lco(), reference)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(NoLimitCycle, match="decays"):
+            lco(reduced_speed=1.7)
+
+
+def test_a_fifo_in_place_of_a_cache_file_is_moved_aside_not_read(cache, reference, reference_cache):
+    import os
+
+    (written,) = reference_cache.glob("lco-*.npz")
+    cache.mkdir()
+    fifo = cache / written.name
+    os.mkfifo(fifo)  # np.load would block on it forever
+    with pytest.warns(RuntimeWarning, match="not a regular file"):
+        same_cycle(lco(), reference)
+    assert (cache / (written.name + ".bad")).exists()
 
 
 def test_concurrent_writers_do_not_collide(tmp_path):

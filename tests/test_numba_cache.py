@@ -90,3 +90,19 @@ def test_the_environment_layer_is_left_out_of_the_cache_key(tmp_path):
     assert cache_folder(root, tmp_path / "base") == first
     (root / "other.py").write_text("X = 1\n")
     assert cache_folder(root, tmp_path / "base") != first
+
+
+@pytest.mark.slow  # compiles in a fresh interpreter
+def test_an_unwritable_cache_folder_falls_back_to_the_temporary_directory(tmp_path):
+    """A read-only cache location must not stop the first compiled function ("no locator
+    available"): the cache moves to the temporary directory, with a warning that says so."""
+    _write_package(tmp_path, 5)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("a file where the cache folder should be")
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(blocker / "cache"), "TMPDIR": str(temp)}
+    script = textwrap.dedent(RUN.format(folder=str(tmp_path)))
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "15", done.stderr
+    assert "cannot be written" in done.stderr and list(temp.glob("flutter_env-numba-*"))

@@ -190,6 +190,11 @@ def _cached(
     key = _key(sim, kind)
     path = directory / f"{kind}-{key}.npz"
     none_path = directory / f"{kind}-{key}.none.json"
+    unwritten = _UNWRITTEN.get((str(directory), key, kind))
+    if isinstance(unwritten, NoLimitCycle):
+        raise unwritten
+    if unwritten is not None:
+        return unwritten
     known = _load_none(none_path)
     if known is not None:
         raise known
@@ -201,10 +206,18 @@ def _cached(
         result = _compute(sim, reduced_speed, height) if kind == "lco" else _switch_on(start, reduced_speed, height)
     except NoLimitCycle as missing:
         entry = {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}
-        _write(none_path, lambda handle: handle.write(json.dumps(entry).encode()))
+        if not _write(none_path, lambda handle: handle.write(json.dumps(entry).encode())):
+            _UNWRITTEN[str(directory), key, kind] = missing
         raise
-    _write(path, lambda handle: _save(handle, result))
+    if not _write(path, lambda handle: _save(handle, result)):
+        _UNWRITTEN[str(directory), key, kind] = result
     return result
+
+
+# The module's one piece of process state: results that could not be written to the cache (a
+# read-only location), kept so that each is computed once per process, not at every reset.
+# Keyed by the cache folder too, so that another folder (FLUTTER_ENV_CACHE) starts empty.
+_UNWRITTEN: dict[tuple[str, str, str], DevelopedLCO | NoLimitCycle] = {}
 
 
 def _switch_on(start, reduced_speed: float, height: float | None) -> DevelopedLCO:
@@ -311,6 +324,8 @@ def _save(handle, result: DevelopedLCO) -> None:
 def _load(path: Path, sim: Simulation) -> DevelopedLCO | None:
     """The cached cycle, or ``None`` (after a warning, with the file moved aside) if it is unusable."""
     try:
+        if not path.is_file():  # a FIFO or a device would block np.load forever
+            raise ValueError("it is not a regular file")
         with np.load(path, allow_pickle=False) as data:
             if int(data["format"]) != CACHE_FORMAT:
                 raise ValueError(f"format {int(data['format'])}, expected {CACHE_FORMAT}")
@@ -333,6 +348,8 @@ def _load_none(path: Path) -> NoLimitCycle | None:
     if not path.exists():
         return None
     try:
+        if not path.is_file():  # a FIFO or a device would block the read forever
+            raise ValueError("it is not a regular file")
         entry = json.loads(path.read_text())
         if entry["format"] != CACHE_FORMAT or entry["reason"] not in ("decays", "ground", "unsteady", "failed"):
             raise ValueError("unknown format or reason")
@@ -356,8 +373,9 @@ def _move_aside(path: Path, err: Exception) -> None:
     )
 
 
-def _write(path: Path, write) -> None:
-    """Write atomically through a unique temporary file; warn and go on if the location is unwritable."""
+def _write(path: Path, write) -> bool:
+    """Write atomically through a unique temporary file; warn and go on if the location is
+    unwritable. Returns whether the file was written."""
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -365,6 +383,7 @@ def _write(path: Path, write) -> None:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
         os.replace(tmp, path)
+        return True
     except OSError as err:
         warnings.warn(
             f"could not write the LCO cache file {path} ({err}); continuing with the computed result "
@@ -375,3 +394,4 @@ def _write(path: Path, write) -> None:
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.remove(tmp)
+        return False

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
-from flutter_env.envs.lco_cache import NoLimitCycle, developed_lco, switch_on_state
+from flutter_env.envs.lco_cache import START_PITCH, NoLimitCycle, developed_lco, switch_on_state
 from flutter_env.params import (
     GUST_TYPES,
     Flow,
@@ -69,6 +69,11 @@ OPERATING_POINT = ("reduced_speed", "height")
 # for any controller.
 ALTIMETER_RANGE = 4.0
 OBSERVATION_BOUND = 10.0  # every scaled observation is clipped to [-10, 10]
+# The longest observation history (frames): five default episodes.
+MAX_HISTORY_LENGTH = 10_000
+# A disturbance start (the paper's): |h_0| up to this many chords, |theta_0| in this range (rad).
+DISTURBANCE_PLUNGE = 0.01
+DISTURBANCE_PITCH = (0.01, 0.05)
 _OPTIONS = {"reduced_speed", "height", "initial_state", "start", "gust"}
 STARTS = ("lco", "switch_on", "auto", "disturbance")
 # A random discrete gust (random_gust=True) arrives at a uniformly drawn reduced time within this
@@ -79,24 +84,59 @@ _VALUE_INDEX = {name: i for i, name in enumerate(OBSERVATION_SCALES)}  # order o
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the quadratic cost ``c``; the reward is ``exp(-c)`` (1 for a plate at rest).
+    """Weights of the quadratic cost ``c`` and the reward's form (1 for a plate at rest).
 
     ``c = (theta/theta_ref)^2 + plunge (h/h_ref)^2 + effort a^2``; with the defaults a
-    near-ground LCO (H = 0.5, V = 1.95: 0.23 rad, 0.08 c) costs about 3 per step (reward 0.05).
+    near-ground LCO (H = 0.5, V = 1.95: 0.23 rad, 0.08 c) costs about 3 per step.
+
+    ``form="exp"`` (the default): the reward is ``exp(-c)`` (0.05 in that LCO). ``form="log"``:
+    ``1 - ln(1 + c/f) / ln(1 + c_max/f)``, clipped at 0, with ``f`` = :data:`LOG_FLOOR` and
+    ``c_max`` = :data:`LOG_CEILING`: the benchmark's log scale of the cost (``agents.scores``), so
+    that halving a small residual motion pays as much as halving a large one, where ``exp(-c)``
+    hardly changes near rest; still positive, so ending early only loses reward.
     """
 
     theta_ref: float = 0.1
     h_ref: float = 0.05
     plunge: float = 0.5
     effort: float = 0.1
+    form: str = "exp"
 
     def __post_init__(self) -> None:
+        for name in ("theta_ref", "h_ref", "plunge", "effort"):
+            value = getattr(self, name)
+            if not _is_real(value):
+                raise TypeError(f"RewardWeights.{name} must be a number, got {value!r}")
         for name in ("theta_ref", "h_ref"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"RewardWeights.{name} must be positive, got {getattr(self, name)!r}")
+            # below a micro-unit the squared ratio of an ordinary motion overflows a float
+            if not (MIN_REFERENCE <= getattr(self, name) < math.inf):
+                raise ValueError(
+                    f"RewardWeights.{name} must lie in [{MIN_REFERENCE:g}, inf), got {getattr(self, name)!r}"
+                )
         for name in ("plunge", "effort"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"RewardWeights.{name} cannot be negative, got {getattr(self, name)!r}")
+            if not 0 <= getattr(self, name) < math.inf:
+                raise ValueError(f"RewardWeights.{name} must be finite and >= 0, got {getattr(self, name)!r}")
+        if self.form not in ("exp", "log"):
+            raise ValueError(f"RewardWeights.form must be 'exp' or 'log', got {self.form!r}")
+
+    def cost(self, theta: float, h: float, action: float) -> float:
+        return (theta / self.theta_ref) ** 2 + self.plunge * (h / self.h_ref) ** 2 + self.effort * action**2
+
+    def reward(self, cost: float) -> float:
+        """The reward of a step of this cost (0 for a non-finite cost, a failed step)."""
+        if not math.isfinite(cost):
+            return 0.0
+        if self.form == "exp":
+            return math.exp(-cost)
+        return max(0.0, 1.0 - math.log1p(cost / LOG_FLOOR) / math.log1p(LOG_CEILING / LOG_FLOOR))
+
+
+# The smallest reference pitch or plunge of the reward (rad, chords).
+MIN_REFERENCE = 1e-6
+# The log reward's floor and ceiling: the cost of a 0.001 rad RMS pitch (the benchmark's floor,
+# agents.scores.COST_FLOOR) and of a plate at the 0.5 rad pitch limit (its failure cost).
+LOG_FLOOR = 1e-4
+LOG_CEILING = 25.0
 
 
 class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -355,13 +395,22 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             raise TypeError(
                 f"observations must be a tuple of names such as ('theta', 'theta_rate'), got {observations!r}"
             )
+        if not observations:
+            raise ValueError(f"observations must name at least one quantity of {list(OBSERVATION_SCALES)}")
+        if not all(isinstance(name, str) for name in observations):
+            raise TypeError(f"observations must be names (str) such as ('theta', 'theta_rate'), got {observations!r}")
         unknown = [name for name in observations if name not in OBSERVATION_SCALES]
-        if unknown or not observations:
+        if unknown:
             raise ValueError(f"observations: unknown names {unknown}; choose from {list(OBSERVATION_SCALES)}")
         if len(set(observations)) != len(observations):
             raise ValueError(f"observations: each name at most once, got {observations!r}")
         if isinstance(history_length, bool) or not isinstance(history_length, (int, np.integer)) or history_length < 1:
             raise ValueError(f"history_length must be a positive integer, got {history_length!r}")
+        if history_length > MAX_HISTORY_LENGTH:
+            raise ValueError(
+                f"history_length = {history_length}: at most {MAX_HISTORY_LENGTH} frames (five default episodes; a "
+                "longer memory holds nothing an episode can use, and every frame is copied at every step)"
+            )
         self.max_control_moment = float(max_control_moment)
         self.control = bool(control)
         self.observations = tuple(observations)
@@ -373,7 +422,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (_is_real(free_air_probability) and 0.0 <= free_air_probability <= 1.0):
             raise ValueError(f"free_air_probability must lie in [0, 1], got {free_air_probability!r}")
         self.free_air_probability = float(free_air_probability)
-        self.draw_grid = self._check_range("draw_grid", draw_grid, 0.0)
+        self.draw_grid = self._check_steps("draw_grid", draw_grid)
         self.start = self._check_start(start)
         self.gust = self._check_gust(gust)
         if not isinstance(random_gust, (bool, np.bool_)):
@@ -382,8 +431,12 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError("random_gust=True needs a gust to draw from (e.g. gust=Turbulence(0.02))")
         self.random_gust = bool(random_gust)
         # validate the nominal operating point now, not at the first reset
+        for name, value in (("reduced_speed", reduced_speed), ("height", height)):
+            if value is not None and not _is_real(value):
+                raise TypeError(f"{name} must be a number, got {value!r}")
         self.reduced_speed = Flow(reduced_speed=reduced_speed, n_elements=self.n_elements).reduced_speed
         self.height = Flow(height=height).height
+        self._check_lowest_height()
 
         self.actuator = _check_type("actuator", Actuator() if actuator is None else actuator, Actuator)
         self.sensors = _check_type("sensors", Sensors() if sensors is None else sensors, Sensors)
@@ -406,6 +459,33 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._cycle_steps: int | None = None  # steps per cycle of the start state (None: a disturbance)
 
     # -- validation helpers ------------------------------------------------------------------
+    def _check_lowest_height(self) -> None:
+        """The lowest height a reset can use must leave the plate clear of the ground at any start:
+        the largest disturbance, or the one the developed starts grow from (START_PITCH)."""
+        named = [("height", self.height)] if self.height_range is None else [("height_range", self.height_range[0])]
+        for name, lowest in named:
+            if lowest is None:
+                continue
+            pitch = max(DISTURBANCE_PITCH[1], START_PITCH)
+            worst = min(clearance(self.plate, lowest, DISTURBANCE_PLUNGE, sign * pitch) for sign in (1, -1))
+            if worst <= self.contact_clearance:
+                need = lowest - worst + self.contact_clearance
+                raise ValueError(
+                    f"{name}: at H = {lowest:g} c a plate starting {DISTURBANCE_PLUNGE:g} c down and {pitch:g} rad "
+                    f"off level is within the contact clearance ({self.contact_clearance:.4g} c) of the ground; the "
+                    f"lowest height this plate and lattice accept is above {need:.4g} c"
+                )
+
+    @staticmethod
+    def _check_steps(name: str, value: tuple[float, float]) -> tuple[float, float]:
+        """Two grid steps (in V and in H), each positive and finite; their order is free."""
+        if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_real(v) for v in value):
+            raise ValueError(f"{name} must be a pair of grid steps (dV, dH), got {value!r}")
+        steps = tuple(float(v) for v in value)
+        if not all(math.isfinite(v) and v > 0 for v in steps):
+            raise ValueError(f"{name} must be two positive, finite grid steps (dV, dH), got {value!r}")
+        return steps
+
     @staticmethod
     def _check_range(name: str, value: tuple[float, float] | None, lower: float) -> tuple[float, float] | None:
         if value is None:
@@ -505,8 +585,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if start != "disturbance":
             lco, start = self._developed_start(start, flow)
         if start == "disturbance" and initial is None:
-            theta0 = self.np_random.uniform(0.01, 0.05) * self.np_random.choice([-1.0, 1.0])
-            initial = InitialState(h=float(self.np_random.uniform(-0.01, 0.01)), theta=float(theta0))
+            theta0 = self.np_random.uniform(*DISTURBANCE_PITCH) * self.np_random.choice([-1.0, 1.0])
+            initial = InitialState(h=float(self.np_random.uniform(-DISTURBANCE_PLUNGE, DISTURBANCE_PLUNGE)),
+                                   theta=float(theta0))  # fmt: skip
             flow = dataclasses.replace(flow, initial=initial)
         if lco is not None:
             phase = int(self.np_random.integers(0, lco.period))  # a random phase of the cycle
@@ -536,18 +617,21 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info(None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        value = self._begin(self._action_value(action))
+        value = self.begin_step(self._action_value(action))
         if value is None:
-            return self._after_termination()
+            return self.step_after_termination()
         error = None
         try:
             self.sim.step(self._applied)
         except SimulationError as err:
             error = err
-        return self._conclude(value, error)
+        return self.finish_step(value, error)
 
-    def _begin(self, value: float) -> float | None:
-        """Set the moment to apply for a checked action value; ``None`` after termination."""
+    # -- the step protocol: step() is begin_step, the simulation's step, finish_step; the batched
+    # vector env calls the same three around its batched physics (flutter_env.envs.vector) --------
+    def begin_step(self, value: float) -> float | None:
+        """Set the moment to apply (:attr:`applied_moment`) for a checked action value; ``None``
+        after termination (then :meth:`step_after_termination` is the step's reply)."""
         if self.sim is None:
             raise RuntimeError("PlateFlutterGroundEnv: call reset() before step()")
         if self._termination is not None:
@@ -557,7 +641,22 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._applied = self._actuator_state.apply(self._commanded)  # the commanded moment when ideal
         return value
 
-    def _after_termination(self) -> tuple[np.ndarray, float, bool, bool, dict]:
+    @property
+    def applied_moment(self) -> float:
+        """The moment the actuator delivers over the step begun (what the physics receives)."""
+        return self._applied
+
+    @property
+    def termination(self) -> str | None:
+        """Why the episode ended (``None``: it goes on)."""
+        return self._termination
+
+    def interrupt(self) -> None:
+        """End the episode because an exception interrupted a batched step before its result."""
+        self._termination = "interrupted"
+
+    def step_after_termination(self) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """The reply to a step after the episode ended: a warning, the last observation, reward 0."""
         if self._termination == "interrupted":
             ended = "the episode ended when an exception interrupted the batched step before it"
         else:
@@ -568,7 +667,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         return self._observation(), 0.0, True, False, self._info(self._termination)
 
-    def _conclude(self, value: float, error: SimulationError | None) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def finish_step(self, value: float, error: SimulationError | None) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Observation, reward, termination and info after the physics advanced (or failed)."""
         cause = None if error is None else error.cause
         self._measure()
@@ -578,8 +677,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._termination = cause
         self._push_frame()
         w = self.reward_weights
-        cost = (theta / w.theta_ref) ** 2 + w.plunge * (h / w.h_ref) ** 2 + w.effort * value**2
-        reward = math.exp(-cost) if math.isfinite(cost) else 0.0
+        reward = w.reward(w.cost(theta, h, value))
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, cause is not None, False, self._info(cause)

@@ -1,4 +1,5 @@
-"""A batched vector environment of PlateFlutterGround-v0, and an SB3 ``VecEnv`` over it.
+"""A batched vector environment of PlateFlutterGround-v0 (its SB3 ``VecEnv`` adapter:
+:mod:`flutter_env.envs.sb3`).
 
 Each plate is a :class:`PlateFlutterGroundEnv` (its own simulation, wake, histories, RNG stream,
 resets and termination), and one step advances the physics of every plate together in compiled,
@@ -19,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 from flutter_env.batch import SimulationBatch
 from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS, PlateFlutterGroundEnv
 
-__all__ = ["PlateFlutterGroundVectorEnv", "SB3VecEnv"]
+__all__ = ["PlateFlutterGroundVectorEnv"]
 
 
 class PlateFlutterGroundVectorEnv(VectorEnv):
@@ -30,7 +31,7 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
     ``num_threads`` (threads of the physics, default 1; at most the cores). Each plate draws its
     own V, H, start and gust from its own RNG (``reset(seed=s)`` seeds plate ``i`` with ``s + i``,
     or give a list of ``num_envs`` seeds). Episodes end as in the single environment, or are
-    truncated after ``max_episode_steps``; an ended plate is reset on the next ``step``
+    truncated after ``max_episode_steps`` (``None``: never); an ended plate is reset on the next ``step``
     (``AutoresetMode.NEXT_STEP``), which returns its first observation with reward 0.
     """
 
@@ -39,15 +40,15 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        max_episode_steps: int = MAX_EPISODE_STEPS,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         num_threads: int = 1,
         **kwargs: Any,
     ):
         if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if isinstance(max_episode_steps, bool) or not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
+        if max_episode_steps is not None and not (_is_integer(max_episode_steps) and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps must be a positive integer or None (no limit): {max_episode_steps!r}")
         self.batch = SimulationBatch(num_envs, num_threads)
         self.envs = [PlateFlutterGroundEnv(render_mode=render_mode, **kwargs) for _ in range(num_envs)]
         self.num_envs = num_envs
@@ -62,13 +63,17 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._ended = np.zeros(num_envs, dtype=bool)
 
     def _seeds(self, seed: int | list[int] | None) -> list[int | None]:
-        if isinstance(seed, (list, tuple)):
+        """One seed per plate, every one checked before any plate is reset."""
+        if isinstance(seed, (list, tuple, np.ndarray)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"reset: seed is a list of {len(seed)} seeds for {self.num_envs} plates")
-            return list(seed)
-        if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+            bad = [s for s in seed if not (s is None or (_is_integer(s) and s >= 0))]
+            if bad:
+                raise ValueError(f"reset: seeds must be non-negative integers or None, got {bad} in {list(seed)}")
+            return [None if s is None else int(s) for s in seed]
+        if seed is None or (_is_integer(seed) and seed >= 0):
             return [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        raise TypeError(f"reset: seed must be an int, a list of {self.num_envs} ints or None, got {seed!r}")
+        raise TypeError(f"reset: seed must be a non-negative int, a list of {self.num_envs} such or None, got {seed!r}")
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         observations, infos = [], {}
@@ -91,14 +96,14 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         actions = self._checked_actions(actions)
         active = np.asarray(active, dtype=bool)
         values = [
-            env._begin(a) if on else None for env, a, on in zip(self.envs, actions[:, 0].tolist(), active.tolist())
+            env.begin_step(a) if on else None for env, a, on in zip(self.envs, actions[:, 0].tolist(), active.tolist())
         ]
         stepping = np.array([v is not None for v in values])
-        controls = [env._applied if v is not None else 0.0 for env, v in zip(self.envs, values)]
+        controls = [env.applied_moment if v is not None else 0.0 for env, v in zip(self.envs, values)]
         results: list[tuple | None] = [None] * self.num_envs
 
         def conclude(i: int, error) -> None:
-            results[i] = self.envs[i]._conclude(values[i], error)
+            results[i] = self.envs[i].finish_step(values[i], error)
             if on_result is not None:
                 on_result(i, results[i])
 
@@ -107,11 +112,11 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         except BaseException:
             for i, env in enumerate(self.envs):
                 if stepping[i] and results[i] is None:  # begun, never concluded: the episode is over
-                    env._termination = "interrupted"
+                    env.interrupt()
             raise
         for i, env in enumerate(self.envs):
             if active[i] and not stepping[i]:  # stepped after termination: the single env's warning and reply
-                results[i] = env._after_termination()
+                results[i] = env.step_after_termination()
                 if on_result is not None:
                     on_result(i, results[i])
         return results
@@ -130,10 +135,13 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             else:
                 observations[i], rewards[i], terminated[i], _, info = results[i]
                 self._steps[i] += 1
-                truncated[i] = not terminated[i] and self._steps[i] >= self.max_episode_steps
+                truncated[i] = not terminated[i] and self.reached_limit(self._steps[i])
             infos = self._add_info(infos, info, i)
         self._ended = terminated | truncated
         return observations, rewards, terminated, truncated, infos
+
+    def reached_limit(self, steps: int) -> bool:
+        return self.max_episode_steps is not None and steps >= self.max_episode_steps
 
     def _checked_actions(self, actions: np.ndarray) -> np.ndarray:
         """Actions as ``(num_envs, 1)`` float64, checked for every plate before any plate steps."""
@@ -161,86 +169,15 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             env.close()
 
 
-def SB3VecEnv(vector_env: PlateFlutterGroundVectorEnv):  # noqa: N802 (a class factory: SB3 is optional)
-    """Stable-Baselines3's ``VecEnv`` interface over a :class:`PlateFlutterGroundVectorEnv`, so that
-    SB3 trains on the batched physics in one process.
-
-    SB3's conventions: ``reset()`` returns the observations only (``venv.seed(s)`` seeds plate
-    ``i`` with ``s + i`` at the next reset), an ended plate is reset at once with its last
-    observation in ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` telling
-    a time limit from a termination.
-    """
-    return _sb3_class()(vector_env)
+def _is_integer(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
-def _sb3_class():
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+def __getattr__(name: str):
+    """``SB3VecEnv`` lives in :mod:`flutter_env.envs.sb3` (it needs Stable-Baselines3, which the
+    physics and the env do not); this name is kept for the imports of earlier releases."""
+    if name == "SB3VecEnv":
+        from flutter_env.envs.sb3 import SB3VecEnv
 
-    class _SB3VecEnv(VecEnv):
-        def __init__(self, vector_env: PlateFlutterGroundVectorEnv) -> None:
-            if not isinstance(vector_env, PlateFlutterGroundVectorEnv):
-                raise TypeError(f"SB3VecEnv wraps a PlateFlutterGroundVectorEnv, got {type(vector_env).__name__}")
-            self.vector_env = vector_env
-            super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
-            self._actions: np.ndarray | None = None
-            self._steps = np.zeros(self.num_envs, dtype=np.int64)
-
-        def reset(self) -> np.ndarray:
-            seeds = [None if s is None else int(s) for s in self._seeds]
-            observations = []
-            for i, env in enumerate(self.vector_env.envs):
-                obs, info = env.reset(seed=seeds[i], options=self._options[i] or None)
-                observations.append(obs)
-                self.reset_infos[i] = info
-            self._reset_seeds()
-            self._reset_options()
-            self._steps[:] = 0
-            return np.stack(observations)
-
-        def step_async(self, actions: np.ndarray) -> None:
-            self._actions = actions
-
-        def step_wait(self):
-            observations = np.empty((self.num_envs, *self.observation_space.shape), dtype=np.float32)
-            rewards = np.zeros(self.num_envs, dtype=np.float32)
-            dones = np.zeros(self.num_envs, dtype=bool)
-            infos: list[dict] = [{} for _ in range(self.num_envs)]
-            limit = self.vector_env.max_episode_steps
-
-            def record(i: int, result: tuple) -> None:  # as each plate's result arrives
-                obs, reward, terminated, _, info = result
-                self._steps[i] += 1
-                truncated = not terminated and self._steps[i] >= limit
-                info = dict(info)
-                if terminated or truncated:
-                    info["terminal_observation"] = obs
-                    info["TimeLimit.truncated"] = truncated
-                    obs, self.reset_infos[i] = self.vector_env.envs[i].reset()
-                    self._steps[i] = 0
-                observations[i], rewards[i], dones[i] = obs, reward, terminated or truncated
-                infos[i] = info
-
-            self.vector_env.advance(self._actions, np.ones(self.num_envs, dtype=bool), on_result=record)
-            return observations, rewards, dones, infos
-
-        def close(self) -> None:
-            self.vector_env.close()
-
-        def get_attr(self, attr_name: str, indices=None) -> list:
-            return [getattr(self.vector_env.envs[i], attr_name) for i in self._get_indices(indices)]
-
-        def set_attr(self, attr_name: str, value, indices=None) -> None:
-            for i in self._get_indices(indices):
-                setattr(self.vector_env.envs[i], attr_name, value)
-
-        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
-            envs = self.vector_env.envs
-            return [getattr(envs[i], method_name)(*method_args, **method_kwargs) for i in self._get_indices(indices)]
-
-        def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-            return [False for _ in self._get_indices(indices)]
-
-        def get_images(self) -> list:
-            return [env.render() for env in self.vector_env.envs]
-
-    return _SB3VecEnv
+        return SB3VecEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

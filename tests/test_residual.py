@@ -1,0 +1,109 @@
+"""Residual RL on the gain-scheduled LQG: the batched loops are the single one's, a zero correction
+is the LQG exactly, and a residual policy file runs in the benchmark on its LQG."""
+
+import numpy as np
+import pytest
+
+from agents.baselines import tier_channels
+from agents.controllers import GainScheduledLQG
+from agents.lqg import build_schedule
+from agents.policy_file import MLPActor, PolicyFile
+from agents.residual import ResidualController
+from flutter_env.envs.tiers import TIERS
+
+OBSERVATIONS = tier_channels("realistic")[0]
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    realistic = TIERS["realistic"].settings
+    return build_schedule(realistic["actuator"], realistic["sensors"], ("h", "theta", "theta_rate"),
+                          speeds=(2.0, 2.1, 2.2), heights=(None, 0.5), length=400)  # fmt: skip
+
+
+def _observations(rng, plates: int) -> np.ndarray:
+    obs = rng.normal(0.0, 0.5, (plates, len(OBSERVATIONS)))
+    obs[:, -2] = rng.uniform(2.0, 2.2, plates)  # airspeed
+    obs[:, -1] = rng.choice([0.5, 4.0], plates)  # altimeter: near the ground or out of range
+    return obs.astype(np.float32)  # as the env observes
+
+
+def test_batched_loops_are_the_single_loops(schedule, rng):
+    plates = 4
+    batch = GainScheduledLQG(schedule, OBSERVATIONS, plates=plates)
+    singles = [GainScheduledLQG(schedule, OBSERVATIONS) for _ in range(plates)]
+    for step in range(30):
+        obs = _observations(rng, plates)
+        if step == 12:  # plate 2's episode ends: only its loop starts afresh
+            batch.reset_plates(np.arange(plates) == 2)
+            singles[2].reset()
+        actions = np.clip(batch.commands(obs), -1, 1)
+        batch.applied(actions)
+        expected = [single.predict(o)[0] for single, o in zip(singles, obs)]
+        np.testing.assert_array_equal(actions.astype(np.float32), expected)
+
+
+def _actor(hidden: int = 4, scale: float = 0.0) -> MLPActor:
+    spec = PolicyFile("realistic", "residual_ppo", OBSERVATIONS, 1, True, 1,
+                      residual={"base": "gain_scheduled_lqg", "bound": 0.5})  # fmt: skip
+    rng = np.random.default_rng(3)
+    weights = {
+        "pi.0.weight": rng.normal(size=(hidden, len(OBSERVATIONS))),
+        "pi.0.bias": rng.normal(size=hidden),
+        "action.weight": scale * rng.normal(size=(1, hidden)),
+        "action.bias": np.zeros(1),
+    }
+    return MLPActor(spec, weights)
+
+
+def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(schedule, rng):
+    residual = ResidualController(GainScheduledLQG(schedule, OBSERVATIONS), _actor(), 0.5)
+    lqg = GainScheduledLQG(schedule, OBSERVATIONS)
+    for obs in _observations(rng, 40):
+        assert residual.predict(obs)[0] == lqg.predict(obs)[0]
+    loud = ResidualController(GainScheduledLQG(schedule, OBSERVATIONS), _actor(scale=100.0), 0.5)
+    plain = GainScheduledLQG(schedule, OBSERVATIONS)
+    for obs in _observations(rng, 40):
+        base = float(np.clip(plain.commands(obs)[0], -1, 1))
+        action = loud.predict(obs)[0]
+        plain.applied(np.array([action]))  # the filter is fed what is applied, correction included
+        assert abs(action - base) <= 0.5 + 1e-6 or abs(action) == 1.0
+
+
+def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(schedule):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import flutter_env  # noqa: F401
+    from agents.residual import ResidualVecEnv
+    from flutter_env.envs.tiers import make_tier
+
+    def env():
+        return make_tier("realistic", observations=OBSERVATIONS, start="disturbance")
+
+    venv = ResidualVecEnv(DummyVecEnv([env, env]), GainScheduledLQG(schedule, OBSERVATIONS, plates=2), 0.5)
+    venv.seed(0)
+    obs = venv.reset()
+    single = GainScheduledLQG(schedule, OBSERVATIONS)
+    commanded = []
+    for _ in range(20):
+        expected = np.clip(single.commands(obs[0])[0] + 0.5 * np.float32(0.4), -1, 1)
+        single.applied(np.array([expected]))
+        obs, _, _, infos = venv.step(np.array([[0.4], [-0.4]], dtype=np.float32))
+        commanded.append((infos[0]["commanded_moment"], float(np.float32(expected)) * 0.1))
+    np.testing.assert_allclose(*zip(*commanded), rtol=1e-12)
+    with pytest.raises(ValueError, match="plates"):
+        ResidualVecEnv(DummyVecEnv([env]), GainScheduledLQG(schedule, OBSERVATIONS, plates=2))
+
+
+def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, schedule):
+    from agents.baselines import learned_controller
+    from agents.policy_file import save_policy
+
+    actor = _actor(scale=1.0)
+    weights = {
+        f"{n}.{p}": a for n, layer in zip(["pi.0", "action"], actor.layers) for p, a in zip(("weight", "bias"), layer)
+    }
+    save_policy(tmp_path, actor.spec, weights)
+    controller = learned_controller(tmp_path, "realistic", schedule)
+    assert isinstance(controller, ResidualController) and controller.bound == 0.5
+    assert controller.env_arguments["observations"] == OBSERVATIONS
