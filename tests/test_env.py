@@ -781,9 +781,8 @@ def test_the_sb3_adapter_is_a_class_that_pickles():
 
     from flutter_env.envs.sb3 import SB3VecEnv
     from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-    from flutter_env.envs.vector import SB3VecEnv as Former  # the import of earlier releases
 
-    assert Former is SB3VecEnv and isinstance(SB3VecEnv, type)
+    assert isinstance(SB3VecEnv, type)
     venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=2, start="disturbance"))
     venv.seed(4)
     clone = pickle.loads(pickle.dumps(venv))

@@ -77,3 +77,34 @@ def test_the_import_graph_has_no_cycle():
     for module in sorted(edges):
         if module not in state:
             visit(module, [])
+
+
+def test_the_physics_and_the_env_run_without_the_rl_stack(tmp_path):
+    """The core install (no extras) has no torch, SB3, python-control, rliable or matplotlib: the
+    physics and the env must import and step without them."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import sys
+        for name in ("torch", "stable_baselines3", "control", "rliable", "matplotlib", "safetensors"):
+            sys.modules[name] = None  # an import of any of them fails as if it were not installed
+        import gymnasium as gym
+
+        import flutter_env
+        from flutter_env import Flow, Simulation
+
+        Simulation(flow=Flow(reduced_speed=1.9, height=0.5)).run(20)
+        env = gym.make("PlateFlutterGroundRealistic-v0", start="disturbance")
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        vector = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance")
+        vector.reset(seed=0)
+        vector.step(vector.action_space.sample())
+        print("ok")
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]

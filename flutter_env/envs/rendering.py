@@ -8,6 +8,7 @@ frame at a few milliseconds instead of a full redraw of the figure.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -34,6 +35,10 @@ MARKER_AREA = (4.0, 26.0)
 CLOCKWISE, COUNTER_CLOCKWISE = "tab:blue", "tab:red"  # Gamma >= 0 and Gamma < 0
 
 
+# Matplotlib's backends that draw into no window: a human render_mode shows nothing with them.
+NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
+
+
 class PlateRenderer:
     """Draws a :class:`Simulation` into RGB frames of 640 x 240 pixels.
 
@@ -48,9 +53,21 @@ class PlateRenderer:
     """
 
     def __init__(self, sim: Simulation, interactive: bool = False) -> None:
+        try:
+            import matplotlib
+        except ImportError:
+            raise ImportError('rendering needs matplotlib: pip install -e ".[plots]"') from None
         if interactive:
             import matplotlib.pyplot as plt
 
+            if matplotlib.get_backend().lower() in NON_INTERACTIVE:
+                warnings.warn(
+                    f"render_mode='human' draws nothing with Matplotlib's {matplotlib.get_backend()!r} backend (no "
+                    "display or no GUI toolkit): run under a display (xvfb-run on a headless machine) with Tk "
+                    "(python3-tk) or `pip install pyqt6`, or use render_mode='rgb_array'",
+                    RuntimeWarning,
+                    stacklevel=4,
+                )
             self.figure = plt.figure(figsize=SIZE_INCHES, dpi=DPI)
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg

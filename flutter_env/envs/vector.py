@@ -171,13 +171,3 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
 
 def _is_integer(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def __getattr__(name: str):
-    """``SB3VecEnv`` lives in :mod:`flutter_env.envs.sb3` (it needs Stable-Baselines3, which the
-    physics and the env do not); this name is kept for the imports of earlier releases."""
-    if name == "SB3VecEnv":
-        from flutter_env.envs.sb3 import SB3VecEnv
-
-        return SB3VecEnv
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
