@@ -22,7 +22,7 @@ from pathlib import Path
 from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PolicyController, VelocityFeedback
 from agents.linear_model import OUTPUTS, identify
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
-from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
 
 __all__ = [

@@ -106,7 +106,8 @@ class TrainConfig:
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
         if algo == "residual_ppo":
-            base.update(log_std_init=-2.0)
+            # the hard tier's LQG saturates most of its commands: a correction must reach past them
+            base.update(log_std_init=-2.0, residual_bound=1.0 if task == "hard" else 0.5)
         return cls(**{**base, **changes})
 
     @property
@@ -114,14 +115,14 @@ class TrainConfig:
         """The channels the policy observes."""
         if self.observations is not None:
             return tuple(self.observations)
-        from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+        from flutter_env.envs.observer import OPERATING_POINT
         from flutter_env.envs.tiers import TIERS
 
         return tuple(TIERS[self.task].settings.get("observations", OUTPUTS)) + OPERATING_POINT
 
     def env_arguments(self) -> dict:
         """Keyword arguments of PlateFlutterGroundEnv for training: the tier's envelope."""
-        from flutter_env.envs.plate_flutter_ground import RewardWeights
+        from flutter_env.envs.reward import RewardWeights
         from flutter_env.envs.tiers import TIERS
 
         return TIERS[self.task].training_arguments(
@@ -133,9 +134,10 @@ class TrainConfig:
 
     def rest_mask(self) -> list[float]:
         """1 on the operating-point channels of every frame, 0 elsewhere (:class:`RestingPolicy`)."""
-        from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+        from flutter_env.envs.observer import OPERATING_POINT
 
-        return [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
+        mask = [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
+        return mask + ([0.0] if self.algo == "residual_ppo" else [])  # a residual policy reads its base's command
 
     def ppo_arguments(self) -> dict:
         """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""

@@ -16,7 +16,7 @@ import numpy as np
 from agents.linear_model import OUTPUTS
 from agents.lqg import GainSchedule, LQGDesign
 from agents.policy_file import MLPActor, PolicyMismatch, load_policy
-from flutter_env.envs.plate_flutter_ground import ALTIMETER_RANGE, OPERATING_POINT
+from flutter_env.envs.observer import ALTIMETER_RANGE, OPERATING_POINT
 
 __all__ = [
     "Controller",

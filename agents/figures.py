@@ -167,7 +167,7 @@ def _loop(controller, path: Path) -> None:
     nyquist.set(xlim=(-reach, reach), ylim=(-reach, reach), xlabel="real part", ylabel="imaginary part")
     nyquist.set_title("Nyquist")
     nyquist.set_aspect("equal")
-    nyquist.legend(loc="upper left", bbox_to_anchor=(0.0, -0.28), fontsize=6)
+    fig.legend(*nyquist.get_legend_handles_labels(), loc="outside lower center", ncols=3)
     magnitude.semilogx(frequencies, 20 * np.log10(np.abs(loop)), lw=0.9)
     magnitude.axhline(0, color="gray", lw=0.6)
     magnitude.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop gain (dB)", title="Bode magnitude")

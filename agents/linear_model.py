@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flutter_env import Flow, InitialState, Plate, Simulation
-from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES
+from flutter_env.envs.observer import OBSERVATION_SCALES
 
 __all__ = ["LinearModel", "identify", "OUTPUTS"]
 

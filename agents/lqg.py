@@ -20,7 +20,7 @@ from scipy.linalg import solve_discrete_are
 
 from agents.linear_model import OUTPUTS, LinearModel
 from flutter_env.envs.actuation import Actuator, Sensors
-from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES
+from flutter_env.envs.observer import OBSERVATION_SCALES
 
 __all__ = [
     "LQGWeights",

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES, OPERATING_POINT
+from flutter_env.envs.observer import OBSERVATION_SCALES, OPERATING_POINT
 
 __all__ = [
     "PolicyFile",
@@ -96,14 +96,22 @@ class PolicyFile:
     def observation_size(self) -> int:
         return len(self.observations) * self.history_length
 
+    @property
+    def input_size(self) -> int:
+        """What the actor reads: the observation, and for a residual policy its base's command
+        (clipped to [-1, 1]) after it."""
+        return self.observation_size + (1 if self.residual is not None else 0)
+
     def env_arguments(self) -> dict:
         """The env arguments that give the policy the observation it was trained on."""
         return {"observations": self.observations, "history_length": self.history_length}
 
     def rest_mask(self) -> np.ndarray:
-        """``(observation_size,)``: 1 on the operating-point channels (kept at rest), 0 elsewhere."""
+        """``(input_size,)``: 1 on the operating-point channels (kept at rest), 0 elsewhere (the
+        base's command, too, is 0 at rest)."""
         frame = np.array([name in OPERATING_POINT for name in self.observations], dtype=np.float32)
-        return np.tile(frame, self.history_length)
+        extra = np.zeros(self.input_size - self.observation_size, dtype=np.float32)
+        return np.concatenate([np.tile(frame, self.history_length), extra])
 
 
 class MLPActor:
@@ -127,10 +135,11 @@ class MLPActor:
         self.layers = [(np.asarray(weights[f"{n}.weight"], np.float32), np.asarray(weights[f"{n}.bias"], np.float32))
                        for n in names]  # fmt: skip
         inputs = self.layers[0][0].shape[1]
-        if inputs != spec.observation_size:
+        if inputs != spec.input_size:
+            extra = " + the base's command" if spec.residual is not None else ""
             raise ValueError(
                 f"{WEIGHTS}: the first layer takes {inputs} inputs, but {METADATA} describes "
-                f"{len(spec.observations)} channels x {spec.history_length} frames = {spec.observation_size}"
+                f"{len(spec.observations)} channels x {spec.history_length} frames{extra} = {spec.input_size}"
             )
         self._mask = spec.rest_mask()
         norm = spec.normalisation
@@ -152,7 +161,8 @@ class MLPActor:
         return x @ weight.T + bias
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """``(n, obs)`` or ``(obs,)`` observations -> ``(n, 1)`` or ``(1,)`` actions in [-1, 1]."""
+        """``(n, inputs)`` or ``(inputs,)`` inputs (:attr:`PolicyFile.input_size`) -> ``(n, 1)``
+        or ``(1,)`` actions in [-1, 1]."""
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
         obs = np.atleast_2d(obs)

@@ -1,12 +1,15 @@
 """Residual reinforcement learning: the gain-scheduled LQG plus a learned, bounded correction.
 
-The action applied is ``clip(a_LQG + bound * pi(o), -1, 1)``: the benchmark's reference design
-(:class:`agents.controllers.GainScheduledLQG`, on the measured operating point: the same
+The action applied is ``clip(a_LQG + bound * pi(o, a_LQG), -1, 1)``: the benchmark's reference
+design (:class:`agents.controllers.GainScheduledLQG`, on the measured operating point: the same
 information as every other controller) and a policy's correction of at most ``bound`` of full
-command. A :class:`~agents.policies.RestingPolicy` corrects nothing at rest by construction, so
-the residual loop starts where the LQG is and rests where it rests; training only has to learn
-where the linear design falls short (saturation, the rate limit, large switch-on states,
-turbulence). The LQG's filter is fed the action actually applied, correction included.
+command. The policy reads the observation and the LQG's command (clipped to [-1, 1]): what the
+linear loop is about to do, which it could otherwise only infer from the observation's history.
+A :class:`~agents.policies.RestingPolicy` corrects nothing at rest by construction (the command
+is 0 there too), so the residual loop starts where the LQG is and rests where it rests; training
+only has to learn where the linear design falls short (saturation, the rate limit, large
+switch-on states, turbulence). The LQG's filter is fed the action actually applied, correction
+included.
 
 :class:`ResidualVecEnv` runs one LQG per plate of a Stable-Baselines3 vector env, so that any SB3
 algorithm learns the correction; :class:`ResidualController` runs a trained one in the benchmark.
@@ -15,6 +18,7 @@ algorithm learns the correction; :class:`ResidualController` runs a trained one 
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from agents.controllers import Controller, GainScheduledLQG
@@ -31,13 +35,12 @@ class ResidualVecEnv(VecEnvWrapper):
     """A vector env whose actions are corrections to the gain-scheduled LQG's commands.
 
     ``lqg`` must run one loop per plate (``plates == venv.num_envs``) on the measured operating
-    point, observing what the env observes. Each step the LQG reads the plates' newest
-    observations, the applied action ``clip(lqg + bound * correction, -1, 1)`` goes to the env,
-    and a plate whose episode ended starts its loop afresh.
+    point, observing what the env observes. The observation is the env's with the LQG's command
+    for it appended (clipped to [-1, 1]); the applied action is ``clip(lqg + bound * correction,
+    -1, 1)``, and a plate whose episode ended starts its loop afresh.
     """
 
     def __init__(self, venv: VecEnv, lqg: GainScheduledLQG, bound: float = BOUND) -> None:
-        super().__init__(venv)
         if lqg.plates != venv.num_envs or lqg.operating_point != "measured":
             raise ValueError(
                 f"ResidualVecEnv needs a measured GainScheduledLQG of {venv.num_envs} plates, got "
@@ -45,17 +48,25 @@ class ResidualVecEnv(VecEnvWrapper):
             )
         if not 0 < bound <= 2:
             raise ValueError(f"ResidualVecEnv: bound must lie in (0, 2], got {bound!r}")
+        low = np.append(venv.observation_space.low, -1.0).astype(np.float32)
+        high = np.append(venv.observation_space.high, 1.0).astype(np.float32)
+        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
         self.lqg, self.bound = lqg, float(bound)
-        self._observations: np.ndarray | None = None
+        self._commands = np.zeros(venv.num_envs)
+
+    def _with_command(self, observations: np.ndarray) -> np.ndarray:
+        """The LQG's commands for these newest observations (its estimates updated), appended."""
+        self._commands = self.lqg.commands(observations)
+        return np.hstack([observations, np.clip(self._commands, -1.0, 1.0)[:, None]]).astype(np.float32)
 
     def reset(self) -> np.ndarray:
-        self._observations = self.venv.reset()
+        observations = self.venv.reset()
         self.lqg.reset_plates(np.ones(self.num_envs, dtype=bool))
-        return self._observations
+        return self._with_command(observations)
 
     def step_async(self, actions: np.ndarray) -> None:
         correction = np.asarray(actions, dtype=float).reshape(self.num_envs)
-        applied = np.clip(self.lqg.commands(self._observations) + self.bound * correction, -1.0, 1.0)
+        applied = np.clip(self._commands + self.bound * correction, -1.0, 1.0)
         self.lqg.applied(applied)
         self.venv.step_async(applied.astype(np.float32).reshape(self.num_envs, 1))
 
@@ -63,8 +74,10 @@ class ResidualVecEnv(VecEnvWrapper):
         observations, rewards, dones, infos = self.venv.step_wait()
         if np.any(dones):  # the observation of a done plate is its next episode's first
             self.lqg.reset_plates(dones)
-        self._observations = observations
-        return observations, rewards, dones, infos
+        for i in np.nonzero(dones)[0]:  # SB3 keeps the last observation of an episode: append its command too
+            if "terminal_observation" in infos[i]:
+                infos[i]["terminal_observation"] = np.append(infos[i]["terminal_observation"], 0.0).astype(np.float32)
+        return self._with_command(observations), rewards, dones, infos
 
 
 class ResidualController(Controller):
@@ -87,6 +100,8 @@ class ResidualController(Controller):
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
-        action = np.clip(self.lqg.commands(obs) + self.bound * self.actor(obs), -1.0, 1.0)
+        command = self.lqg.commands(obs)
+        inputs = np.append(obs, np.clip(command, -1.0, 1.0)).astype(np.float32)
+        action = np.clip(command + self.bound * self.actor(inputs), -1.0, 1.0)
         self.lqg.applied(action)
         return action.astype(np.float32)

@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from flutter_env.envs.plate_flutter_ground import LOG_CEILING, LOG_FLOOR, RewardWeights
+from flutter_env.envs.reward import LOG_CEILING, LOG_FLOOR, RewardWeights
 
 __all__ = [
     "EpisodeRun",

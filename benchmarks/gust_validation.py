@@ -7,7 +7,7 @@ Kussner: lift of a level plate entering a sharp-edged gust against the exact Kus
 a sinusoidal gust (phase referred to the mid-chord) against Sears' function, N_el = 20, 40.
 Ground: lift at H = 0.5 per unit free-air gust and per unit local vertical gust, against free
 air. Figure: the open-loop plate (V = 1.8, below the flutter speed at both heights) in a 1 - cos
-gust of 0.02 rad and H_g = 2 chords, far from and 0.5 chord above the ground (about 30 s).
+gust of 0.02 rad and gradient length 2 chords, far from and 0.5 chord above the ground (about 30 s).
 """
 
 from __future__ import annotations
@@ -87,6 +87,9 @@ def ground_table() -> str:
     return "\n".join(lines)
 
 
+RESPONSE_VIEW = 200.0  # semichords shown: the response has died out by then
+
+
 @styled
 def response_figure(out: Path) -> None:
     gust = OneMinusCosineGust(0.02, 2.0, start=2.0)
@@ -102,13 +105,13 @@ def response_figure(out: Path) -> None:
             w.append(sim.gust_velocity(np.zeros(1), np.array([axis_height - sim.state[0]]))[1][0])
         history = sim.history
         axes[0].plot(history.s[1:], w, label=label)
-        axes[1].plot(history.s, np.degrees(history.theta), label=label)
+        axes[1].plot(history.s, history.theta, label=label)
         axes[2].plot(history.s, history.h, label=label)
-    axes[0].set(ylabel="gust $w_g/U$ at the axis")
-    axes[1].set(ylabel=r"pitch $\theta$ (deg)")
-    axes[2].set(ylabel="plunge $h$ (chords)", xlabel="reduced time $s$ (semichords)")
-    axes[0].legend()
-    axes[0].set_title(r"Open loop, V = 1.8: 1 $-$ cos gust, 0.02 rad, $H_g$ = 2 c")
+    axes[0].set(ylabel="gust angle $w_g/U$\nat the axis (rad)")
+    axes[1].set(ylabel=r"pitch $\theta$ (rad)")
+    axes[2].set(ylabel="plunge $h$ (chords)", xlabel="reduced time $s$ (semichords)", xlim=(0, RESPONSE_VIEW))
+    axes[0].legend(loc="upper right")
+    axes[0].set_title("Open loop, V = 1.8: a 1 $-$ cos gust of 0.02 rad\nand gradient length $\\ell_g$ = 2 chords")
     save(fig, out / "gust_response")
 
 

@@ -28,6 +28,7 @@ __all__ = [
     "save",
     "styled",
     "missing_labels",
+    "layout_problems",
     "COLUMN_WIDTH",
     "PAGE_WIDTH",
     "STYLE",
@@ -58,6 +59,7 @@ STYLE = {
 # damping-crossing V_c; lengths are semichords of travel.
 HISTORY_OFFSETS = (-0.05, 0.03)  # Figs. 5, 6, 9, 10: a decaying and a growing response
 HISTORY_LENGTH = 2500.0  # long enough for the growing response to settle on its LCO
+DECAY_VIEW = 600.0  # semichords of the decaying response shown: it has died out by then
 LCO_OFFSET = 0.05  # Figs. 7, 13-17: a developed LCO clear of the onset
 # Fig. 7: initial pitches as fractions of the LCO's pitch amplitude, two inside and two outside it
 PHASE_PLANE_STARTS = (0.2, 0.7, 1.4, 2.0)
@@ -67,6 +69,7 @@ HEIGHT_STUDY_SPEED = 2.1  # Fig. 11: the paper's LCO at V = 2.1 against height
 WORK_HEIGHT = 0.5  # Figs. 13-17 use the height nearest to the paper's H = 0.5
 WAKE_STEPS = 12000  # steps run before the wake snapshots: a developed cycle and wake
 WAKE_VIEW = (-0.5, 6.0)  # chords of the wake shown behind the elastic axis (Fig. 15)
+WAKE_PANELS = 4  # instants of the cycle drawn: a quarter period apart
 X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # Fig. 12: centre-of-mass positions (semichords)
 
 
@@ -130,15 +133,52 @@ def missing_labels(fig) -> list[str]:
     return missing
 
 
+def layout_problems(fig) -> list[str]:
+    """What would spoil ``fig`` in print, where code can tell: a legend over the data (a share
+    of a line's points under its box), text outside the canvas, or the same quantity in two unit
+    systems (degrees beside radians)."""
+    with matplotlib.rc_context(STYLE):
+        fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+    problems = []
+    texts = [t for ax in fig.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
+    texts += [t for t in (getattr(fig, "_suptitle", None), getattr(fig, "_supxlabel", None)) if t is not None]
+    for text in texts:
+        if not text.get_text() or not text.get_visible():
+            continue
+        box = text.get_window_extent(renderer)
+        if box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1:
+            problems.append(f"text {text.get_text()[:40]!r} runs off the canvas")
+    for index, ax in enumerate(fig.axes):
+        legend = ax.get_legend()
+        if legend is None or not legend.get_visible():
+            continue
+        box = legend.get_window_extent(renderer)
+        for line in ax.lines:
+            points = line.get_transform().transform(np.column_stack(line.get_data()).astype(float))
+            if len(points) and box.count_contains(points) / len(points) > LEGEND_OVERLAP:
+                problems.append(f"axes {index} ({ax.get_title() or 'untitled'}): its legend covers the data")
+                break
+    labels = " ".join(t.get_text() for ax in fig.axes for t in (ax.xaxis.label, ax.yaxis.label, ax.title))
+    if ("(deg" in labels or "°" in labels) and "(rad" in labels:
+        problems.append("angles in degrees and in radians in one figure")
+    return problems
+
+
+# A legend may cover this share of a line's points (a corner of a curve), no more.
+LEGEND_OVERLAP = 0.02
+
+
 def save(fig, path: Path) -> None:
     """Write ``path`` (PNG, or the suffix given) and a vector PDF beside it.
 
-    Raises ``ValueError`` naming what is unlabelled (see :func:`missing_labels`): a figure that
-    cannot be read is not written.
+    Raises ``ValueError`` naming what is unlabelled (see :func:`missing_labels`) or badly laid
+    out (:func:`layout_problems`): a figure that cannot be read is not written.
     """
-    missing = missing_labels(fig)
-    if missing:
-        raise ValueError(f"figure {Path(path).name} is not ready to publish: " + "; ".join(missing))
+    problems = missing_labels(fig) or layout_problems(fig)
+    if problems:
+        raise ValueError(f"figure {Path(path).name} is not ready to publish: " + "; ".join(problems))
     path = Path(path)
     with matplotlib.rc_context(STYLE):
         fig.savefig(path.with_suffix(path.suffix or ".png"))
@@ -151,12 +191,20 @@ def _label(h: float | None) -> str:
 
 SPEED_LABEL = r"reduced speed $V = U/(b\omega_\theta)$"
 TIME_LABEL = "reduced time $s$ (semichords)"
+CYCLE_LABEL = "$s$ over one cycle (semichords)"
 PITCH_LABEL = r"pitch $\theta$ (rad)"
 PLUNGE_LABEL = "plunge $h$ (chords)"
 # Disturbance-velocity arrows longer than this (over U) are drawn at this length: next to a wake
 # vortex the velocity grows without bound and would hide the rest of the field.
 ARROW_CAP = 0.3
-ARROW_SCALE = 2.0  # velocity over U drawn as one chord of arrow: the capped arrows stay below 0.15 c
+ARROW_SCALE = 1.2  # velocity over U per chord of arrow: a capped arrow (0.25 c) is about the grid's spacing
+
+
+def _peaks(x: np.ndarray) -> np.ndarray:
+    """Indices of the local maxima of ``x``."""
+    from scipy.signal import find_peaks
+
+    return find_peaks(x)[0]
 
 
 def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: int) -> History:
@@ -165,7 +213,7 @@ def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: 
 
 
 def _velocity_grid(sim: Simulation, ground: bool) -> tuple[np.ndarray, ...]:
-    x, z = np.meshgrid(np.linspace(-0.6, 2.5, 26), np.linspace(0.02, 1.1, 12))
+    x, z = np.meshgrid(np.linspace(-0.6, 2.5, 14), np.linspace(0.1, 1.1, 7))  # clear of the ground line
     if not ground:  # the same box around the plate
         z = z - 0.56 + sim.plate_points(2)[:, 1].mean()
     u, w = sim.induced_velocity(x, z)
@@ -238,16 +286,26 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     cases = [(r["H"], r["V_c_damping"] + HISTORY_OFFSETS[0], r["V_c_damping"] + HISTORY_OFFSETS[1]) for r in found]
     steps = int(HISTORY_LENGTH * n / 2)
     runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v, h, 0.05, steps, n) for h, lo, hi in cases for v in (lo, hi))
-    fig, axes = figure(PAGE_WIDTH, 1.6 * len(cases) + 0.4, len(cases), 2, sharex=True)
+    fig, axes = figure(PAGE_WIDTH, 1.5 * len(cases) + 0.6, len(cases), 2, sharex="col")
     for i, (h, lo, hi) in enumerate(cases):
         for j, (v, hist) in enumerate(((lo, runs[2 * i]), (hi, runs[2 * i + 1]))):
             a = axes[i, j]
-            a.plot(hist.s, hist.theta, label=r"$\theta$ (rad)", lw=0.6)
-            a.plot(hist.s, hist.h, label="$h$ (chords)", lw=0.6)
-            a.set(title=f"{_label(h)}, V = {v:.3f}", ylabel=r"$\theta$ (rad), $h$ (chords)")
+            plunge = a.twinx()  # plunge on its own axis and unit, in its own colour
+            if j == 0:  # decaying: the oscillation itself, over the time it takes to die out
+                keep = hist.s <= DECAY_VIEW
+                a.plot(hist.s[keep], hist.theta[keep], lw=0.6, color="tab:blue")
+                plunge.plot(hist.s[keep], hist.h[keep], lw=0.6, color="tab:orange")
+            else:  # growing into the LCO: its envelope (one line per peak), which a print cannot resolve otherwise
+                for x, colour, ax in ((hist.theta, "tab:blue", a), (hist.h, "tab:orange", plunge)):
+                    for sign in (1.0, -1.0):
+                        peaks = _peaks(sign * x)
+                        ax.plot(hist.s[peaks], x[peaks], lw=0.9, color=colour)
+            a.set_title(f"{_label(h)}, V = {v:.3f} ({'decays' if j == 0 else 'grows into the LCO: envelope'})")
+            a.set_ylabel(PITCH_LABEL, color="tab:blue")
+            plunge.set_ylabel(PLUNGE_LABEL, color="tab:orange")
+            plunge.grid(False)
     for a in axes[-1]:
         a.set_xlabel(TIME_LABEL)
-    axes[0, 0].legend(loc="upper left", ncols=2)
     write(fig, "histories")
 
     # phase planes from inside and outside the LCO, all reaching it (Fig. 7)
@@ -266,7 +324,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         where = "inside" if t0 < cycle.pitch_amplitude else "outside"
         a.set(title=rf"$\theta_0$ = {t0:g} rad ({where})", xlabel=PITCH_LABEL)
     axes[0, 0].set_ylabel(r"pitch rate $d\theta/ds$ (rad/semichord)")
-    axes[0, 0].legend(loc="lower left")
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=3)
     fig.suptitle(
         f"Phase planes, {_label(first['H'])}, V = {v7:.3f} (LCO pitch amplitude {cycle.pitch_amplitude:.3f} rad)"
     )
@@ -337,13 +395,16 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             s = hist.s[cycle] - hist.s[cycle][0]
             axes[0, col].plot(s, hist.cn[cycle], label="$C_n$")
             axes[0, col].plot(s, hist.cm[cycle], label="$C_m$")
-            axes[0, col].set(title=f"{name}: net work {w.net:+.4f}", xlabel="$s$ over one cycle (semichords)")
-            axes[1, col].plot(hist.h[cycle], hist.cn[cycle] * np.cos(hist.theta[cycle]), label=f"W = {w.lift:+.4f}")
-            axes[1, col].set(xlabel=PLUNGE_LABEL, title="lift work: loop of $C_n\\cos\\theta$ over $h$")
-            axes[2, col].plot(hist.theta[cycle], hist.cm[cycle], color="tab:orange", label=f"W = {w.moment:+.4f}")
-            axes[2, col].set(xlabel=PITCH_LABEL, title=r"moment work: loop of $C_m$ over $\theta$")
-            for row in range(3):
-                axes[row, col].legend(loc="upper right")
+            axes[0, col].set(title=f"{name}\nnet work per cycle $W$ = {w.net:+.4f}", xlabel=CYCLE_LABEL)
+            axes[1, col].plot(hist.h[cycle], hist.cn[cycle] * np.cos(hist.theta[cycle]))
+            axes[1, col].set(xlabel=PLUNGE_LABEL, title=f"lift: $W_h = -\\oint C_n\\cos\\theta\\,dh$ = {w.lift:+.4f}")
+            axes[2, col].plot(hist.theta[cycle], hist.cm[cycle], color="tab:orange")
+            axes[2, col].set(xlabel=PITCH_LABEL, title=f"moment: $W_\\theta = \\oint C_m\\,d\\theta$ = {w.moment:+.4f}")
+        fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
+        fig.suptitle(
+            "Work per cycle done by the air on the plate, in units of $\\frac{1}{2}\\rho U^2 c^2$ per unit span "
+            "(positive: energy into the structure)"
+        )
         axes[0, 0].set_ylabel("load coefficient")
         axes[1, 0].set_ylabel(r"$C_n \cos\theta$")
         axes[2, 0].set_ylabel("$C_m$ (about the elastic axis)")
@@ -351,27 +412,29 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
 
         # wake shapes over one cycle (Fig. 15) and disturbance velocity (Fig. 17)
         shots = _wake_snapshots(plate, v_w, near_h, n, WAKE_STEPS)
-        fig, axes = figure(PAGE_WIDTH, 1.05 * len(shots) + 0.9, len(shots), 2, sharex=True, sharey="col")
-        for k, pair in enumerate(shots):
-            for col, (plate_xy, wake, gamma, _) in enumerate(pair):
-                a = axes[k, col]
+        shown_phases = range(0, len(shots), len(shots) // WAKE_PANELS)  # every other eighth of the cycle
+        fig, axes = figure(PAGE_WIDTH, 1.25 * WAKE_PANELS + 0.9, WAKE_PANELS, 2, sharex=True, sharey="col")
+        names = (f"near the ground (H = {near_h:g} c, V = {v_w:.3f}, LCO)", "the same motion, far from the ground")
+        for row, k in enumerate(shown_phases):
+            for col, (plate_xy, wake, gamma, _) in enumerate(shots[k]):
+                a = axes[row, col]
                 a.grid(False)
                 a.scatter(wake[:, 0], wake[:, 1], s=2, c=np.where(gamma >= 0, "tab:blue", "tab:red"), linewidths=0)
                 a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
                 if col == 0:
                     a.axhline(0.0, color="saddlebrown", lw=1.5)
                 a.set_aspect("equal", adjustable="box")
-            axes[k, 0].set_ylabel(f"t/T = {k}/{len(shots)}\nZ / c")
-            axes[k, 1].set_ylabel("Z / c")
-        for col in range(2):  # each column's vertical extent: what its wakes and plates reach
-            shown = [np.vstack([p[col][0], p[col][1][(p[col][1][:, 0] < WAKE_VIEW[1])]]) for p in shots]
-            z = np.concatenate([xy[:, 1] for xy in shown])
+                a.set(title=f"{names[col]}, t/T = {k}/{len(shots)}", ylabel="Z / c")
+        for col in range(2):  # each column's vertical extent: all that its wakes and plates reach in view
+            inside = [
+                np.vstack([p[col][0], p[col][1][(p[col][1][:, 0] >= WAKE_VIEW[0]) & (p[col][1][:, 0] <= WAKE_VIEW[1])]])
+                for p in (shots[k] for k in shown_phases)
+            ]
+            z = np.concatenate([xy[:, 1] for xy in inside])
             bottom = -0.05 if col == 0 else z.min() - 0.05
             axes[0, col].set(xlim=WAKE_VIEW, ylim=(bottom, z.max() + 0.05))
         for a in axes[-1]:
             a.set_xlabel("X / c (from the elastic axis at rest)")
-        axes[0, 0].set_title(f"near the ground (H = {near_h:g} c, V = {v_w:.3f}, LCO)")
-        axes[0, 1].set_title("same motion imposed far from the ground")
         _wake_legend(fig)
         write(fig, "wake_shapes")
 
@@ -392,7 +455,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                     angles="xy",
                     scale_units="xy",
                     scale=ARROW_SCALE,
-                    width=0.003,
+                    width=0.005,
                     clim=(0.0, ARROW_CAP),
                 )
                 a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
@@ -406,9 +469,10 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                 if row == 1:
                     a.set_xlabel("X / c (from the elastic axis at rest)")
         fig.suptitle(f"Disturbance velocity (plate and wake), H = {near_h:g} c, V = {v_w:.3f}")
-        axes[0, 0].quiverkey(arrows, 0.03, 0.965, 0.1, "arrow of 0.1 U", coordinates="figure", labelpos="E")
         colorbar = fig.colorbar(arrows, ax=axes, shrink=0.8)
-        colorbar.set_label(f"disturbance speed / U (arrows capped at {ARROW_CAP:g})")
+        colorbar.set_label(
+            f"disturbance speed / U\n(an arrow of 0.1 U is {0.1 / ARROW_SCALE:.2f} c long; capped at {ARROW_CAP:g} U)"
+        )
         write(fig, "velocity_field")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
@@ -446,6 +510,7 @@ PARAMETER_LABELS = {
     "a": "elastic axis $a$ (semichords aft of the mid-chord)",
     "x0": "centre of mass $x_0$ (semichords aft of the elastic axis)",
 }
+PARAMETER_SYMBOLS = {"mu": r"\mu", "sigma": r"\sigma", "r2": "r^2", "a": "a", "x0": "x_0"}
 
 
 @styled
@@ -473,7 +538,9 @@ def boundary_map_figure(result: dict, path: Path) -> Path:
         levels = ax.contourf(values, grid_h, speeds[:, order].T, levels=12, cmap="viridis")
         ax.contour(values, grid_h, speeds[:, order].T, levels=levels.levels, colors="white", linewidths=0.4)
         ax.plot(*np.meshgrid(values, grid_h), "o", color="black", mfc="white", ms=3)
-        ax.set(xlabel=label, ylabel="height $H$ of the elastic axis (chords)", title="$V_c(H)$ (dots: computed)")
+        symbol = PARAMETER_SYMBOLS[result["parameter"]]
+        ax.set(xlabel=label, ylabel="height $H$ of the elastic axis (chords)",
+               title=f"$V_c(H, {symbol})$ (dots: computed)")  # fmt: skip
         colorbar = fig.colorbar(levels, ax=ax)
         colorbar.set_label("critical speed $V_c$")
     save(fig, path)

@@ -121,7 +121,7 @@ def test_a_cache_error_is_not_taken_for_a_missing_cycle(monkeypatch):
     def broken(*args, **kwargs):
         raise ValueError("a cache error whose text happens to say the motion decays")
 
-    monkeypatch.setattr("flutter_env.envs.plate_flutter_ground.developed_lco", broken)
+    monkeypatch.setattr("flutter_env.envs.starts.developed_lco", broken)
     with pytest.raises(ValueError, match="cache error"):
         evaluate_case({"open_loop": OpenLoop()}, "ideal", Case("x", "envelope", 1.95, 0.5, (0,)), 200)
 
@@ -260,13 +260,15 @@ def test_training_with_one_seed_gives_the_same_model_bits(tmp_path, monkeypatch)
     )
     weights = []
     for run in ("a", "b"):
-        out, _, _ = train(config, tmp_path / run, progress=False)
+        train(config, tmp_path / run, progress=False, stop="budget")
         from stable_baselines3 import PPO
 
-        model = PPO.load(out / "model.zip", device="cpu")
+        model = PPO.load(tmp_path / run / "model.zip", device="cpu")
         weights.append([p.detach().clone() for p in model.policy.parameters()])
     for a, b in zip(*weights):
         assert torch.equal(a, b)
+    # and the safe policy files, the one the benchmark loads, are the same bits too
+    assert (tmp_path / "a" / "policy.safetensors").read_bytes() == (tmp_path / "b" / "policy.safetensors").read_bytes()
 
 
 @pytest.mark.slow

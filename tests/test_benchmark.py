@@ -21,7 +21,7 @@ from agents.splits import split_cases
 from flutter_env import Plate, WakeSettings
 from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
 from flutter_env.envs.lco_cache import SWITCH_ON_PITCH, switch_on_state
-from flutter_env.envs.plate_flutter_ground import OPERATING_POINT
+from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS, make_tier
 from flutter_env.params import SolverSettings
 from flutter_env.registration import TIER_IDS

@@ -746,7 +746,7 @@ def test_sb3_ppo_trains_on_the_batched_env():
 
 
 def test_the_log_reward_follows_the_benchmarks_log_scale_of_the_cost():
-    from flutter_env.envs.plate_flutter_ground import LOG_CEILING, LOG_FLOOR, RewardWeights
+    from flutter_env.envs.reward import LOG_CEILING, LOG_FLOOR, RewardWeights
 
     log = RewardWeights(form="log")
     assert log.reward(0.0) == 1.0 and log.reward(LOG_CEILING) == pytest.approx(0.0) and log.reward(1e3) == 0.0
@@ -770,7 +770,7 @@ def test_the_log_reward_follows_the_benchmarks_log_scale_of_the_cost():
     ],
 )
 def test_reward_weights_the_physics_cannot_represent_are_refused_by_name(kwargs, error, name):
-    from flutter_env.envs.plate_flutter_ground import RewardWeights
+    from flutter_env.envs.reward import RewardWeights
 
     with pytest.raises(error, match=name):
         RewardWeights(**kwargs)

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from flutter_env.envs import PlateFlutterGroundEnv
-from flutter_env.envs.plate_flutter_ground import OBSERVATION_SCALES
+from flutter_env.envs.observer import OBSERVATION_SCALES
 
 numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True, width=64),

@@ -37,3 +37,29 @@ def test_a_colour_bar_needs_its_quantity():
     assert missing_labels(fig) == ["axes 1 (untitled): colour bar without a label"]
     colorbar.set_label("pitch reduction (%)")
     assert missing_labels(fig) == []
+
+
+def test_a_legend_over_the_data_is_refused(tmp_path):
+    fig, axes = figure(COLUMN_WIDTH, 2.0)
+    x = np.linspace(0.0, 1.0, 200)
+    axes[0, 0].plot(x, np.ones_like(x), label="a line under its legend")
+    axes[0, 0].set(xlabel="s (semichords)", ylabel="theta (rad)", ylim=(0.9, 1.1))
+    axes[0, 0].legend(loc="center")
+    with pytest.raises(ValueError, match="legend covers the data"):
+        save(fig, tmp_path / "covered.png")
+    axes[0, 0].legend(loc="lower left")  # clear of the line
+    save(fig, tmp_path / "clear.png")
+
+
+def test_mixed_angle_units_and_text_off_the_canvas_are_refused(tmp_path):
+    fig, axes = figure(COLUMN_WIDTH, 2.0, 1, 2)
+    for ax, unit in zip(axes[0], ("rad", "deg")):
+        ax.plot([0, 1], [0, 1])
+        ax.set(xlabel="s (semichords)", ylabel=f"pitch ({unit})")
+    with pytest.raises(ValueError, match="degrees and in radians"):
+        save(fig, tmp_path / "mixed.png")
+    fig, axes = figure(COLUMN_WIDTH, 2.0)
+    axes[0, 0].plot([0, 1], [0, 1])
+    axes[0, 0].set(xlabel="s (semichords)", ylabel="theta (rad)", title="a title far too long " * 8)
+    with pytest.raises(ValueError, match="runs off the canvas"):
+        save(fig, tmp_path / "clipped.png")

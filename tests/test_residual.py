@@ -48,7 +48,7 @@ def _actor(hidden: int = 4, scale: float = 0.0) -> MLPActor:
                       residual={"base": "gain_scheduled_lqg", "bound": 0.5})  # fmt: skip
     rng = np.random.default_rng(3)
     weights = {
-        "pi.0.weight": rng.normal(size=(hidden, len(OBSERVATIONS))),
+        "pi.0.weight": rng.normal(size=(hidden, spec.input_size)),
         "pi.0.bias": rng.normal(size=hidden),
         "action.weight": scale * rng.normal(size=(1, hidden)),
         "action.bias": np.zeros(1),
@@ -66,6 +66,7 @@ def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(schedule, rng):
     for obs in _observations(rng, 40):
         base = float(np.clip(plain.commands(obs)[0], -1, 1))
         action = loud.predict(obs)[0]
+        assert loud.lqg.last_action[0] == pytest.approx(action)  # the filter is fed the corrected action
         plain.applied(np.array([action]))  # the filter is fed what is applied, correction included
         assert abs(action - base) <= 0.5 + 1e-6 or abs(action) == 1.0
 
@@ -83,10 +84,13 @@ def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(schedule):
     venv = ResidualVecEnv(DummyVecEnv([env, env]), GainScheduledLQG(schedule, OBSERVATIONS, plates=2), 0.5)
     venv.seed(0)
     obs = venv.reset()
+    assert obs.shape == (2, len(OBSERVATIONS) + 1)  # the LQG's command is read too
     single = GainScheduledLQG(schedule, OBSERVATIONS)
     commanded = []
     for _ in range(20):
-        expected = np.clip(single.commands(obs[0])[0] + 0.5 * np.float32(0.4), -1, 1)
+        command = single.commands(obs[0, :-1])[0]
+        assert obs[0, -1] == pytest.approx(np.clip(command, -1, 1), rel=1e-6)
+        expected = np.clip(command + 0.5 * np.float32(0.4), -1, 1)
         single.applied(np.array([expected]))
         obs, _, _, infos = venv.step(np.array([[0.4], [-0.4]], dtype=np.float32))
         commanded.append((infos[0]["commanded_moment"], float(np.float32(expected)) * 0.1))

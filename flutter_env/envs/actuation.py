@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Actuator", "Sensors", "ActuatorState", "SensorState"]
+__all__ = ["Actuator", "Sensors", "ActuatorState", "SensorState", "action_value"]
 
 
 @dataclass(frozen=True)
@@ -173,6 +173,21 @@ class SensorState:
             self._queue.append(measured)
             self._queue.pop(0)
         return self._queue[0]
+
+
+def action_value(action: np.ndarray) -> float:
+    """The action as one float; a clear error for a wrong shape, a complex or a non-finite value."""
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiub":
+        raise TypeError(f"PlateFlutterGroundEnv.step: the action must be real, got {action!r} ({array.dtype})")
+    if array.shape not in ((), (1,)):
+        raise ValueError(
+            f"PlateFlutterGroundEnv.step: the action must have shape (1,) (or be a scalar), got {array.shape}"
+        )
+    value = float(array.reshape(-1)[0])
+    if not math.isfinite(value):
+        raise ValueError(f"PlateFlutterGroundEnv.step: the action must be finite, got {action!r}")
+    return value
 
 
 def _check_delay(owner: str, delay: object) -> None:

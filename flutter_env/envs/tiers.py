@@ -65,7 +65,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from flutter_env.envs.actuation import Actuator, Sensors
-from flutter_env.envs.plate_flutter_ground import PlateFlutterGroundEnv, on_grid
+from flutter_env.envs.plate_flutter_ground import PlateFlutterGroundEnv
+from flutter_env.envs.starts import on_grid
 from flutter_env.params import Turbulence
 
 __all__ = [
