@@ -802,3 +802,15 @@ def test_vector_seeds_are_all_checked_before_any_plate_is_reset():
     assert [env.sim for env in envs.envs] == before  # plates 0 and 1 were not reset either
     assert not envs.reached_limit(10**9)  # no limit: never truncated
     envs.close()
+
+
+def test_a_developed_start_is_advanced_in_still_air_and_never_ends_before_the_episode():
+    """A cached start (an LCO close to the ground, a switch-on state a period before the ground)
+    advanced by a random phase in the episode's turbulence could reach the ground during the reset
+    itself. It is advanced in still air, as it was cached, then flown in the turbulence."""
+    from flutter_env.envs.tiers import make_tier
+
+    env = make_tier("hard")
+    # advanced in the turbulence, seed 9's phase took this start to the ground during the reset
+    _, info = env.reset(seed=9, options={"reduced_speed": 2.1, "height": 0.5})
+    assert info["start"] == "lco" and info["clearance"] > env.contact_clearance  # a cycle 0.2 c above the ground

@@ -13,7 +13,7 @@ from flutter_env.envs.actuation import ActuatorState, action_value
 from flutter_env.envs.config import EnvConfig
 from flutter_env.envs.observer import ALTIMETER_RANGE, OBSERVATION_BOUND, OBSERVATION_SCALES, OPERATING_POINT, Observer
 from flutter_env.envs.reward import LOG_CEILING, LOG_FLOOR, RewardWeights
-from flutter_env.envs.starts import draw_start, on_grid
+from flutter_env.envs.starts import draw_start, on_grid, start_simulation
 from flutter_env.registration import MAX_EPISODE_STEPS
 from flutter_env.simulation import Simulation, SimulationError
 
@@ -167,13 +167,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        start = self._start = draw_start(self.config, self.np_random, options)
-        config = self.config
-        self.sim = Simulation(config.plate, start.flow, wake=config.wake, solver=config.solver, record_history=False,
-                              contact_clearance=config.contact_clearance)  # fmt: skip
-        if start.developed is not None:
-            self.sim.restore(start.developed.snapshot)
-            self.sim.run(start.phase)
+        self._start = draw_start(self.config, self.np_random, options)
+        self.sim = start_simulation(self.config, self._start)
         self._termination = None
         self._applied = self._commanded = 0.0
         self._actuator_state.reset()

@@ -25,8 +25,9 @@ import numpy as np
 from flutter_env.envs.config import DISTURBANCE_PITCH, DISTURBANCE_PLUNGE, STARTS, EnvConfig, check_gust
 from flutter_env.envs.lco_cache import DevelopedLCO, NoLimitCycle, developed_lco, switch_on_state
 from flutter_env.params import Flow, Gust, InitialState, OneMinusCosineGust, SharpEdgedGust, SinusoidalGust, Turbulence
+from flutter_env.simulation import Simulation
 
-__all__ = ["Start", "draw_start", "on_grid", "OPTIONS", "RANDOM_GUST_WINDOW"]
+__all__ = ["Start", "draw_start", "start_simulation", "on_grid", "OPTIONS", "RANDOM_GUST_WINDOW"]
 
 OPTIONS = {"reduced_speed", "height", "initial_state", "start", "gust"}
 # A random discrete gust (random_gust=True) arrives at a uniformly drawn reduced time within this
@@ -45,6 +46,26 @@ class Start:
     phase: int
     kind: str
     cycle_steps: int | None
+
+
+def start_simulation(config: EnvConfig, start: Start) -> Simulation:
+    """The episode's simulation at its start: the developed state restored and advanced by its
+    phase in still air (the cached motion itself, which cannot reach the ground before the
+    episode starts), then flown in the episode's gust; or the initial state of a disturbance."""
+
+    def simulation(flow: Flow) -> Simulation:
+        return Simulation(config.plate, flow, wake=config.wake, solver=config.solver, record_history=False,
+                          contact_clearance=config.contact_clearance)  # fmt: skip
+
+    sim = simulation(start.flow)
+    if start.developed is None:
+        return sim
+    still = sim if start.flow.gust is None else simulation(dataclasses.replace(start.flow, gust=None))
+    still.restore(start.developed.snapshot)
+    still.run(start.phase)
+    if still is not sim:
+        sim.restore(still.snapshot())
+    return sim
 
 
 def on_grid(value: float, grid: float, bounds: tuple[float, float]) -> float:
