@@ -297,5 +297,14 @@ def main(argv: list[str] | None = None) -> int:
 MAX_ENVS = 1024
 
 
+def run(argv: list[str] | None = None) -> int:
+    """:func:`main`, with a Ctrl-C before training (the starts, say) ending in one line."""
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print("train.py: interrupted before training started; nothing was trained")
+        return 130
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run())

@@ -64,12 +64,18 @@ NAMES = {
     "lqg": "single-point LQG",
     "gain_scheduled_lqg": "gain-scheduled LQG",
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
+    "ppo": "PPO",
+    "residual_ppo": "residual PPO",
 }
 
 
 def label(name: str) -> str:
-    """A controller's name as tables and figures print it (a learned one's in capitals: PPO)."""
-    return NAMES.get(name, name.replace("_", " ").upper() if len(name) <= 4 else name.replace("_", " "))
+    """A controller's name as tables and figures print it (``ppo@1``: PPO, training seed 1)."""
+    if name.endswith(" (seeds)"):  # the group of an algorithm's training seeds
+        return f"{label(name[: -len(' (seeds)')])}, all seeds"
+    base, _, seed = name.partition("@")
+    text = NAMES.get(base, base.replace("_", " "))
+    return f"{text}, seed {seed}" if seed else text
 
 
 def policy_directory(tier: str) -> Path:
@@ -125,9 +131,14 @@ def build_controllers(
         "gain_scheduled_lqg": GainScheduledLQG(schedule, observations, "measured"),
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
     }
-    for directory in policies or ():
-        policy = learned_controller(directory, tier, schedule)
-        name = policy.name if policy.name not in controllers else f"{policy.name}_{len(controllers)}"
+    learned = [learned_controller(directory, tier, schedule) for directory in policies or ()]
+    for policy in learned:
+        seed = policy.actor.spec.training.get("seed")
+        # several policies of one algorithm: its training seeds, "ppo@0", "ppo@1", ... (aggregated together)
+        twins = sum(other.name == policy.name for other in learned) > 1
+        name = f"{policy.name}@{seed}" if twins else policy.name
+        if name in controllers:
+            raise ValueError(f"two policies for the {tier} tier are both {name!r}: give each its own training seed")
         controllers[name] = policy
     return controllers
 

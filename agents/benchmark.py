@@ -54,7 +54,8 @@ CONVENTIONS = {
     "cycles_to_settle": "null: as cycles_to_suppress, for |theta - rest pitch|",
     "min_clearance": "null: free air",
     "aggregates": "over the fluttering cases (the open loop does not decay); runs = seeds; 95 % stratified "
-    "bootstrap intervals; probability_of_improvement: P(controller > reference)",
+    "bootstrap intervals; probability_of_improvement: P(controller > reference); 'ALGORITHM (seeds)': the "
+    "policies ALGORITHM@SEED together, runs = training seeds x episode seeds",
     "flutter_speed": "null: the closed loop still damps a 0.02 rad disturbance at V = 4",
     "recovery_speed": "null: no recovery from 0.2 rad even at V = 1.5; 4.0: recovers up to V = 4",
 }
@@ -130,6 +131,24 @@ class BenchmarkResult:
 
     def controllers(self, tier: str) -> list[str]:
         return list(next(c for c in self.cases if c.tier == tier).scores)
+
+    def matrix(self, tier: str, name: str, category: str | None = None) -> np.ndarray:
+        """``(runs, cases)`` normalised scores of a controller or group on the tier's fluttering
+        cases (of ``category`` only, if given)."""
+        members = _seed_groups(self.controllers(tier)).get(name, [name])
+        cases = [c for c in self.cases if c.tier == tier and (category is None or c.category == category)]
+        return np.vstack([score_matrix(cases, member) for member in members])
+
+    def summary_names(self, tier: str) -> list[str]:
+        """The controllers to show side by side: each one, a group in place of its seeds."""
+        return [name for name in self.aggregates[tier] if "@" not in name]
+
+    def episodes(self, tier: str, name: str, fluttering: bool = True) -> list[EpisodeScore]:
+        """The episodes of a controller (or of a group ``ALGORITHM (seeds)``: all its seeds') on the
+        tier's fluttering cases (``fluttering=False``: its do-no-harm cases)."""
+        members = _seed_groups(self.controllers(tier)).get(name, [name])
+        return [s for c in self.cases if c.tier == tier and c.fluttering == fluttering
+                for member in members for s in c.scores[member]]  # fmt: skip
 
     def to_dict(self) -> dict:
         return {
@@ -232,8 +251,8 @@ def score_matrix(cases: list[CaseResult], controller: str) -> np.ndarray:
     return np.array(columns, dtype=float).T
 
 
-def _do_no_harm(cases: list[CaseResult], controller: str) -> DoNoHarm:
-    episodes = [s for c in cases if not c.fluttering for s in c.scores[controller]]
+def _do_no_harm(cases: list[CaseResult], members: list[str]) -> DoNoHarm:
+    episodes = [s for c in cases if not c.fluttering for name in members for s in c.scores[name]]
     return DoNoHarm(
         len(episodes),
         sum(not s.terminated and s.normalised >= 0 for s in episodes),
@@ -251,11 +270,12 @@ def run_benchmark(
     envelope: bool = False,
     n_jobs: int = -1,
     log_file: Path | None = None,
+    envelope_for: list[str] | None = None,
 ) -> BenchmarkResult:
     """Every case of ``split`` on every tier of ``controllers`` (tier -> its controllers, the
     open loop and :data:`REFERENCE` among them), in one pool of workers; with ``envelope`` also
     the stability searches per height (not for ``disturbed``: the searches switch gusts off, so
-    it would repeat ``realistic``)."""
+    it would repeat ``realistic``; ``envelope_for``: only for these controllers)."""
     from joblib import delayed
     from joblib.externals.loky import get_reusable_executor
 
@@ -275,6 +295,8 @@ def run_benchmark(
                 continue
             for height in ENVELOPE_HEIGHTS:
                 for name, controller in mine.items():
+                    if envelope_for is not None and name not in envelope_for:
+                        continue
                     jobs.append(delayed(_searches)(controller, tier, height))
                     kinds.append(("envelope", tier, name, height))
     found = run_all(jobs, n_jobs, f"benchmark ({split} split)", unit="job", log_file=log_file)
@@ -288,9 +310,21 @@ def run_benchmark(
     for tier, mine in controllers.items():
         mine_cases = [c for c in cases if c.tier == tier]
         matrices = {name: score_matrix(mine_cases, name) for name in mine}
+        for group, members in _seed_groups(mine).items():  # training seeds as more runs of the same cases
+            matrices[group] = np.vstack([matrices[name] for name in members])
         aggregates[tier] = aggregate(matrices, REFERENCE if REFERENCE in mine else None)
-        harm[tier] = {name: _do_no_harm(mine_cases, name) for name in mine}
+        groups = _seed_groups(mine)
+        harm[tier] = {name: _do_no_harm(mine_cases, groups.get(name, [name])) for name in aggregates[tier]}
     return BenchmarkResult(split, steps, tuple(controllers), REFERENCE, cases, aggregates, harm, searches)
+
+
+def _seed_groups(names) -> dict[str, list[str]]:
+    """Controllers named ``algorithm@seed`` grouped by algorithm (as ``algorithm (seeds)``)."""
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        if "@" in name:
+            groups.setdefault(f"{name.split('@')[0]} (seeds)", []).append(name)
+    return groups
 
 
 def _searches(controller: Controller, tier: str, height: float | None) -> tuple[float | None, float | None]:

@@ -74,7 +74,7 @@ def _print(result) -> None:
         print(f"{'controller':34s} {'IQM':>22s} {'mean':>7s} {'P(> ref)':>9s} {'success':>8s} {'ended early':>11s} "
               f"{'do no harm':>10s}")  # fmt: skip
         for name, agg in rows.items():
-            episodes = [s for c in flutter for s in c.scores[name]]
+            episodes = result.episodes(tier, name)
             harm = result.do_no_harm[tier][name]
             poi = "ref" if agg.probability_of_improvement is None else f"{agg.probability_of_improvement.value:.2f}"
             successes, ended = sum(s.success for s in episodes), sum(s.terminated for s in episodes)
@@ -110,6 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         help="also the flutter speed and recovery envelope of every controller per height (long: tens of minutes)",
     )  # fmt: skip
     parser.add_argument(
+        "--envelope-for", nargs="+", metavar="NAME",
+        help="with --envelope: search only for these controllers (default: every one)",
+    )  # fmt: skip
+    parser.add_argument(
         "--steps", type=cli.positive_int, default=MAX_EPISODE_STEPS,
         help=f"steps per episode (default {MAX_EPISODE_STEPS}, 200 semichords; at least {MIN_STEPS})",
     )  # fmt: skip
@@ -136,8 +140,13 @@ def main(argv: list[str] | None = None) -> int:
         # designed here: the evaluation starts a fresh pool, which would replace one warmed here
         schedules[loop] = schedules.get(loop) or tier_schedule(tier)
         controllers[tier] = build_controllers(tier, policies[tier], schedules[loop])
+    if args.envelope_for:
+        known = {name for mine in controllers.values() for name in mine}
+        unknown = sorted(set(args.envelope_for) - known)
+        if unknown:
+            parser.error(f"--envelope-for: no controller {unknown}; the controllers are {sorted(known)}")
     result = run_benchmark(controllers, args.split, args.steps, envelope=args.envelope, n_jobs=args.jobs,
-                           log_file=args.out / "evaluate.log")  # fmt: skip
+                           log_file=args.out / "evaluate.log", envelope_for=args.envelope_for)  # fmt: skip
     if "realistic" in args.tiers:
         result.margins.extend(margins(controllers["realistic"]["gain_scheduled_lqg"].schedule))
     written = [args.out / "evaluation.json"]

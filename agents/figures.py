@@ -18,7 +18,7 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from agents.baselines import label
-from agents.benchmark import BenchmarkResult, score_matrix
+from agents.benchmark import BenchmarkResult
 from agents.controllers import Controller
 from agents.episodes import RECOVERY, SEARCH, run_case
 from agents.lqg import loop_frequency_response, loop_margins
@@ -29,7 +29,7 @@ __all__ = ["evaluation_figures", "LOOP_POINT", "HISTORY_CONTROLLERS", "PROFILE_T
 
 # The design point of the schedule whose loop is drawn: near the ground, above the flutter speed.
 LOOP_POINT = (2.0, 0.5)
-HISTORY_CONTROLLERS = ("open_loop", "velocity_feedback", "gain_scheduled_lqg", "ppo")
+HISTORY_CONTROLLERS = ("open_loop", "velocity_feedback", "gain_scheduled_lqg", "ppo", "residual_ppo")
 PROFILE_THRESHOLDS = np.linspace(0.0, 1.0, 51)
 # one colour and marker per controller in every figure
 COLOURS = {
@@ -39,13 +39,15 @@ COLOURS = {
     "gain_scheduled_lqg": "C0",
     "gain_scheduled_lqg_told": "C9",
     "ppo": "C3",
+    "residual_ppo": "C5",
 }
 MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
-           "gain_scheduled_lqg_told": "d", "ppo": "^"}  # fmt: skip
+           "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P"}  # fmt: skip
 
 
 def _style(name: str) -> dict:
-    return {"color": COLOURS.get(name, "C2"), "marker": MARKERS.get(name, "P")}
+    base = name.split("@")[0].split(" (")[0]  # a seed or a group of seeds: its algorithm's style
+    return {"color": COLOURS.get(base, "C2"), "marker": MARKERS.get(base, "P")}
 
 
 def _height_label(h: float | None) -> str:
@@ -74,9 +76,8 @@ def _profiles(result: BenchmarkResult, path: Path) -> None:
     tiers = list(result.tiers)
     fig, axes = figure(PAGE_WIDTH, 2.6, 1, len(tiers), sharey=True)
     for ax, tier in zip(axes[0], tiers):
-        cases = [c for c in result.cases if c.tier == tier]
-        names = [n for n in result.controllers(tier) if n != "open_loop"]
-        profiles = performance_profile({n: score_matrix(cases, n) for n in names}, PROFILE_THRESHOLDS)
+        names = [n for n in result.summary_names(tier) if n != "open_loop"]
+        profiles = performance_profile({n: result.matrix(tier, n) for n in names}, PROFILE_THRESHOLDS)
         for name in names:
             profile, low, high = profiles[name]
             style = _style(name)
@@ -95,9 +96,12 @@ def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
     jobs = []
     for tier in tiers:
         case = next(c for c in split_cases("validation", tier) if c.category != "no_flutter")
-        for name in HISTORY_CONTROLLERS:
-            if name in controllers[tier]:
-                jobs.append((tier, name, case))
+        learned = {}  # the first policy of each learned algorithm
+        for name in controllers[tier]:
+            learned.setdefault(name.split("@")[0], name)
+        for base in HISTORY_CONTROLLERS:
+            if base in learned:
+                jobs.append((tier, learned[base], case))
     runs = Parallel(n_jobs=-1)(
         delayed(run_case)(controllers[tier][name], tier, case, case.seeds[0], result.steps) for tier, name, case in jobs
     )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import math
 import re
 import sys
@@ -51,6 +52,10 @@ MORE_HEIGHTS = (2.0, 1.5, 0.75)
 X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # the paper's Fig. 12 range of the centre of mass
 WORK_HEIGHT = 0.5
 LCO_OFFSET = 0.05
+TRAINING = DOCS / "training"  # the training runs behind the learned controllers: TIER-ALGORITHM-SEED/
+TIER_NAMES = ("ideal", "realistic", "disturbed", "hard")
+BASELINES = ("open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg")
+MACHINE = "the 2-core development machine"
 
 
 @dataclass(frozen=True)
@@ -99,8 +104,16 @@ class Run:
 
     @functools.cached_property
     def test_evaluation(self):
-        """The test split with the stability searches, and the figures (the long blocks)."""
-        return self._evaluate("test", ["--envelope", *(["--plots"] if self.figures else [])])
+        """The test split for every training run of docs/training (each seed a controller, grouped
+        per algorithm), with the stability searches of the baselines and the runs each tier
+        releases, and the figures (the long blocks)."""
+        from agents.release import run_name, runs_of, select
+
+        tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
+        runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
+        released = sorted({run_name(select(TRAINING, tier)) for tier in tiers})
+        options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
+        return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
 
     def _evaluate(self, split: str, options: list[str]):
         from agents.benchmark import BenchmarkResult
@@ -579,7 +592,7 @@ def _results(result) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for name, agg in result.aggregates[tier].items():
-            episodes = [s for c in flutter for s in c.scores[name]]
+            episodes = result.episodes(tier, name)
             harm = result.do_no_harm[tier][name]
             poi = agg.probability_of_improvement
             better = "reference" if poi is None else f"{poi.value:.2f} [{poi.low:.2f}, {poi.high:.2f}]"
@@ -633,15 +646,17 @@ def equal_information(run: Run) -> str:
     for tier in result.tiers:
         cases = [c for c in result.cases if c.tier == tier]
         gap = difference(score_matrix(cases, "gain_scheduled_lqg"), score_matrix(cases, "gain_scheduled_lqg_told"))
-        parts.append(f"{tier} {gap.value:+.4f} [{gap.low:+.4f}, {gap.high:+.4f}]")
+        parts.append(f"{tier} {_signed(gap.value)} [{_signed(gap.low)}, {_signed(gap.high)}]")
     return (
-        (
-            "IQM of the gain-scheduled LQG scheduled on its measurements minus that of the one told V and H "
-            "(validation split, 95 % interval): " + "; ".join(parts) + "."
-        )
-        .replace("-0.", "−0.")
-        .replace("+0.0000", "0.0000")
+        "IQM of the gain-scheduled LQG scheduled on its measurements minus that of the one told V and H "
+        "(validation split, 95 % interval): " + "; ".join(parts) + "."
     )
+
+
+def _signed(x: float, digits: int = 4) -> str:
+    """``+0.0123``, ``−0.0123`` (a true minus), and ``0.0000`` for what rounds to zero."""
+    text = f"{x:+.{digits}f}"
+    return text[1:] if float(text) == 0 else text.replace("-", "−")
 
 
 def hard_tier(run: Run) -> str:
@@ -680,6 +695,105 @@ def envelope_table(run: Run) -> str:
             lines.append(f"| {_height(h)} | " + " | ".join(cells) + " |")
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)
+
+
+def learning_curves(run: Run) -> str:
+    """The learning-curve figure and a table of the runs behind it."""
+    from agents.learning import curves_by_run, learning_figure
+    from agents.release import runs_of
+
+    runs = curves_by_run(TRAINING)
+    references = {tier: _mean(s.normalised for s in run.evaluation.episodes(tier, "gain_scheduled_lqg"))
+                  for tier in run.evaluation.tiers}  # fmt: skip
+    if run.figures:
+        learning_figure(runs, references, FIGURES / "learning_curves.png")
+    lines = ["| tier | algorithm | training seeds | steps each | kept policy's validation score, per seed | "
+             "gain-scheduled LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for (tier, algorithm), curves in runs.items():
+        kept = []
+        for seed in sorted(curves):
+            folder = next(r for r in runs_of(TRAINING, tier) if r.name == f"{tier}-{algorithm}-{seed}")
+            validation = json.loads((folder / "policy.json").read_text())["training"]["validation"]
+            kept.append(f"{validation['mean_score']:.3f} ({validation['successes']}/{validation['episodes']})")
+        steps = max(v.steps for curve in curves.values() for v in curve)
+        lines.append(f"| {tier} | {_name(algorithm)} | {len(curves)} | {steps:,} | {', '.join(kept)} | "
+                     f"{references[tier]:.3f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def released_models(run: Run) -> str:
+    """Per tier, the run the validation split selects, released with its model card."""
+    from agents.release import model_card, release, run_name, runs_of, select
+
+    result = run.test_evaluation
+    lines = ["| tier | released | test IQM [95 % CI] | gain-scheduled LQG | P(> GS-LQG) | its model card |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for tier in result.tiers:
+        if not runs_of(TRAINING, tier):
+            continue
+        chosen = select(TRAINING, tier)
+        name = run_name(chosen)
+        out = release(chosen, tier, model_card(chosen, tier, result, MACHINE)) if run.figures else None
+        agg, reference = result.aggregates[tier][name], result.aggregates[tier][result.reference]
+        folder = out.relative_to(ROOT) if out is not None else Path("agents") / chosen.name
+        lines.append(f"| {tier} | {_name(name)} ({chosen.name}) | {agg.iqm} | {reference.iqm} | "
+                     f"{agg.probability_of_improvement} | [{folder}/README.md](../{folder}/README.md) |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def targets(run: Run) -> str:
+    """Issue 27's targets on the test split: the best learned algorithm (all its seeds) against the
+    gain-scheduled LQG."""
+    from agents.aggregates import difference
+
+    result = run.test_evaluation
+    lines = ["| tier | best learned (all seeds) | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | strikes where the LQG "
+             "has none | cases within 2 % of the LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for tier in result.tiers:
+        groups = [n for n in result.aggregates[tier] if n.endswith(" (seeds)")]
+        if not groups:
+            continue
+        best = max(groups, key=lambda n: result.aggregates[tier][n].iqm.value)
+        gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
+        cases = [c for c in result.cases if c.tier == tier and c.fluttering]
+        members = [m for m in result.controllers(tier) if m.startswith(best.split(" (")[0] + "@")]
+        lqg_struck = {c.case: any(s.recovery.ground_strike for s in c.scores[result.reference]) for c in cases}
+        struck = sum(any(s.recovery.ground_strike for m in members for s in c.scores[m]) and not lqg_struck[c.case]
+                     for c in cases)  # fmt: skip
+        reference = {c.case: np.mean([s.normalised for s in c.scores[result.reference]]) for c in cases}
+        close = sum(np.mean([s.normalised for m in members for s in c.scores[m]]) >= reference[c.case]
+                    - 0.02 * abs(reference[c.case]) for c in cases)  # fmt: skip
+        lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
+                     f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
+                     f"{struck} of {len(cases)} | {close / len(cases):.0%} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def training_time(run: Run) -> str:
+    """What the training runs took (their policy files record it), and the newcomer's timings
+    (``benchmarks/newcomer.py``), cold and warm."""
+    from agents.release import runs_of
+
+    lines = []
+    for tier in TIER_NAMES:
+        for folder in runs_of(TRAINING, tier):
+            training = json.loads((folder / "policy.json").read_text())["training"]
+            lines.append(f"{folder.name}: {training['env_steps']:,} steps in {duration(training['wall_seconds'])}")
+    text = (f"Training runs on {MACHINE}, two or three sharing it at a time (so slower than alone): "
+            + "; ".join(lines) + ".") if lines else ""  # fmt: skip
+    record = FIGURES / "newcomer.json"
+    if record.exists():
+        data = json.loads(record.read_text())
+        rows = ["| command | first run (cold caches) | again (warm) |", "|---|---|---|"]
+        for name, times in data["timings"].items():
+            rows.append(
+                f"| {name} | {duration(times['cold'])} | {duration(times['warm']) if 'warm' in times else '–'} |"
+            )
+        text += (f"\n\nA newcomer's path in a fresh clone, measured by `python benchmarks/newcomer.py` ({data['date']},"
+                 " "
+                 f"{data['cores']} cores, load average {data['load_after']:.1f} at the end, pip's cache "
+                 f"{data['pip_cache']}; cold: numba's and the LCO cache empty):\n\n" + "\n".join(rows))  # fmt: skip
+    return text.strip()
 
 
 def lqg_margins(run: Run) -> str:
@@ -774,6 +888,7 @@ BLOCKS = [
     Block("work_per_cycle", "validation.md", "checked", work_per_cycle),
     Block("x0", "validation.md", "checked", x0_table),
     Block("identified_model", "control.md", "checked", identified_model),
+    Block("released_models", "control.md", "long", released_models),
     Block("tiers", "control.md", "checked", tiers_table),
     Block("splits", "control.md", "checked", splits_table),
     Block("gaming_probes", "control.md", "checked", gaming_probes),
@@ -781,11 +896,14 @@ BLOCKS = [
     Block("equal_information", "control.md", "checked", equal_information),
     Block("hard_tier", "control.md", "checked", hard_tier),
     Block("test_results", "control.md", "long", test_results),
+    Block("targets", "control.md", "long", targets),
+    Block("learning_curves", "control.md", "long", learning_curves),
     Block("test_categories", "control.md", "long", test_categories),
     Block("envelope", "control.md", "long", envelope_table),
     Block("lqg_margins", "control.md", "checked", lqg_margins),
     Block("schedule_design", "control.md", "checked", schedule_design),
     Block("evaluate_time", "control.md", "measured", evaluate_time),
+    Block("training_time", "control.md", "measured", training_time),
     Block("test_time", "control.md", "measured", test_time),
 ]
 

@@ -150,6 +150,10 @@ def layout_problems(fig) -> list[str]:
         box = text.get_window_extent(renderer)
         if box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1:
             problems.append(f"text {text.get_text()[:40]!r} runs off the canvas")
+    for legend in fig.legends:
+        box = legend.get_window_extent(renderer)
+        if box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1:
+            problems.append("a figure legend runs off the canvas (fewer columns)")
     for index, ax in enumerate(fig.axes):
         legend = ax.get_legend()
         if legend is None or not legend.get_visible():
@@ -402,7 +406,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             axes[2, col].set(xlabel=PITCH_LABEL, title=f"moment: $W_\\theta = \\oint C_m\\,d\\theta$ = {w.moment:+.4f}")
         fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
         fig.suptitle(
-            "Work per cycle done by the air on the plate, in units of $\\frac{1}{2}\\rho U^2 c^2$ per unit span "
+            "Work per cycle done by the air on the plate, in units of $\\frac{1}{2}\\rho U^2 c^2$ per unit span\n"
             "(positive: energy into the structure)"
         )
         axes[0, 0].set_ylabel("load coefficient")
