@@ -11,7 +11,8 @@ import gymnasium
 __all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLD", "TIER_IDS", "register"]
 
 # Time limit of the registered ids: about 13 flutter cycles near the ground at N_el = 20
-# (150 steps a cycle), long enough to see a controller suppress the LCO and hold the plate.
+# (a cycle is about 155 steps, 15.5 semichords), long enough to see a controller suppress the LCO
+# and hold the plate.
 MAX_EPISODE_STEPS = 2000
 # The return that counts as solved over one default episode (from the developed LCO at V = 1.95,
 # H = 0.5): below every controller of the evaluation that suppresses the LCO, above the open loop

@@ -44,7 +44,7 @@ __all__ = [
 ]
 
 HISTORY_FIELDS = ("s", "h", "h_rate", "theta", "theta_rate", "cn", "cm", "control")
-# Initial history capacity in levels (a flutter cycle is about 150 steps at N_el = 20); it
+# Initial history capacity in levels (a flutter cycle is about 155 steps at N_el = 20); it
 # doubles when full, so long recorded runs cost amortised O(1) per step.
 HISTORY_CAPACITY = 1024
 

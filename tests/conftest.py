@@ -1,7 +1,23 @@
 import socket
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]  # the repository: train.py, benchmarks/, docs/
+
+
+@pytest.fixture
+def cold_cache(tmp_path, monkeypatch):
+    """An LCO cache of the test's own: it starts cold."""
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path / "lco-cache"))
+    return tmp_path / "lco-cache"
+
+
+@pytest.fixture
+def shared_cache(tmp_path_factory, monkeypatch):
+    """An LCO cache shared by the tests of one worker, apart from the user's."""
+    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
 
 
 @pytest.fixture
@@ -23,4 +39,4 @@ def closed_port() -> int:
         return probe.getsockname()[1]
 
 
-__all__ = ["assert_usage_error", "closed_port"]
+__all__ = ["assert_usage_error", "closed_port", "ROOT"]

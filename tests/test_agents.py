@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import assert_usage_error, closed_port
+from conftest import ROOT, assert_usage_error, closed_port
 
 from agents.baselines import DESIGN_POINT, policy_directory
 from agents.benchmark import evaluate_case
@@ -20,12 +20,9 @@ from flutter_env.analysis import zero_crossing
 from flutter_env.stability import critical_speed_from_damping
 
 DEFAULT_POLICY = policy_directory("ideal")
-ROOT = DEFAULT_POLICY.parents[1]
 
 
-@pytest.fixture(autouse=True)
-def private_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
+pytestmark = pytest.mark.usefixtures("shared_cache")
 
 
 @pytest.fixture(scope="module")

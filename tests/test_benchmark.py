@@ -28,10 +28,7 @@ from flutter_env.registration import TIER_IDS
 from flutter_env.simulation import Simulation, SimulationError
 from flutter_env.stability import critical_speed_from_damping
 
-
-@pytest.fixture(autouse=True)
-def private_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
+pytestmark = pytest.mark.usefixtures("shared_cache")
 
 
 # -- tiers and starts ---------------------------------------------------------------------------

@@ -1,10 +1,8 @@
 """Every benchmark script answers --help and refuses an unknown option without starting its work."""
 
-from pathlib import Path
-
 import pytest
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(path.stem for path in (ROOT / "benchmarks").glob("*.py"))
 
 

@@ -5,11 +5,9 @@ import functools
 import importlib.util
 import re
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import ROOT
 
 
 @functools.cache

@@ -19,10 +19,7 @@ from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 from flutter_env.simulation import SimulationError
 from flutter_env.stability import limit_cycle
 
-
-@pytest.fixture(autouse=True)
-def private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path / "lco-cache"))  # each test starts cold
+pytestmark = pytest.mark.usefixtures("cold_cache")
 
 
 def test_make_without_prior_import_and_time_limit():

@@ -3,7 +3,8 @@
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import ROOT
+
 # the physics core: it knows nothing of the environment, the drivers or the agents
 PHYSICS = {
     "flutter_env.params",

@@ -2,7 +2,6 @@
 
 import shutil
 import threading
-import time
 import warnings
 from pathlib import Path
 
@@ -148,27 +147,32 @@ def test_a_fifo_in_place_of_a_cache_file_is_moved_aside_not_read(cache, referenc
 
 
 def test_concurrent_writers_do_not_collide(tmp_path):
+    """Two writers of one cache file, forced to be writing at the same time (a barrier inside the
+    write): the file is then one of the two whole writes, never a mix or a half, and no temporary
+    file is left behind."""
     path = tmp_path / "lco-key.npz"
     errors = []
+    both_writing = threading.Barrier(2, timeout=10)
 
-    def writer(delay: float, value: int) -> None:
+    def writer(value: int) -> None:
         def write(handle):
-            time.sleep(delay)
-            np.savez(handle, value=value)
+            np.savez(handle, value=np.full(100_000, value))
+            both_writing.wait()  # each has written its temporary file; neither has renamed it
 
         try:
             lco_cache._write(path, write)
         except Exception as err:  # pragma: no cover - the failure this test looks for
             errors.append(err)
 
-    threads = [threading.Thread(target=writer, args=(d, v)) for d, v in ((0.3, 1), (0.0, 2))]
+    threads = [threading.Thread(target=writer, args=(v,)) for v in (1, 2)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
     assert not errors
     with np.load(path) as data:
-        assert int(data["value"]) in (1, 2)
+        values = data["value"]
+    assert values.size == 100_000 and len(set(values.tolist())) == 1  # whole, and one writer's
     assert not list(tmp_path.glob("*.tmp"))
 
 

@@ -315,7 +315,7 @@ def _move_wake(config: Config, wake: Wake, work: Work, first: int, stop: int, n_
 
     Both are computed every ``config.moving_refresh`` steps, for each element and each free
     vortex, and extrapolated linearly in between (from the last two refreshes): they change as the
-    wake rolls up, over a flutter period (about 170 steps), not as it is carried downstream, which
+    wake rolls up, over a flutter period (about 155 steps), not as it is carried downstream, which
     moves the free and the moving wake alike; the linear hold keeps the plate's loads smooth from
     step to step, which the corrector's iterate count needs. A moving element holds its whole
     velocity (from the sources in ``work``, the moving elements' vortices and dipoles, the gust); a
