@@ -60,6 +60,7 @@ STYLE = {
 HISTORY_OFFSETS = (-0.05, 0.03)  # Figs. 5, 6, 9, 10: a decaying and a growing response
 HISTORY_LENGTH = 2500.0  # long enough for the growing response to settle on its LCO
 DECAY_VIEW = 600.0  # semichords of the decaying response shown: it has died out by then
+PLUNGE_ROOM = 1.8  # the plunge axis spans this times its largest value, so both curves show
 LCO_OFFSET = 0.05  # Figs. 7, 13-17: a developed LCO clear of the onset
 # Fig. 7: initial pitches as fractions of the LCO's pitch amplitude, two inside and two outside it
 PHASE_PLANE_STARTS = (0.2, 0.7, 1.4, 2.0)
@@ -308,6 +309,8 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
             a.set_ylabel(PITCH_LABEL, color="tab:blue")
             plunge.set_ylabel(PLUNGE_LABEL, color="tab:orange")
             plunge.grid(False)
+            reach = float(np.max(np.abs(hist.h)))  # plunge drawn inside the pitch, not on top of it
+            plunge.set_ylim(-PLUNGE_ROOM * reach, PLUNGE_ROOM * reach)
     for a in axes[-1]:
         a.set_xlabel(TIME_LABEL)
     write(fig, "histories")
