@@ -16,6 +16,7 @@ algorithm is saved under ``--out`` (RLlib checkpoint).
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -100,7 +101,14 @@ def main(argv: list[str] | None = None) -> int:
     except EngineUnreachable as err:
         parser.error(f"--address: {err}")
     cli.output_folder(parser, args.out)
-    ray.init(address=args.address, log_to_driver=False, include_dashboard=False)
+    print("agents.rllib: starting Ray and its env runners (the first iteration includes their start-up)", flush=True)
+    import logging
+    import warnings
+
+    # deprecation notes and worker chatter a user of this command cannot act on
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+    os.environ.setdefault("RAY_DEDUP_LOGS", "1")
+    ray.init(address=args.address, log_to_driver=False, include_dashboard=False, logging_level=logging.ERROR)
     try:
         algo = build(
             env_runners=args.env_runners,
@@ -112,14 +120,23 @@ def main(argv: list[str] | None = None) -> int:
             env_config={"start": args.start, "max_episode_steps": args.episode_steps},
         )
         start = time.perf_counter()
-        for i in range(1, args.iterations + 1):
-            steps, mean_return = _summary(algo.train())
-            elapsed = time.perf_counter() - start
-            print(
-                f"iteration {i}/{args.iterations}: {steps:,} steps, mean episode return {mean_return:.1f}, "
-                f"{steps / elapsed:,.0f} steps/s, {duration(elapsed)}",
-                flush=True,
-            )
+        done = 0
+        try:
+            for i in range(1, args.iterations + 1):
+                steps, mean_return = _summary(algo.train())
+                done = i
+                elapsed = time.perf_counter() - start
+                left = elapsed / i * (args.iterations - i)
+                print(
+                    f"iteration {i}/{args.iterations}: {steps:,} steps, mean episode return {mean_return:.1f}, "
+                    f"{steps / elapsed:,.0f} steps/s, {duration(elapsed)}, about {duration(left)} left",
+                    flush=True,
+                )
+        except KeyboardInterrupt:  # what was trained is saved, and the run ends in one line
+            algo.save(str(args.out.resolve()))
+            print(f"agents.rllib: interrupted after {done} iterations; checkpoint in {args.out}")
+            algo.stop()
+            return 130
         algo.save(str(args.out.resolve()))
         print(f"checkpoint in {args.out}")
         algo.stop()

@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ADDRESS",
         help="run on this Ray cluster (ray://host:10001, or auto: one on this machine)",
     )
-    parser.add_argument("--out", type=Path, default=Path("onset-results"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("runs/onset"), help="output folder (default runs/onset)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
     parser.add_argument("--plots", action="store_true", help="also write the figures (PNG) to --out")
     args = parser.parse_args(argv)
@@ -147,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         result["elapsed_s"] = time.perf_counter() - start
         (args.out / "onset.json").write_text(cli.to_json(result, indent=2))
         _write_csv(result, args.out / "onset.csv")
+        written = [args.out / "onset.json", args.out / "onset.csv"]
         if args.json:
             print(cli.to_json(result))
         else:
@@ -156,8 +157,10 @@ def main(argv: list[str] | None = None) -> int:
 
             print(f"figures into {args.out} ...", file=log, flush=True)
             paths = onset_figures(result, plate, args.out, n_jobs=args.jobs)
+            written += paths
             figures_s = time.perf_counter() - start - result["elapsed_s"]
             print(f"{len(paths)} figures (PNG and PDF) in {figures_s:.0f} s", file=log)
+    print(f"wrote {', '.join(str(p) for p in written)}", file=log)
     if not args.json:
         print(f"total {time.perf_counter() - begin:.0f} s (sweep {result['elapsed_s']:.0f} s)")
     return 0
