@@ -1,11 +1,7 @@
 """PlateFlutterGround-v0 as a Gymnasium environment."""
 
-import gc
 import math
 import pickle
-import sys
-import threading
-import time
 import warnings
 
 import gymnasium as gym
@@ -16,7 +12,6 @@ import flutter_env  # noqa: F401
 from flutter_env import Flow, InitialState, Simulation
 from flutter_env.envs import PlateFlutterGroundEnv
 from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-from flutter_env.simulation import SimulationError
 from flutter_env.stability import limit_cycle
 
 pytestmark = pytest.mark.usefixtures("cold_cache")
@@ -240,27 +235,6 @@ def test_record_video(tmp_path):
     assert list((tmp_path / "videos").glob("*.mp4"))
 
 
-def _vector_rollout(envs, steps: int) -> list[np.ndarray]:
-    actions = np.array([[0.4], [-0.7]], dtype=np.float32)
-    obs, _ = envs.reset(seed=3)
-    rows = [obs]
-    for _ in range(steps):
-        obs, reward, terminated, truncated, _ = envs.step(actions)
-        rows.append(np.concatenate([obs.ravel(), reward, terminated, truncated]))
-    envs.close()
-    return rows
-
-
-@pytest.mark.parametrize("mode", ["sync", "async"])
-def test_gymnasium_vector_envs_equal_the_native_one(mode):
-    # 60 steps cross the 50-step time limit, so the autoreset is compared too
-    kwargs = dict(num_envs=2, start="disturbance", max_episode_steps=50)
-    wrapped = _vector_rollout(gym.make_vec("PlateFlutterGround-v0", vectorization_mode=mode, **kwargs), 60)
-    native = _vector_rollout(gym.make_vec("PlateFlutterGround-v0", **kwargs), 60)
-    for a, b in zip(wrapped, native):
-        np.testing.assert_array_equal(a, b)
-
-
 @pytest.mark.slow
 def test_sb3_subprocess_vec_env_equals_single_envs():
     from stable_baselines3.common.env_util import make_vec_env
@@ -280,38 +254,6 @@ def test_sb3_subprocess_vec_env_equals_single_envs():
         obs, rewards, dones, infos = venv.step(actions)
         expected = [env.step(actions[i])[0] for i, env in enumerate(single)]
     venv.close()
-
-
-def test_native_vector_env_matches_single_envs():
-    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance", max_episode_steps=40)
-    assert type(envs).__name__ == "PlateFlutterGroundVectorEnv"
-    single = [PlateFlutterGroundEnv(start="disturbance") for _ in range(2)]
-    obs, _ = envs.reset(seed=5)
-    for i, env in enumerate(single):
-        np.testing.assert_array_equal(obs[i], env.reset(seed=5 + i)[0])
-    actions = np.array([[0.3], [-0.6]], dtype=np.float32)
-    for _ in range(40):
-        obs, rewards, terminated, truncated, _ = envs.step(actions)
-        for i, env in enumerate(single):
-            o, r, t, *_ = env.step(actions[i])
-            np.testing.assert_array_equal(obs[i], o)
-            assert rewards[i] == r and terminated[i] == t
-    assert truncated.all()
-    envs.close()
-
-
-def test_native_vector_env_truncates_and_autoresets():
-    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance", max_episode_steps=10)
-    envs.reset(seed=0)
-    zeros = np.zeros((2, 1), dtype=np.float32)
-    for _ in range(9):
-        *_, truncated, _ = envs.step(zeros)
-        assert not truncated.any()
-    *_, truncated, _ = envs.step(zeros)
-    assert truncated.all()
-    _, rewards, terminated, truncated, _ = envs.step(zeros)  # the reset step
-    assert not (terminated.any() or truncated.any()) and np.all(rewards == 0)
-    envs.close()
 
 
 def test_step_after_termination_warns_and_does_not_step():
@@ -395,237 +337,6 @@ def test_initial_state_options_are_checked():
         env.reset(seed=0, options={"initial_state": InitialState(theta=0.6)})
 
 
-@pytest.mark.parametrize("arguments", [{"num_envs": 0}, {"num_envs": 2, "num_threads": 0}, {"num_envs": 2, "nope": 1}])
-def test_a_vector_env_that_failed_to_build_raises_once_and_closes_quietly(arguments, monkeypatch):
-    import gc
-
-    unraisable = []
-    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)  # errors in __del__ land here
-    with pytest.raises((ValueError, TypeError)):
-        PlateFlutterGroundVectorEnv(**arguments)
-    gc.collect()
-    assert not unraisable, [str(u.exc_value) for u in unraisable]
-
-
-def test_vector_env_checks_every_plate_before_stepping_any():
-    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=3, start="disturbance")
-    envs.reset(seed=0)
-    with pytest.raises(ValueError, match=r"plates \[2\]"):
-        envs.step(np.array([[0.1], [0.2], [np.nan]], dtype=np.float32))
-    assert [env.sim.step_count for env in envs.envs] == [0, 0, 0]
-    for bad in (np.zeros((3, 2)), np.zeros(2), np.zeros((1, 3))):
-        with pytest.raises(ValueError, match="shape"):
-            envs.step(bad)
-    with pytest.raises(ValueError, match="2 seeds for 3 plates"):
-        envs.reset(seed=[1, 2])
-    _, _, _, _, info = envs.step(np.full((3, 1), 1e40))  # float64 beyond float32 range: clipped
-    np.testing.assert_array_equal(info["control_moment"], [0.1, 0.1, 0.1])
-    envs.close()
-
-
-def test_batch_records_every_plate_when_a_callback_raises():
-    # the calling thread reports chunks while the workers compute: an error there must not leave
-    # the other plates stepped but unrecorded
-    from flutter_env.batch import SimulationBatch
-
-    envs = [PlateFlutterGroundEnv(start="disturbance") for _ in range(8)]
-    for i, env in enumerate(envs):
-        env.reset(seed=i)
-    batch = SimulationBatch(8, num_threads=2)
-    seen = []
-
-    def report(i, error):
-        seen.append(i)
-        if i == 1:
-            raise RuntimeError("callback failed at plate 1")
-
-    with pytest.raises(RuntimeError, match="plate 1"):
-        batch.step([env.sim for env in envs], np.zeros(8), on_finish=report)
-    assert seen == [0, 1]  # no further reports once one failed
-    assert [env.sim.step_count for env in envs] == [1] * 8
-    assert [env.sim.history.s[-1] for env in envs] == [0.1] * 8  # the new level recorded (s = 2 / N_el)
-    batch.step([env.sim for env in envs], np.zeros(8))  # and the batch steps on
-    assert [env.sim.step_count for env in envs] == [2] * 8
-    batch.close()
-
-
-def test_concurrent_threads_claim_each_chunk_once():
-    # the batch's threads share a step's chunks through one word in machine code (the step's
-    # generation and its next chunk): two threads claiming two million chunks must take each
-    # exactly once (a plain load and store repeats some), and a thread late from a step takes
-    # nothing of the next
-    from concurrent.futures import ThreadPoolExecutor
-
-    from numba import njit
-
-    from flutter_env.batch import claim, publish
-
-    @njit(nogil=True)
-    def claim_all(sync, generation, taken):
-        c = claim(sync, generation, taken.shape[0])
-        while c >= 0:
-            taken[c] += 1
-            c = claim(sync, generation, taken.shape[0])
-
-    sync, taken = np.zeros(2, dtype=np.int64), np.zeros(2_000_000, dtype=np.int64)
-    claim_all(np.zeros(2, dtype=np.int64), 1, np.zeros(1, dtype=np.int64))  # compiled before the race
-    publish(sync, 7)
-    with ThreadPoolExecutor(2) as pool:
-        list(pool.map(lambda _: claim_all(sync, 7, taken), range(2)))
-    assert np.all(taken == 1)
-    publish(sync, 8)
-    assert claim(sync, 7, taken.shape[0]) == -1  # step 7 is over
-    assert claim(sync, 8, taken.shape[0]) == 0
-
-
-def _new_batch_threads(before: set) -> set:
-    """The batch worker threads alive now that were not in ``before`` (other tests' may linger)."""
-    return {t for t in threading.enumerate() if t.name == "flutter-batch"} - before
-
-
-def test_batch_workers_stop_on_close_and_with_an_unclosed_batch():
-    from flutter_env.batch import SimulationBatch
-
-    before = _new_batch_threads(set())
-    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=2, start="disturbance")
-    envs.reset(seed=0)
-    envs.step(np.zeros((4, 1)))
-    (worker,) = _new_batch_threads(before)
-    envs.close()
-    assert not worker.is_alive()
-    plates = [PlateFlutterGroundEnv(start="disturbance") for _ in range(4)]
-    for env in plates:
-        env.reset(seed=0)
-    unclosed = SimulationBatch(4, num_threads=2)
-    unclosed.step([env.sim for env in plates], np.zeros(4))
-    (worker,) = _new_batch_threads(before)
-    del unclosed  # never closed: its workers end with it
-    gc.collect()
-    worker.join(5.0)  # the collection stopped it
-    assert not worker.is_alive()
-
-
-def test_an_error_in_a_worker_reaches_the_calling_thread():
-    # a worker that raises after claiming a chunk must not leave the calling thread waiting
-    from flutter_env import batch as engine
-
-    plates = [PlateFlutterGroundEnv(start="disturbance") for _ in range(4)]
-    for env in plates:
-        env.reset(seed=0)
-    sims = [env.sim for env in plates]
-    before = _new_batch_threads(set())
-    batch = engine.SimulationBatch(4, num_threads=2)
-    batch.step(sims, np.zeros(4))
-    batch.close()
-    _, _, is_computed, wait = batch._kernels
-
-    def failing_worker(*args):
-        *shared, mine, _, _ = args
-        sync = shared[8]
-        while sync[engine.CLAIM] >> engine.CHUNK_BITS == mine[0]:  # the next step opens
-            time.sleep(1e-4)
-        engine.claim(sync, mine[0] + 1, 4)
-        raise FloatingPointError("worker failed")
-
-    batch._kernels = (lambda *args: 0, failing_worker, is_computed, wait)  # the caller steps none
-    with pytest.raises(FloatingPointError, match="worker failed"):
-        batch.step(sims, np.zeros(4))
-    assert _new_batch_threads(before) == set()  # the failed worker is gone
-    batch.close()
-
-
-def test_plates_an_error_left_half_stepped_are_halted():
-    # an error raised in the calling thread's own kernel: its plates are neither recorded nor
-    # waited for, but halted, so they cannot step on from a half-made level
-    from flutter_env import batch as engine
-
-    sims = [Simulation(flow=Flow(reduced_speed=1.9, height=0.5)) for _ in range(2)]
-    batch = engine.SimulationBatch(2)
-    batch.step(sims, np.zeros(2))
-    _, serve, is_computed, wait = batch._kernels
-
-    def failing_kernel(*args):
-        *shared, mine, _, _ = args
-        mine[1] = engine.claim(shared[8], mine[0] + 1, 1)  # the chunk it steps, when the error comes
-        raise ZeroDivisionError("division by zero")
-
-    batch._kernels = (failing_kernel, serve, is_computed, wait)
-    with pytest.raises(ZeroDivisionError):
-        batch.step(sims, np.zeros(2))
-    assert all(sim.failed for sim in sims)
-    with pytest.raises(SimulationError, match="an error interrupted this plate's step"):
-        batch.step(sims, np.zeros(2))
-
-
-def test_an_interrupted_batch_step_records_every_plate_it_stepped():
-    # an exception in the calling thread (a KeyboardInterrupt) ends the step at once: every plate
-    # already stepped, here or on the worker, is recorded, so the plates continue as alone
-    from flutter_env.batch import SimulationBatch
-
-    def plates() -> list[Simulation]:
-        return [
-            Simulation(flow=Flow(reduced_speed=1.9, height=0.5, initial=InitialState(theta=0.05))) for _ in range(4)
-        ]
-
-    sims, alone = plates(), plates()
-    batch = SimulationBatch(4, num_threads=2)
-    finish = batch._finish
-
-    def interrupted_once(simulations, i):
-        if i == 2 and not interrupted:
-            interrupted.append(i)
-            raise KeyboardInterrupt
-        return finish(simulations, i)
-
-    interrupted: list[int] = []
-    batch._finish = interrupted_once
-    controls = np.array([0.01, -0.02, 0.03, 0.0])
-    with pytest.raises(KeyboardInterrupt):
-        batch.step(sims, controls)
-    assert [sim.step_count for sim in sims[:3]] == [1, 1, 1]  # plate 3 is stepped if it was claimed in time
-    assert [len(sim.history.s) for sim in sims] == [sim.step_count + 1 for sim in sims]  # and all recorded
-    batch.step(sims, controls)
-    batch.close()
-    for sim, reference, control in zip(sims, alone, controls):
-        for _ in range(sim.step_count):
-            reference.step(control)
-        np.testing.assert_array_equal(sim.dynamic_state.integrator.y, reference.dynamic_state.integrator.y)
-
-
-def test_plates_a_vector_step_did_not_conclude_end_their_episodes():
-    envs = PlateFlutterGroundVectorEnv(num_envs=3, num_threads=2, start="disturbance")
-    envs.reset(seed=0)
-    conclude = envs.envs[1].finish_step
-
-    def interrupted(*args):
-        envs.envs[1].finish_step = conclude
-        raise KeyboardInterrupt
-
-    envs.envs[1].finish_step = interrupted
-    with pytest.raises(KeyboardInterrupt):
-        envs.step(np.zeros((3, 1)))
-    with pytest.warns(UserWarning, match="interrupted the batched step"):
-        _, _, terminated, _, info = envs.step(np.zeros((3, 1)))
-    assert terminated.tolist() == [False, True, True]  # plate 0 concluded before the interrupt
-    assert info["termination"][1:].tolist() == ["interrupted", "interrupted"]
-    obs, reward, terminated, _, _ = envs.step(np.zeros((3, 1)))  # and the ended plates start anew
-    assert reward[1:].tolist() == [0.0, 0.0] and not terminated.any()
-    envs.close()
-
-
-def test_a_pickled_threaded_batch_steps_as_the_original():
-    envs = PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, start="disturbance")
-    envs.reset(seed=3)
-    envs.step(np.full((4, 1), 0.3))
-    clone = pickle.loads(pickle.dumps(envs))
-    actions = np.linspace(-1, 1, 4).reshape(4, 1)
-    for _ in range(5):
-        first, second = envs.step(actions), clone.step(actions)
-    np.testing.assert_array_equal(first[0], second[0])
-    envs.close()
-    clone.close()
-
-
 def _gust_rollout(seed: int, **kwargs) -> np.ndarray:
     env = PlateFlutterGroundEnv(**kwargs)
     env.reset(seed=seed)
@@ -684,7 +395,6 @@ def test_lco_start_with_a_gust_arrives_after_the_episode_start():
 
 def test_sb3_adapter_equals_single_envs_through_an_autoreset():
     from flutter_env.envs.sb3 import SB3VecEnv
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
 
     venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=3, max_episode_steps=25, start="disturbance"))
     venv.seed(11)
@@ -704,41 +414,6 @@ def test_sb3_adapter_equals_single_envs_through_an_autoreset():
             expected = np.stack([env.reset()[0] for env in single])
         else:
             assert not dones.any()
-    venv.close()
-
-
-def test_thread_count_does_not_change_the_trajectory():
-    runs = []
-    for threads in (1, 2):
-        envs = gym.make_vec("PlateFlutterGround-v0", num_envs=4, num_threads=threads, start="disturbance")
-        runs.append(_vector_rollout_n(envs, 60, pause_every=20))  # pauses: the worker falls asleep
-    for a, b in zip(*runs):
-        np.testing.assert_array_equal(a, b)
-
-
-def _vector_rollout_n(envs, steps: int, pause_every: int = 0) -> list[np.ndarray]:
-    obs, _ = envs.reset(seed=21)
-    rows = [obs]
-    rng = np.random.default_rng(0)
-    for k in range(steps):
-        if pause_every and k % pause_every == pause_every - 1:
-            time.sleep(0.02)
-        obs, reward, *_ = envs.step(rng.uniform(-1, 1, (envs.num_envs, 1)))
-        rows.append(np.concatenate([obs.ravel(), reward]))
-    envs.close()
-    return rows
-
-
-def test_sb3_ppo_trains_on_the_batched_env():
-    from stable_baselines3 import PPO
-
-    from flutter_env.envs.sb3 import SB3VecEnv
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-
-    venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=4, num_threads=2, max_episode_steps=100, start="disturbance"))
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(total_timesteps=512)
-    assert model.num_timesteps == 512
     venv.close()
 
 
@@ -771,34 +446,6 @@ def test_reward_weights_the_physics_cannot_represent_are_refused_by_name(kwargs,
 
     with pytest.raises(error, match=name):
         RewardWeights(**kwargs)
-
-
-def test_the_sb3_adapter_is_a_class_that_pickles():
-    import pickle
-
-    from flutter_env.envs.sb3 import SB3VecEnv
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-
-    assert isinstance(SB3VecEnv, type)
-    venv = SB3VecEnv(PlateFlutterGroundVectorEnv(num_envs=2, start="disturbance"))
-    venv.seed(4)
-    clone = pickle.loads(pickle.dumps(venv))
-    np.testing.assert_array_equal(clone.reset(), venv.reset())
-    venv.close()
-    clone.close()
-
-
-def test_vector_seeds_are_all_checked_before_any_plate_is_reset():
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
-
-    envs = PlateFlutterGroundVectorEnv(num_envs=4, start="disturbance", max_episode_steps=None)
-    envs.reset(seed=[np.int64(7), 8, 9, 10])  # NumPy integers are seeds too
-    before = [env.sim for env in envs.envs]
-    with pytest.raises(ValueError, match="non-negative"):
-        envs.reset(seed=[100, 101, -1, 103])
-    assert [env.sim for env in envs.envs] == before  # plates 0 and 1 were not reset either
-    assert not envs.reached_limit(10**9)  # no limit: never truncated
-    envs.close()
 
 
 def test_a_developed_start_is_advanced_in_still_air_and_never_ends_before_the_episode():

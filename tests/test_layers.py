@@ -109,3 +109,22 @@ def test_the_physics_and_the_env_run_without_the_rl_stack(tmp_path):
     )
     done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
+
+
+def test_no_module_reaches_into_another_objects_private_names():
+    """Modules talk through public names: an attribute ``x._name`` is read only on ``self`` or
+    ``cls`` (or on the standard library's and NumPy's own modules)."""
+    allowed_bases = {"self", "cls", "sys", "os", "np", "numpy"}
+    named_tuple = {"_fields", "_replace", "_asdict", "_make", "_field_defaults"}
+    found = []
+    for folder in ("flutter_env", "agents"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")):
+                    continue
+                if node.attr.startswith("__") or node.attr in named_tuple:
+                    continue
+                if isinstance(node.value, ast.Name) and node.value.id in allowed_bases:
+                    continue
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    assert not found, "\n".join(found)
