@@ -3,14 +3,13 @@ Adams-Bashforth-Moulton starter used for the first three steps, and Broyden's qu
 acceleration of the corrector's iteration.
 
 The formulas are numba functions on arrays so the coupled aeroelastic step can call them
-without Python overhead; :class:`HammingIntegrator` drives them for any right-hand side.
+without Python overhead (``tests/test_integrator.py`` drives them on an ODE with a known solution).
 Histories are stored newest first: ``y_hist[0] = y_n``, ``y_hist[1] = y_{n-1}``, ...
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -23,8 +22,9 @@ __all__ = [
     "correct",
     "final_value",
     "quasi_newton_iterate",
-    "HammingIntegrator",
     "CorrectorDivergence",
+    "push",
+    "converged",
 ]
 
 MODIFIER = 112.0 / 121.0
@@ -170,83 +170,3 @@ def converged(a: np.ndarray, b: np.ndarray, scale: np.ndarray, tolerance: float)
         if not abs(a[i] - b[i]) <= tolerance * (abs(b[i]) + scale[i]):  # False for NaN
             return False
     return True
-
-
-class HammingIntegrator:
-    """Iterated Hamming predictor-corrector for ``y' = rhs(t, y)`` with a fixed step.
-
-    Parameters
-    ----------
-    rhs : callable
-        ``rhs(t, y) -> ndarray``.
-    y0 : array_like
-        Initial state.
-    dt : float
-        Time step.
-    tolerance : float
-        Relative convergence tolerance of the corrector iteration.
-    scale : array_like, optional
-        Absolute scale of each component in the convergence test (default 1).
-    max_iterations : int
-        Corrector iterations per step before :class:`CorrectorDivergence` is raised.
-    start : array_like, optional
-        Known values at ``dt, 2 dt, 3 dt`` (shape ``(3, n)``), used instead of the starter.
-    """
-
-    def __init__(
-        self,
-        rhs: Callable[[float, np.ndarray], np.ndarray],
-        y0: np.ndarray,
-        dt: float,
-        tolerance: float = 1e-12,
-        scale: np.ndarray | None = None,
-        max_iterations: int = 50,
-        start: np.ndarray | None = None,
-    ) -> None:
-        self.rhs = rhs
-        self.dt = float(dt)
-        self.t = 0.0
-        self.step_count = 0
-        self.tolerance = tolerance
-        self.max_iterations = max_iterations
-        y0 = np.asarray(y0, dtype=float)
-        self.scale = np.ones_like(y0) if scale is None else np.asarray(scale, dtype=float)
-        self.y_hist = np.zeros((4, y0.size))
-        self.f_hist = np.zeros((3, y0.size))
-        self.y_hist[0] = y0
-        self.f_hist[0] = rhs(0.0, y0)
-        self.pc_prev = np.zeros(y0.size)
-        if start is not None:
-            for y in np.asarray(start, dtype=float):
-                self.t += self.dt
-                self.step_count += 1
-                push(self.y_hist, y)
-                push(self.f_hist, rhs(self.t, y))
-
-    @property
-    def y(self) -> np.ndarray:
-        return self.y_hist[0].copy()
-
-    def step(self) -> int:
-        """Advance one step; return the number of corrector iterations."""
-        n, dt = self.step_count, self.dt
-        t_new = self.t + dt
-        predicted = np.empty_like(self.y_hist[0])
-        predict(n, self.y_hist, self.f_hist, dt, predicted)
-        iterate = np.empty_like(predicted)
-        modify(n, predicted, self.pc_prev, iterate)
-        corrected = np.empty_like(iterate)
-        for iteration in range(1, self.max_iterations + 1):  # noqa: B007 (returned after the loop)
-            correct(n, self.y_hist, self.f_hist, self.rhs(t_new, iterate), dt, corrected)
-            if converged(corrected, iterate, self.scale, self.tolerance):
-                break
-            iterate = corrected.copy()
-        else:
-            raise CorrectorDivergence(f"corrector did not converge in {self.max_iterations} iterations at step {n + 1}")
-        y_new = np.empty_like(corrected)
-        final_value(n, predicted, corrected, y_new)
-        self.pc_prev = predicted - corrected if n >= 3 else np.zeros_like(corrected)
-        push(self.y_hist, y_new)
-        push(self.f_hist, self.rhs(t_new, y_new))
-        self.t, self.step_count = t_new, n + 1
-        return iteration

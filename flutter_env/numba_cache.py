@@ -9,6 +9,14 @@ different versions (``benchmarks/bench_revisions.py``) keep their own caches sid
 The environment layer (``envs/``) is left out of the hash: it holds no compiled code, and the
 physics never imports it (``tests/test_layers.py``), so no compiled function can depend on it;
 editing the environment does not recompile the physics.
+
+Why the process environment is changed on ``import flutter_env``: numba reads ``NUMBA_CACHE_DIR``
+when it is first imported and again whenever a ``NUMBA_*`` variable changes, and child processes
+(joblib workers, ``SubprocVecEnv``) read it on their own, so the environment variable is the one
+setting that every compile in this process and its children sees; ``numba.config.CACHE_DIR``
+alone would be lost at numba's next reload. Set ``FLUTTER_ENV_NUMBA_CACHE=off`` before the import
+to leave the environment and numba's configuration as they are (numba then caches beside the
+sources, with the stale-callee hazard above).
 """
 
 from __future__ import annotations
@@ -18,10 +26,12 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["source_digest", "cache_folder", "use_source_keyed_cache"]
+__all__ = ["source_digest", "cache_folder", "use_source_keyed_cache", "OPT_OUT"]
 
 # enough hex digits that two versions of the sources never share a folder by chance
 DIGEST_LENGTH = 16
+# the environment variable (and its value) that leaves numba's cache setting alone
+OPT_OUT = ("FLUTTER_ENV_NUMBA_CACHE", "off")
 # folders under the package whose sources compiled code cannot depend on (see the docstring)
 UNHASHED = ("envs",)
 
@@ -66,8 +76,9 @@ def _writable(folder: Path) -> bool:
         return False
 
 
-def use_source_keyed_cache(root: Path) -> Path:
-    """Point numba's cache at :func:`cache_folder`, for this process and its children.
+def use_source_keyed_cache(root: Path) -> Path | None:
+    """Point numba's cache at :func:`cache_folder`, for this process and its children; with
+    :data:`OPT_OUT` set, do nothing and return ``None``.
 
     Must run before the modules with ``@njit(cache=True)`` are imported: numba picks a
     function's cache folder when it is decorated. Sets ``NUMBA_CACHE_DIR`` (which numba reads
@@ -77,6 +88,8 @@ def use_source_keyed_cache(root: Path) -> Path:
     that a new temporary folder: numba itself would otherwise stop at the first compiled
     function with "no locator available" when the sources are read-only too.
     """
+    if os.environ.get(OPT_OUT[0], "").strip().lower() == OPT_OUT[1]:
+        return None
     folder = cache_folder(root)
     if not _writable(folder):
         import tempfile

@@ -106,3 +106,13 @@ def test_an_unwritable_cache_folder_falls_back_to_the_temporary_directory(tmp_pa
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.strip() == "15", done.stderr
     assert "cannot be written" in done.stderr and list(temp.glob("flutter_env-numba-*"))
+
+
+def test_the_opt_out_leaves_the_environment_alone(tmp_path):
+    script = "import os, flutter_env; print(os.environ.get('NUMBA_CACHE_DIR', 'unset'))"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    default = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert "numba-" in default.stdout
+    env["FLUTTER_ENV_NUMBA_CACHE"] = "off"
+    opted_out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert opted_out.stdout.strip() == "unset"

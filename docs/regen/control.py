@@ -1,0 +1,441 @@
+"""The blocks of docs/control.md: tiers, splits, scores, controllers, results, training."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from docs.regen.engine import FIGURES, MACHINE, ROOT, TIER_NAMES, TRAINING, Block, Run, share
+from flutter_env.progress import duration
+
+PROBE_NAMES = {"bang_bang": "bang-bang (probe)", "constant_moment": "constant moment (probe)",
+               "biased_loop": "biased loop (probe)", "biased_lqg": "gain-scheduled LQG + 0.1 (probe)"}  # fmt: skip
+
+
+def _name(name: str) -> str:
+    from agents.baselines import label
+
+    return PROBE_NAMES.get(name) or label(name)
+
+
+def identified_model(run: Run) -> str:
+    from agents.linear_model import identify
+    from flutter_env.analysis import zero_crossing
+
+    below, design = identify(1.90, 0.5, length=1000), identify(1.95, 0.5, length=1000)
+    model_vc = zero_crossing(np.array([1.90, 1.95]), np.array([below.growth_rate, design.growth_rate])).V_c
+    uvlm_vc = next(r["V_c_damping"] for r in run.onset["results"] if r["H"] == 0.5)
+    return (
+        f"The identified model's least-damped growth rate at V = 1.90 and 1.95 ({below.growth_rate:+.5f} and "
+        f"{design.growth_rate:+.5f} per semichord) puts its flutter speed at {model_vc:.3f}, against the UVLM's "
+        f"{uvlm_vc:.4f} at H = 0.5 (a test checks them within 3 %)."
+    ).replace("-0.", "−0.")
+
+
+def _height(h: float | None) -> str:
+    return "free air" if h is None else f"{h:g}"
+
+
+SPECTRA = {"von_karman": "von Kármán", "dryden": "Dryden"}
+
+
+def tiers_table(run: Run) -> str:
+    from flutter_env.envs.tiers import TIERS
+
+    lines = [
+        "| tier | id | actuator (lag, rate limit, delay) | measured (noise), delay | V | H | air |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, tier in TIERS.items():
+        env = tier.training_arguments()
+        actuator, sensors = env.get("actuator"), env.get("sensors")
+        act = "ideal"
+        if actuator is not None:
+            unit = "semichord" if actuator.time_constant == 1 else "semichords"
+            act = f"{actuator.time_constant:g} {unit}, {actuator.rate_limit:g} per semichord, {actuator.delay} steps"
+        names = (*env.get("observations", ("h", "h_rate", "theta", "theta_rate")), "reduced_speed", "height")
+        noise = {} if sensors is None else sensors.noise
+        measured = ", ".join(f"{n} ({noise[n]:g})" if n in noise else n for n in names)
+        measured += f"; {0 if sensors is None else sensors.delay} steps"
+        (v0, v1), (h0, h1) = env["speed_range"], env["height_range"]
+        h = f"{h0:g}–{h1:g}"
+        if env.get("free_air_probability"):
+            h += f", free air {env['free_air_probability']:.0%}"
+        gust = env.get("gust")
+        air = "still"
+        if gust is not None:
+            air = f"{SPECTRA[gust.spectrum]} turbulence, σ_w/U = {gust.intensity:g}, L = {gust.scale_length:g} c"
+        lines.append(f"| {name} | `{tier.id}` | {act} | {measured} | {v0:g}–{v1:g} | {h} | {air} |")
+    return "\n".join(lines)
+
+
+def splits_table(run: Run) -> str:
+    from agents.splits import CATEGORIES, SPLITS
+
+    lines = ["| tier | split | " + " | ".join(c.replace("_", " ") for c in CATEGORIES) + " | seeds per case |",
+             "|---" * (len(CATEGORIES) + 3) + "|"]  # fmt: skip
+    for tier in SPLITS["test"]:
+        for split in ("validation", "test"):
+            cases = SPLITS[split][tier]
+            counts = [sum(c.category == k for c in cases) for k in CATEGORIES]
+            lines.append(f"| {tier} | {split} | " + " | ".join(map(str, counts)) + f" | {len(cases[0].seeds)} |")
+    return "\n".join(lines)
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return float(np.mean(values)) if values else math.nan
+
+
+def gaming_probes(run: Run) -> str:
+    from agents.baselines import build_controllers, tier_schedule
+    from agents.benchmark import evaluate_case
+    from agents.probes import probes
+    from agents.splits import split_cases
+
+    blocks = []
+    for tier in ("ideal", "realistic"):
+        schedule = tier_schedule(tier)
+        controllers = {**build_controllers(tier, [], schedule), **probes(tier, schedule)}
+        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told"):
+            controllers.pop(name)
+        case = split_cases("validation", tier)[0]
+        result = evaluate_case(controllers, tier, case, 2000)
+        lines = [
+            f"{tier} tier, {case.describe()}, from the {result.start.replace('_', '-')} start, seeds "
+            f"{', '.join(map(str, case.seeds))} (means):",
+            "",
+            "| controller | normalised | success | RMS pitch, last half (rad) | static offset (rad) | RMS moment "
+            "| saturated |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for name, scores in result.scores.items():
+            lines.append(
+                f"| {_name(name)} | {_mean(s.normalised for s in scores):.3f} | "
+                f"{sum(s.success for s in scores)}/{len(scores)} | "
+                f"{_mean(s.regulation.rms_pitch for s in scores):.4f} | "
+                f"{_mean(s.regulation.pitch_offset for s in scores):+.4f} | "
+                f"{_mean(s.effort.rms_moment for s in scores):.4f} | "
+                f"{share(_mean(s.effort.saturation for s in scores), 0)} |"
+            )
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks).replace("+-", "−").replace("| -", "| −").replace("−0.000 |", "0.000 |")
+
+
+def _results(result) -> str:
+    blocks = []
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier]
+        flutter = [c for c in cases if c.fluttering]
+        seeds = len(flutter[0].scores["open_loop"])
+        lines = [
+            f"**{tier}** ({len(flutter)} fluttering cases × {seeds} seeds; "
+            f"{len(cases) - len(flutter)} do-no-harm cases):",
+            "",
+            "| controller | IQM [95 % CI] | mean | median | P(> GS-LQG) [95 % CI] | success | ended early "
+            "| do no harm | RMS moment | saturated | rate-limited |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, agg in result.aggregates[tier].items():
+            episodes = result.episodes(tier, name)
+            harm = result.do_no_harm[tier][name]
+            poi = agg.probability_of_improvement
+            better = "reference" if poi is None else f"{poi.value:.2f} [{poi.low:.2f}, {poi.high:.2f}]"
+            lines.append(
+                f"| {_name(name)} | {agg.iqm.value:.3f} [{agg.iqm.low:.3f}, {agg.iqm.high:.3f}] | "
+                f"{agg.mean.value:.3f} | {agg.median.value:.3f} | {better} | "
+                f"{sum(s.success for s in episodes)}/{len(episodes)} | {sum(s.terminated for s in episodes)} | "
+                f"{harm.harmless}/{harm.episodes} | {_mean(s.effort.rms_moment for s in episodes):.4f} | "
+                f"{share(_mean(s.effort.saturation for s in episodes), 0)} | "
+                f"{share(_mean(s.effort.rate_limited for s in episodes), 0)} |"
+            )
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks).replace("−0.000", "0.000").replace("-0.000", "0.000")
+
+
+def validation_results(run: Run) -> str:
+    return _results(run.evaluation)
+
+
+def test_results(run: Run) -> str:
+    return _results(run.test_evaluation)
+
+
+def test_categories(run: Run) -> str:
+    """IQM of the normalised score per category of the test split."""
+    from rliable import metrics
+
+    from agents.benchmark import score_matrix
+
+    result = run.test_evaluation
+    blocks = []
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier and c.fluttering]
+        categories = list(dict.fromkeys(c.category for c in cases))
+        lines = [f"| {tier} | " + " | ".join(f"{k} ({sum(c.category == k for c in cases)})" for k in categories) + " |",
+                 "|---" * (len(categories) + 1) + "|"]  # fmt: skip
+        for name in result.controllers(tier):
+            cells = [f"{metrics.aggregate_iqm(score_matrix([c for c in cases if c.category == k], name)):.3f}"
+                     for k in categories]  # fmt: skip
+            lines.append(f"| {_name(name)} | " + " | ".join(cells) + " |")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks).replace("-0.000", "0.000")
+
+
+def equal_information(run: Run) -> str:
+    from agents.aggregates import difference
+    from agents.benchmark import score_matrix
+
+    result = run.evaluation
+    parts = []
+    for tier in result.tiers:
+        cases = [c for c in result.cases if c.tier == tier]
+        gap = difference(score_matrix(cases, "gain_scheduled_lqg"), score_matrix(cases, "gain_scheduled_lqg_told"))
+        parts.append(f"{tier} {_signed(gap.value)} [{_signed(gap.low)}, {_signed(gap.high)}]")
+    return (
+        "IQM of the gain-scheduled LQG scheduled on its measurements minus that of the one told V and H "
+        "(validation split, 95 % interval): " + "; ".join(parts) + "."
+    )
+
+
+def _signed(x: float, digits: int = 4) -> str:
+    """``+0.0123``, ``−0.0123`` (a true minus), and ``0.0000`` for what rounds to zero."""
+    text = f"{x:+.{digits}f}"
+    return text[1:] if float(text) == 0 else text.replace("-", "−")
+
+
+def hard_tier(run: Run) -> str:
+    result = run.evaluation
+    cases = [c for c in result.cases if c.tier == "hard" and c.fluttering]
+    lines = []
+    for name in ("gain_scheduled_lqg", "velocity_feedback"):
+        episodes = [s for c in cases for s in c.scores[name]]
+        strikes = sum(s.recovery.ground_strike for s in episodes)
+        ended = sum(s.terminated for s in episodes)
+        lines.append(
+            f"the {_name(name)} ends {ended} of its {len(episodes)} episodes early ({strikes} at the ground), "
+            f"saturates {share(_mean(s.effort.saturation for s in episodes), 0)} of its commands and meets the "
+            f"rate limit in {share(_mean(s.effort.rate_limited for s in episodes), 0)} of the steps"
+        )
+    return "On the hard tier's validation cases " + "; ".join(lines) + "."
+
+
+def envelope_table(run: Run) -> str:
+    from agents.episodes import RECOVERY, SEARCH
+
+    result = run.test_evaluation
+    blocks = []
+    for tier in dict.fromkeys(e.tier for e in result.envelope):
+        rows = [e for e in result.envelope if e.tier == tier]
+        names = list(dict.fromkeys(e.controller for e in rows))
+        lines = [f"| {tier}: H | " + " | ".join(_name(n) for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+        for h in dict.fromkeys(e.height for e in rows):
+            found = {e.controller: e for e in rows if e.height == h}
+            cells = []
+            for n in names:
+                e = found[n]
+                flutter = f"> {SEARCH.stop:g}" if e.flutter_speed is None else f"{e.flutter_speed:.2f}"
+                recovery = f"< {RECOVERY.start:g}" if e.recovery_speed is None else f"{e.recovery_speed:.2f}"
+                cells.append(f"{flutter} / {recovery}")
+            lines.append(f"| {_height(h)} | " + " | ".join(cells) + " |")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
+
+
+def learning_curves(run: Run) -> str:
+    """The learning-curve figure and a table of the runs behind it."""
+    from agents.learning import curves_by_run, learning_figure
+    from agents.release import runs_of
+
+    runs = curves_by_run(TRAINING)
+    references = {tier: _mean(s.normalised for s in run.evaluation.episodes(tier, "gain_scheduled_lqg"))
+                  for tier in run.evaluation.tiers}  # fmt: skip
+    if run.figures:
+        learning_figure(runs, references, FIGURES / "learning_curves.png")
+    lines = ["| tier | algorithm | training seeds | steps each | kept policy's validation score, per seed | "
+             "gain-scheduled LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for (tier, algorithm), curves in runs.items():
+        kept = []
+        for seed in sorted(curves):
+            folder = next(r for r in runs_of(TRAINING, tier) if r.name == f"{tier}-{algorithm}-{seed}")
+            validation = json.loads((folder / "policy.json").read_text())["training"]["validation"]
+            kept.append(f"{validation['mean_score']:.3f} ({validation['successes']}/{validation['episodes']})")
+        steps = max(v.steps for curve in curves.values() for v in curve)
+        lines.append(f"| {tier} | {_name(algorithm)} | {len(curves)} | {steps:,} | {', '.join(kept)} | "
+                     f"{references[tier]:.3f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def released_models(run: Run) -> str:
+    """Per tier, the run the validation split selects, released with its model card."""
+    from agents.release import model_card, release, run_name, runs_of, select
+
+    result = run.test_evaluation
+    lines = ["| tier | released | test IQM [95 % CI] | gain-scheduled LQG | P(> GS-LQG) | its model card |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for tier in result.tiers:
+        if not runs_of(TRAINING, tier):
+            continue
+        chosen = select(TRAINING, tier)
+        name = run_name(chosen)
+        out = release(chosen, tier, model_card(chosen, tier, result, MACHINE)) if run.figures else None
+        agg, reference = result.aggregates[tier][name], result.aggregates[tier][result.reference]
+        folder = out.relative_to(ROOT) if out is not None else Path("agents") / chosen.name
+        lines.append(f"| {tier} | {_name(name)} ({chosen.name}) | {agg.iqm} | {reference.iqm} | "
+                     f"{agg.probability_of_improvement} | [{folder}/README.md](../{folder}/README.md) |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def targets(run: Run) -> str:
+    """Issue 27's targets on the test split: the best learned algorithm (all its seeds) against the
+    gain-scheduled LQG."""
+    from agents.aggregates import difference
+
+    result = run.test_evaluation
+    lines = ["| tier | best learned (all seeds) | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | strikes where the LQG "
+             "has none | cases within 2 % of the LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for tier in result.tiers:
+        groups = [n for n in result.aggregates[tier] if n.endswith(" (seeds)")]
+        if not groups:
+            continue
+        best = max(groups, key=lambda n: result.aggregates[tier][n].iqm.value)
+        gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
+        cases = [c for c in result.cases if c.tier == tier and c.fluttering]
+        members = [m for m in result.controllers(tier) if m.startswith(best.split(" (")[0] + "@")]
+        lqg_struck = {c.case: any(s.recovery.ground_strike for s in c.scores[result.reference]) for c in cases}
+        struck = sum(any(s.recovery.ground_strike for m in members for s in c.scores[m]) and not lqg_struck[c.case]
+                     for c in cases)  # fmt: skip
+        reference = {c.case: np.mean([s.normalised for s in c.scores[result.reference]]) for c in cases}
+        close = sum(np.mean([s.normalised for m in members for s in c.scores[m]]) >= reference[c.case]
+                    - 0.02 * abs(reference[c.case]) for c in cases)  # fmt: skip
+        lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
+                     f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
+                     f"{struck} of {len(cases)} | {close / len(cases):.0%} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def training_time(run: Run) -> str:
+    """What the training runs took (their policy files record it), and the newcomer's timings
+    (``benchmarks/newcomer.py``), cold and warm."""
+    from agents.release import runs_of
+
+    lines = []
+    for tier in TIER_NAMES:
+        for folder in runs_of(TRAINING, tier):
+            training = json.loads((folder / "policy.json").read_text())["training"]
+            lines.append(f"{folder.name}: {training['env_steps']:,} steps in {duration(training['wall_seconds'])}")
+    text = (f"Training runs on {MACHINE}, two or three sharing it at a time (so slower than alone): "
+            + "; ".join(lines) + ".") if lines else ""  # fmt: skip
+    record = FIGURES / "newcomer.json"
+    if record.exists():
+        data = json.loads(record.read_text())
+        rows = ["| command | first run (cold caches) | again (warm) |", "|---|---|---|"]
+        for name, times in data["timings"].items():
+            rows.append(
+                f"| {name} | {duration(times['cold'])} | {duration(times['warm']) if 'warm' in times else '–'} |"
+            )
+        text += (f"\n\nA newcomer's path in a fresh clone, measured by `python benchmarks/newcomer.py` ({data['date']},"
+                 " "
+                 f"{data['cores']} cores, load average {data['load_after']:.1f} at the end, pip's cache "
+                 f"{data['pip_cache']}; cold: numba's and the LCO cache empty):\n\n" + "\n".join(rows))  # fmt: skip
+    return text.strip()
+
+
+def lqg_margins(run: Run) -> str:
+    rows = run.evaluation.margins
+    heights = list(dict.fromkeys(r["height"] for r in rows))
+    lines = [
+        "| V | " + " | ".join(f"H = {_height(h)}" for h in heights) + " |",
+        "|---" * (len(heights) + 1) + "|",
+    ]
+    for v in dict.fromkeys(r["reduced_speed"] for r in rows):
+        cells = []
+        for h in heights:
+            m = next(r for r in rows if r["reduced_speed"] == v and r["height"] == h)
+            cells.append(f"{m['gain_lower']:.2f}–{m['gain_upper']:.2f}, {m['phase']:.0f}°, {m['delay']:.2f}")
+        lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+# Cells of the realistic tier where the gain-scheduled LQG's design choices were compared
+DESIGN_CELLS = ((2.2, 0.5), (2.4, 0.5), (2.1, 0.25), (2.3, 0.25), (2.4, 1.0), (2.4, None))
+
+
+def schedule_design(run: Run) -> str:
+    from agents.baselines import SCHEDULE_LENGTH
+    from agents.controllers import LQG
+    from agents.episodes import run_episode
+    from agents.linear_model import identify
+    from agents.lqg import LQGWeights, design_lqg
+    from flutter_env.envs.tiers import TIERS
+
+    unstable = {}
+    for length in (200, SCHEDULE_LENGTH, 1000):
+        model = identify(2.1, 0.25, length=length)
+        unstable[length] = (int(np.sum(np.abs(np.linalg.eigvals(model.A)) > 1)), model.growth_rate)
+    settings = TIERS["realistic"].settings
+    measured = settings["observations"]
+    lines = [
+        "Unstable eigenvalues and growth rate (per semichord) of the model identified at V = 2.1, H = 0.25 from "
+        "pulse responses of " + ", ".join(f"{n} steps: {k}, {g:+.4f}" for n, (k, g) in unstable.items()) + ".",
+        "",
+        "Returns of the LQG designed at each cell itself (realistic tier, seed 0, 2000 steps; G: ended early), "
+        "by control weight:",
+        "",
+        "| control weight | " + " | ".join(f"V = {v:g}, {_height(h)}" for v, h in DESIGN_CELLS) + " |",
+        "|---" * (len(DESIGN_CELLS) + 1) + "|",
+    ]
+    models = {cell: identify(*cell, length=SCHEDULE_LENGTH) for cell in DESIGN_CELLS}
+    for weight in (0.1, 1.0):
+        cells = []
+        for cell in DESIGN_CELLS:
+            design = design_lqg(models[cell], settings["actuator"], settings["sensors"], measured,
+                                LQGWeights(control_weight=weight))  # fmt: skip
+            episode = run_episode(LQG(design, measured), "realistic", *cell, 0, 2000)
+            cells.append(f"{np.sum(episode.rewards):.0f}" + (" G" if episode.termination else ""))
+        lines.append(f"| {weight:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def evaluate_time(run: Run) -> str:
+    _ = run.evaluation  # the timed run (the one the result blocks use, when they are regenerated with it)
+    seconds, load = run.timings["validation"]
+    return (
+        f"`python -m agents.evaluate` (the validation split, every tier) took {duration(seconds)} here "
+        f"({time.strftime('%Y-%m-%d')}, {load}, numba's and the LCO cache warm)."
+    )
+
+
+def test_time(run: Run) -> str:
+    _ = run.test_evaluation
+    seconds, load = run.timings["test"]
+    return (
+        f"`python -m agents.evaluate --split test --envelope --plots` took {duration(seconds)} here "
+        f"({time.strftime('%Y-%m-%d')}, {load}, numba's and the LCO cache warm)."
+    )
+
+
+BLOCKS = [
+    Block("identified_model", "control.md", "checked", identified_model),
+    Block("released_models", "control.md", "long", released_models),
+    Block("tiers", "control.md", "checked", tiers_table),
+    Block("splits", "control.md", "checked", splits_table),
+    Block("gaming_probes", "control.md", "checked", gaming_probes),
+    Block("validation_results", "control.md", "checked", validation_results),
+    Block("equal_information", "control.md", "checked", equal_information),
+    Block("hard_tier", "control.md", "checked", hard_tier),
+    Block("test_results", "control.md", "long", test_results),
+    Block("targets", "control.md", "long", targets),
+    Block("learning_curves", "control.md", "long", learning_curves),
+    Block("test_categories", "control.md", "long", test_categories),
+    Block("envelope", "control.md", "long", envelope_table),
+    Block("lqg_margins", "control.md", "checked", lqg_margins),
+    Block("schedule_design", "control.md", "checked", schedule_design),
+    Block("evaluate_time", "control.md", "measured", evaluate_time),
+    Block("training_time", "control.md", "measured", training_time),
+    Block("test_time", "control.md", "measured", test_time),
+]

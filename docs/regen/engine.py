@@ -1,0 +1,145 @@
+"""The regenerator's engine: the blocks, the computations they share (each done once per
+regeneration), the Markdown markers, and the formats several documents use."""
+
+from __future__ import annotations
+
+import functools
+import re
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from flutter_env import Plate
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = ROOT / "docs"
+FIGURES = DOCS / "figures"
+
+KINDS = ("checked", "long", "measured")
+# The onset sweep of the figures and the table's first four rows, and the further heights of the
+# table (the paper's Fig. 11 range).
+FIGURE_HEIGHTS = (None, 1.0, 0.5, 0.25)
+MORE_HEIGHTS = (2.0, 1.5, 0.75)
+X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # the paper's Fig. 12 range of the centre of mass
+WORK_HEIGHT = 0.5
+LCO_OFFSET = 0.05
+TRAINING = DOCS / "training"  # the training runs behind the learned controllers: TIER-ALGORITHM-SEED/
+TIER_NAMES = ("ideal", "realistic", "disturbed", "hard")
+BASELINES = ("open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg")
+MACHINE = "the 2-core development machine"
+
+
+@dataclass(frozen=True)
+class Block:
+    """One generated block: its name in the Markdown, the file, its kind and what makes its text."""
+
+    name: str
+    document: str
+    kind: str
+    make: Callable[[Run], str]
+
+
+class Run:
+    """Shared computations of one regeneration, each done once; ``figures`` says whether the
+    blocks that have figures also write them."""
+
+    def __init__(self, figures: bool, out: Path = FIGURES) -> None:
+        self.figures, self.out = figures, out
+        self.timings: dict[str, tuple[float, str]] = {}  # split -> (seconds, load) of the benchmark runs
+
+    @functools.cached_property
+    def onset(self) -> dict:
+        from flutter_env.stability import SweepSettings, onset_sweep
+
+        result = onset_sweep(Plate(), list(FIGURE_HEIGHTS), SweepSettings())
+        if self.figures:
+            from flutter_env import cli
+            from flutter_env.onset import CONVENTIONS
+            from flutter_env.plots import onset_figures
+
+            result["conventions"] = CONVENTIONS
+            (self.out / "onset.json").write_text(cli.to_json(result, indent=2))
+            onset_figures(result, Plate(), self.out)
+        return result
+
+    @functools.cached_property
+    def more_onset(self) -> dict:
+        from flutter_env.stability import SweepSettings, onset_sweep
+
+        return onset_sweep(Plate(), list(MORE_HEIGHTS), SweepSettings())
+
+    @functools.cached_property
+    def evaluation(self):
+        """The benchmark's validation split on every tier (what the checked blocks show)."""
+        return self._evaluate("validation", [])
+
+    @functools.cached_property
+    def test_evaluation(self):
+        """The test split for every training run of docs/training (each seed a controller, grouped
+        per algorithm), with the stability searches of the baselines and the runs each tier
+        releases, and the figures (the long blocks)."""
+        from agents.release import run_name, runs_of, select
+
+        tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
+        runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
+        released = sorted({run_name(select(TRAINING, tier)) for tier in tiers})
+        options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
+        return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
+
+    def _evaluate(self, split: str, options: list[str]):
+        from agents.benchmark import BenchmarkResult
+        from agents.evaluate import main as evaluate
+
+        out = self.out if self.figures and options else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
+        load, began = load_average(), time.perf_counter()
+        evaluate(["--split", split, "--out", str(out), *options])
+        self.timings[split] = (time.perf_counter() - began, load)
+        return BenchmarkResult.load(out / "evaluation.json")
+
+
+def share(x: float, digits: int = 1) -> str:
+    """A fraction as an unsigned percentage, ``"99.7 %"``."""
+    return f"{100 * x:.{digits}f} %"
+
+
+def load_average() -> str:
+    import os
+
+    one, five, _ = os.getloadavg()
+    return f"{os.cpu_count()} cores, load average {one:.1f} over the minute before"
+
+
+def _pattern(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- generated: {name} -->\n)(.*?)(\n<!-- end: {name} -->)", re.S)
+
+
+def read_block(block: Block, docs: Path = DOCS) -> str:
+    """The text of ``block`` as it stands in its document; a missing marker is an error."""
+    text = (docs / block.document).read_text()
+    match = _pattern(block.name).search(text)
+    if match is None:
+        raise ValueError(f"{block.document}: no '<!-- generated: {block.name} -->' ... '<!-- end: {block.name} -->'")
+    return match.group(2)
+
+
+def write_block(block: Block, content: str, docs: Path = DOCS) -> None:
+    path = docs / block.document
+    text = path.read_text()
+    read_block(block, docs)
+    path.write_text(_pattern(block.name).sub(lambda m: m.group(1) + content + m.group(3), text, count=1))
+
+
+def check(blocks: list[Block], run: Run | None = None) -> list[str]:
+    """Recompute ``blocks`` and return a description of each that differs from its document."""
+    run = run or Run(figures=False)
+    differences = []
+    for block in blocks:
+        expected, found = block.make(run), read_block(block)
+        if expected != found:
+            lines = [
+                f"  docs: {a}\n  code: {b}" for a, b in zip(found.splitlines(), expected.splitlines()) if a != b
+            ] or ["  (lines added or removed)"]
+            differences.append(f"{block.document} block {block.name!r} differs from the code:\n" + "\n".join(lines))
+    return differences
