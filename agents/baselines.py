@@ -66,6 +66,7 @@ NAMES = {
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
+    "rllib_ppo": "PPO (RLlib)",
 }
 
 

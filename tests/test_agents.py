@@ -318,19 +318,39 @@ def test_rllib_cli_without_ray_says_what_to_install(monkeypatch, capsys):
 
 
 @pytest.mark.slow
-def test_rllib_ppo_trains_a_few_iterations_locally(tmp_path, capsys):
+def test_rllib_ppo_trains_on_a_tier_and_its_policy_scores_without_ray(tmp_path, capsys):
     pytest.importorskip("ray.rllib")
+    from agents.baselines import learned_controller
+    from agents.policy_file import load_policy
     from agents.rllib import main
 
     out = tmp_path / "rllib"
-    argv = ["--iterations", "2", "--env-runners", "1", "--train-batch", "400", "--minibatch", "100"]
-    assert main([*argv, "--epochs", "2", "--episode-steps", "200", "--start", "disturbance", "--out", str(out)]) == 0
+    argv = ["--task", "realistic", "--iterations", "2", "--env-runners", "1", "--train-batch", "400"]
+    argv += ["--minibatch", "100", "--epochs", "2", "--episode-steps", "200", "--start", "disturbance"]
+    assert main([*argv, "--out", str(out)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("iteration")]
     steps = [int(line.split(":")[1].split(" steps")[0].replace(",", "")) for line in lines]
     # RLlib's metrics from remote runners may trail by one iteration, so only the order and the end are fixed
     assert len(steps) == 2 and steps[0] < steps[1] and steps[1] >= 400, lines
     assert all("mean episode return" in line and "nan" not in line for line in lines)
-    assert any(out.iterdir())  # the checkpoint
+    actor = load_policy(out / "policy")
+    # the realistic tier's channels and the operating point, 8 frames, as train.py's PPO sees them
+    assert actor.spec.tier == "realistic" and actor.spec.history_length == 8
+    assert actor.spec.observations == ("h", "theta", "theta_rate", "reduced_speed", "height")
+
+    import ray
+    import torch
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    # the exported NumPy actor gives the mean of the RLlib module restored from the checkpoint
+    module = RLModule.from_checkpoint(out / "learner_group" / "learner" / "rl_module" / "default_policy")
+    observations = np.random.default_rng(0).normal(0.0, 0.5, (16, actor.spec.input_size)).astype(np.float32)
+    with torch.no_grad():
+        outputs = module.forward_inference({"obs": torch.from_numpy(observations)})["action_dist_inputs"]
+    ray.shutdown()
+    np.testing.assert_allclose(actor(observations), np.clip(outputs[:, :1].numpy(), -1, 1), atol=1e-5)
+    controller = learned_controller(out / "policy", "realistic")  # what agents.evaluate --policy loads
+    assert controller.name == "rllib_ppo"
 
 
 def test_resting_policy_commands_no_moment_at_rest_at_any_operating_point():

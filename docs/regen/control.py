@@ -328,7 +328,7 @@ def training_time(run: Run) -> str:
         for folder in runs_of(TRAINING, tier):
             training = json.loads((folder / "policy.json").read_text())["training"]
             lines.append(f"{folder.name}: {training['env_steps']:,} steps in {duration(training['wall_seconds'])}")
-    text = (f"Training runs on {MACHINE}, two or three sharing it at a time (so slower than alone): "
+    text = (f"Training runs on {MACHINE}, one at a time beside other work (tests, evaluations; so slower than alone): "
             + "; ".join(lines) + ".") if lines else ""  # fmt: skip
     record = FIGURES / "newcomer.json"
     if record.exists():
