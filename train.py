@@ -148,7 +148,8 @@ def train(
     if progress:
         until = {"validation": "until the validation split passes, at most", "target": "until the target, at most"}
         desc = f"training ({until[stop]} {config.total_timesteps:,} steps)" if stop in until else "training"
-        callbacks.append(ProgressCallback(config.total_timesteps, log_file=out / "train.log", desc=desc))
+        callbacks.append(ProgressCallback(config.total_timesteps, log_file=out / "train.log", desc=desc,
+                                          at_most=stop in until))  # fmt: skip
     began = time.perf_counter()
     interrupted = False
     try:

@@ -18,14 +18,21 @@ class ProgressCallback(BaseCallback):
     ``interval`` seconds elsewhere (``nohup``, a batch job), and every line in ``log_file``.
 
     ``total`` is rounded up to whole rollouts (what an on-policy algorithm runs); the time left
-    assumes all of it, and training that stops early ends sooner (``desc`` says so).
+    assumes all of it, so for training that may stop early (``at_most``) it is said to be at most
+    that.
     """
 
     def __init__(
-        self, total: int, log_file: str | Path | None = None, interval: float | None = None, desc: str = "training"
+        self,
+        total: int,
+        log_file: str | Path | None = None,
+        interval: float | None = None,
+        desc: str = "training",
+        at_most: bool = False,
     ) -> None:
         super().__init__()
         self.total, self.log_file, self.interval, self.desc = total, log_file, interval, desc
+        self.at_most = at_most
         self._progress: Progress | None = None
         self._seen = 0
 
@@ -34,7 +41,7 @@ class ProgressCallback(BaseCallback):
         # on-policy algorithms collect whole rollouts: the last one may run past ``total``
         rollout = getattr(self.model, "n_steps", 1) * self.model.n_envs
         total = math.ceil(self.total / rollout) * rollout
-        self._progress = Progress(total, self.desc, unit="step", log_file=self.log_file, **extra)
+        self._progress = Progress(total, self.desc, unit="step", log_file=self.log_file, at_most=self.at_most, **extra)
         self._seen = self.num_timesteps
 
     def _on_step(self) -> bool:

@@ -56,6 +56,9 @@ class Progress:
     start
         ``time.perf_counter()`` when the work began (default: now), for work that ran before
         its results are counted (a backend that hands them all back at the end).
+    at_most
+        ``total`` is a bound, not a plan (training that stops once it passes its validation): the
+        time left is said to be at most what the rate gives.
     """
 
     def __init__(
@@ -67,12 +70,14 @@ class Progress:
         log_file: str | Path | None = None,
         interval: float = LINE_INTERVAL,
         start: float | None = None,
+        at_most: bool = False,
     ) -> None:
         if total is not None and total < 0:
             raise ValueError(f"Progress: total must be >= 0 or None, got {total}")
         if not interval > 0:
             raise ValueError(f"Progress: interval must be positive, got {interval}")
         self.total, self.desc, self.unit, self.interval = total, desc, unit, interval
+        self.at_most = at_most
         self.stream = sys.stderr if stream is None else stream
         self.log_file = None if log_file is None else Path(log_file)
         self.done = 0
@@ -100,7 +105,8 @@ class Progress:
         text += f", {rate:,.1f} {self.unit}s/s, {duration(elapsed)}"
         if self.total is not None and 0 < rate and self.done < self.total:
             settled = self.done >= max(SETTLED_UNITS, SETTLED_SHARE * self.total)
-            text += f", about {duration((self.total - self.done) / rate)} left" if settled else ", estimating"
+            bound = "at most" if self.at_most else "about"
+            text += f", {bound} {duration((self.total - self.done) / rate)} left" if settled else ", estimating"
         return text
 
     def _emit(self, to_stream: bool) -> None:

@@ -31,6 +31,13 @@ def test_lines_off_a_terminal_give_count_rate_and_time_left(tmp_path):
     assert len(logged) == len(lines) and logged[-1].endswith(lines[-1])
 
 
+def test_work_that_may_stop_early_says_its_time_left_is_at_most_that():
+    stream = io.StringIO()
+    with Progress(10, "training", stream=stream, interval=1e-9, at_most=True) as progress:
+        progress.update(5)
+    assert "at most" in stream.getvalue().splitlines()[1] and "about" not in stream.getvalue()
+
+
 def test_a_terminal_gets_a_bar_and_the_log_file_still_gets_lines(tmp_path):
     stream, log = Terminal(), tmp_path / "run.log"
     items = list(track(range(5), 5, "cells", unit="cell", stream=stream, log_file=log, interval=1e-9))
