@@ -40,9 +40,15 @@ def select(folder: Path, tier: str) -> Path:
 
 
 def run_name(run: Path) -> str:
-    """The benchmark's name of a run's controller: ``ALGORITHM@SEED``."""
+    """The benchmark's name of a run's controller when every run of its folder is evaluated
+    (:func:`agents.baselines.build_controllers`): ``ALGORITHM@SEED`` where the tier has several
+    runs of its algorithm, ``ALGORITHM`` where it is the only one."""
     spec = json.loads((run / METADATA).read_text())
-    return f"{spec['algorithm']}@{spec['training']['seed']}"
+    algorithm = spec["algorithm"]
+    twins = sum(
+        json.loads((r / METADATA).read_text())["algorithm"] == algorithm for r in runs_of(run.parent, spec["tier"])
+    )
+    return f"{algorithm}@{spec['training']['seed']}" if twins > 1 else algorithm
 
 
 def release(run: Path, tier: str, card: str) -> Path:

@@ -1,0 +1,34 @@
+"""Released models: the run the validation split selects, and its name in the benchmark."""
+
+import json
+
+import pytest
+
+from agents.release import run_name, runs_of, select
+
+
+def _run(folder, name, tier, algorithm, seed, successes, mean_score):
+    run = folder / name
+    run.mkdir()
+    training = {"seed": seed, "validation": {"successes": successes, "episodes": 14, "mean_score": mean_score}}
+    (run / "policy.json").write_text(json.dumps({"tier": tier, "algorithm": algorithm, "training": training}))
+    return run
+
+
+def test_selection_prefers_successes_then_the_mean_score_and_names_runs_as_the_benchmark_does(tmp_path):
+    _run(tmp_path, "realistic-ppo-0", "realistic", "ppo", 0, 14, 0.57)
+    _run(tmp_path, "realistic-ppo-1", "realistic", "ppo", 1, 13, 0.70)  # higher mean, one failure more
+    best = _run(tmp_path, "realistic-residual_ppo-0", "realistic", "residual_ppo", 0, 14, 0.62)
+    _run(tmp_path, "hard-ppo-0", "hard", "ppo", 0, 14, 0.99)  # another tier's: never chosen here
+    (tmp_path / "realistic-unfinished-0").mkdir()  # no policy file: not a run
+    assert len(runs_of(tmp_path, "realistic")) == 3
+    assert select(tmp_path, "realistic") == best
+    # build_controllers adds the seed only where an algorithm has several policies for the tier
+    assert run_name(best) == "residual_ppo"
+    assert run_name(tmp_path / "realistic-ppo-1") == "ppo@1"
+    assert run_name(tmp_path / "hard-ppo-0") == "ppo"
+
+
+def test_a_tier_without_runs_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="disturbed"):
+        select(tmp_path, "disturbed")
