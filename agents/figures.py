@@ -115,9 +115,10 @@ def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
         axes[0, column].set_title(f"{tier}: {case.describe()}", fontsize=7)
     for column in range(len(tiers)):
         axes[2, column].set_xlabel("reduced time $s$ (semichords)")
-    axes[0, 0].set_ylabel(r"pitch $\theta$ (rad)")
-    axes[1, 0].set_ylabel("plunge $h$ (chords)")
-    axes[2, 0].set_ylabel("delivered moment $C_m$")
+    for column in range(len(tiers)):  # each column has its own scale, so each its own labels
+        axes[0, column].set_ylabel(r"pitch $\theta$ (rad)")
+        axes[1, column].set_ylabel("plunge $h$ (chords)")
+        axes[2, column].set_ylabel("delivered moment $C_m$")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside upper center", ncols=len(labels))
     save(fig, path)

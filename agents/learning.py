@@ -78,7 +78,8 @@ def learning_figure(runs: dict, references: dict[str, float], path: Path) -> Pat
             ax.fill_between(steps / 1e6, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
         if tier in references:
             ax.axhline(references[tier], color="black", ls="--", lw=0.8, label="gain-scheduled LQG")
-        ax.set(title=f"{tier} tier", xlabel="environment steps (millions)", ylim=SCORE_VIEW)
+        ax.set(title=f"{tier} tier", ylim=SCORE_VIEW)
+    fig.supxlabel("environment steps (millions)", fontsize=8)  # once: four panels' labels would not fit
     axes[0, 0].set_ylabel("mean validation score\n(band: 95 % over training seeds)")
     handles: dict[str, object] = {}  # one entry per label over all panels
     for ax in axes[0]:

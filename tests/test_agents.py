@@ -48,7 +48,7 @@ def test_controllers_obey_the_action_bounds(design_model, rng):
     for controller in controllers:
         controller.reset()
         for _ in range(50):
-            action = controller.predict(rng.normal(scale=5.0, size=4).astype(np.float32))
+            action = controller.predict(rng.normal(scale=5.0, size=len(controller.observations)).astype(np.float32))
             assert action.shape == (1,) and action.dtype == np.float32 and -1.0 <= action[0] <= 1.0
 
 
@@ -128,7 +128,7 @@ def test_policy_controller_travels_to_worker_processes():
 
     controller = PolicyController(DEFAULT_POLICY)
     clone = pickle.loads(pickle.dumps(controller))
-    obs = np.array([0.3, -0.2, 0.5, 0.1], dtype=np.float32)
+    obs = np.linspace(-0.3, 0.5, len(controller.observations)).astype(np.float32)
     np.testing.assert_array_equal(clone.predict(obs), controller.predict(obs))
 
 

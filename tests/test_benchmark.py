@@ -367,11 +367,9 @@ def test_envelope_cells_are_the_draws_of_the_tier():
 @pytest.mark.slow
 @pytest.mark.parametrize("tier", ["ideal", "realistic"])
 def test_committed_policy_succeeds_on_every_fluttering_validation_case(tier):
-    from agents.baselines import committed_policies
-    from agents.controllers import PolicyController
+    from agents.baselines import committed_controller
 
-    (directory,) = committed_policies(tier)
-    ppo = PolicyController(directory, tier)
+    ppo = committed_controller(tier)  # for a residual policy, with its LQG
     result = run_benchmark({tier: {"open_loop": OpenLoop(), "ppo": ppo}}, "validation", 2000, n_jobs=2)
     for case in result.cases:
         for score in case.scores["ppo"]:
