@@ -307,9 +307,11 @@ def test_cycles_are_counted_on_the_true_pitch_not_the_measured_one():
 
 @pytest.mark.slow
 def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
+    from agents.baselines import committed_controller
     from agents.benchmark import BenchmarkResult
     from agents.evaluate import main
 
+    learned = committed_controller("realistic").name  # the released policy: "ppo", "residual_ppo", ...
     out = tmp_path / "ev"
     assert main(["--tiers", "realistic", "--out", str(out)]) == 0
     text = (out / "evaluation.json").read_text()
@@ -318,11 +320,11 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     assert len(data["splits"]["realistic"]) == len(split_cases("validation", "realistic"))
     rows = data["aggregates"]["realistic"]
     assert set(rows) == {"open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg", "gain_scheduled_lqg_told",
-                         "ppo"}  # fmt: skip
+                         learned}  # fmt: skip
     for name, row in rows.items():
         assert {"iqm", "mean", "median", "probability_of_improvement"} <= set(row)
         assert (row["probability_of_improvement"] is None) == (name == REFERENCE)
-    episode = data["cases"][0]["scores"]["ppo"][0]
+    episode = data["cases"][0]["scores"][learned][0]
     assert {"recovery", "regulation", "effort", "normalised", "success"} <= set(episode)
     assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
     assert len(data["margins"]) == 24
