@@ -27,6 +27,7 @@ from flutter_env.envs.tiers import TIERS
 
 __all__ = [
     "build_controllers",
+    "seeded_names",
     "tier_schedule",
     "schedule_speeds",
     "policy_directory",
@@ -133,15 +134,20 @@ def build_controllers(
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
     }
     learned = [learned_controller(directory, tier, schedule) for directory in policies or ()]
-    for policy in learned:
-        seed = policy.actor.spec.training.get("seed")
-        # several policies of one algorithm: its training seeds, "ppo@0", "ppo@1", ... (aggregated together)
-        twins = sum(other.name == policy.name for other in learned) > 1
-        name = f"{policy.name}@{seed}" if twins else policy.name
+    names = seeded_names([(policy.name, policy.actor.spec.training.get("seed")) for policy in learned])
+    for name, policy in zip(names, learned):
         if name in controllers:
             raise ValueError(f"two policies for the {tier} tier are both {name!r}: give each its own training seed")
         controllers[name] = policy
     return controllers
+
+
+def seeded_names(policies: list[tuple[str, int | None]]) -> list[str]:
+    """The benchmark's names of a tier's learned policies, given as (algorithm, training seed):
+    ``ALGORITHM@SEED`` where the tier has several policies of the algorithm (its training seeds,
+    aggregated together), ``ALGORITHM`` where it has one."""
+    algorithms = [algorithm for algorithm, _ in policies]
+    return [f"{a}@{seed}" if algorithms.count(a) > 1 else a for a, seed in policies]
 
 
 def learned_controller(directory: Path, tier: str, schedule: GainSchedule | None = None) -> Controller:

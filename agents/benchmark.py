@@ -31,6 +31,7 @@ __all__ = [
     "EnvelopeResult",
     "DoNoHarm",
     "BenchmarkResult",
+    "envelope_searches",
     "evaluate_case",
     "run_benchmark",
     "score_matrix",
@@ -263,6 +264,20 @@ def _do_no_harm(cases: list[CaseResult], members: list[str]) -> DoNoHarm:
     )
 
 
+def envelope_searches(controllers: dict[str, dict], envelope_for: list[str] | None = None) -> list[tuple[str, str]]:
+    """The (tier, controller) pairs whose envelope :func:`run_benchmark` searches: every pair, or
+    those ``envelope_for`` names (``NAME`` on every tier, ``TIER:NAME`` on one); never the
+    ``disturbed`` tier, whose searches would repeat ``realistic`` (they switch the gusts off)."""
+    wanted = None if envelope_for is None else set(envelope_for)
+    return [
+        (tier, name)
+        for tier, mine in controllers.items()
+        if tier != "disturbed"
+        for name in mine
+        if wanted is None or {name, f"{tier}:{name}"} & wanted
+    ]
+
+
 def run_benchmark(
     controllers: dict[str, dict[str, Controller]],
     split: str,
@@ -275,7 +290,8 @@ def run_benchmark(
     """Every case of ``split`` on every tier of ``controllers`` (tier -> its controllers, the
     open loop and :data:`REFERENCE` among them), in one pool of workers; with ``envelope`` also
     the stability searches per height (not for ``disturbed``: the searches switch gusts off, so
-    it would repeat ``realistic``; ``envelope_for``: only for these controllers)."""
+    it would repeat ``realistic``; ``envelope_for``: only for these controllers, each ``NAME`` on
+    every tier or ``TIER:NAME`` on one)."""
     from joblib import delayed
     from joblib.externals.loky import get_reusable_executor
 
@@ -290,15 +306,10 @@ def run_benchmark(
             jobs.append(delayed(evaluate_case)(mine, tier, case, steps))
             kinds.append(("case", tier, None, None))
     if envelope:
-        for tier, mine in controllers.items():
-            if tier == "disturbed":
-                continue
+        for tier, name in envelope_searches(controllers, envelope_for):
             for height in ENVELOPE_HEIGHTS:
-                for name, controller in mine.items():
-                    if envelope_for is not None and name not in envelope_for:
-                        continue
-                    jobs.append(delayed(_searches)(controller, tier, height))
-                    kinds.append(("envelope", tier, name, height))
+                jobs.append(delayed(_searches)(controllers[tier][name], tier, height))
+                kinds.append(("envelope", tier, name, height))
     found = run_all(jobs, n_jobs, f"benchmark ({split} split)", unit="job", log_file=log_file)
     cases = [value for kind, value in zip(kinds, found) if kind[0] == "case"]
     searches = [

@@ -111,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     parser.add_argument(
         "--envelope-for", nargs="+", metavar="NAME",
-        help="with --envelope: search only for these controllers (default: every one)",
+        help="with --envelope: search only for these controllers, NAME on every tier or TIER:NAME on one "
+        "(default: every one)",
     )  # fmt: skip
     parser.add_argument(
         "--steps", type=cli.positive_int, default=MAX_EPISODE_STEPS,
@@ -141,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         schedules[loop] = schedules.get(loop) or tier_schedule(tier)
         controllers[tier] = build_controllers(tier, policies[tier], schedules[loop])
     if args.envelope_for:
-        known = {name for mine in controllers.values() for name in mine}
+        known = {label for tier, mine in controllers.items() for name in mine for label in (name, f"{tier}:{name}")}
         unknown = sorted(set(args.envelope_for) - known)
         if unknown:
             parser.error(f"--envelope-for: no controller {unknown}; the controllers are {sorted(known)}")

@@ -14,7 +14,7 @@ import json
 import shutil
 from pathlib import Path
 
-from agents.baselines import label, policy_directory
+from agents.baselines import label, policy_directory, seeded_names
 from agents.policy_file import METADATA, WEIGHTS
 
 __all__ = ["runs_of", "select", "release", "run_name", "CARD"]
@@ -43,12 +43,13 @@ def run_name(run: Path) -> str:
     """The benchmark's name of a run's controller when every run of its folder is evaluated
     (:func:`agents.baselines.build_controllers`): ``ALGORITHM@SEED`` where the tier has several
     runs of its algorithm, ``ALGORITHM`` where it is the only one."""
-    spec = json.loads((run / METADATA).read_text())
-    algorithm = spec["algorithm"]
-    twins = sum(
-        json.loads((r / METADATA).read_text())["algorithm"] == algorithm for r in runs_of(run.parent, spec["tier"])
-    )
-    return f"{algorithm}@{spec['training']['seed']}" if twins > 1 else algorithm
+    specs = {r.name: json.loads((r / METADATA).read_text()) for r in runs_of(run.parent, _tier(run))}
+    names = seeded_names([(spec["algorithm"], spec["training"].get("seed")) for spec in specs.values()])
+    return dict(zip(specs, names))[run.name]
+
+
+def _tier(run: Path) -> str:
+    return json.loads((run / METADATA).read_text())["tier"]
 
 
 def release(run: Path, tier: str, card: str) -> Path:

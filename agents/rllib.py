@@ -30,7 +30,7 @@ from flutter_env.clusters import EngineUnreachable, require
 from flutter_env.envs.tiers import TIERS
 from flutter_env.progress import duration
 
-__all__ = ["build", "export_policy", "main", "ALGORITHM", "HIDDEN"]
+__all__ = ["build", "export_policy", "placement", "main", "ALGORITHM", "HIDDEN"]
 
 ALGORITHM = "rllib_ppo"  # the policy files' algorithm name
 HIDDEN = (64, 64)  # SB3's default actor, as train.py's PPO uses
@@ -59,7 +59,8 @@ def build(
     ``env_config`` holds the environment's keyword arguments (e.g. those of
     :meth:`agents.config.TrainConfig.env_arguments`); ``train_batch`` steps are sampled per
     iteration by ``env_runners`` processes (0: sample in the driver) with ``envs_per_runner``
-    environments each.
+    plates each, stepped together by the batched vector env (the id's ``vector_entry_point``:
+    one numba call per step for all of them, not a Python loop over single envs).
     """
     from ray.rllib.algorithms.ppo import PPOConfig
 
@@ -68,7 +69,11 @@ def build(
         .environment(env_id(task), env_config=env_config or {})
         .framework("torch")
         .rl_module(model_config={"fcnet_hiddens": list(HIDDEN), "fcnet_activation": "tanh"})
-        .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=envs_per_runner)
+        .env_runners(
+            num_env_runners=env_runners,
+            num_envs_per_env_runner=envs_per_runner,
+            gym_env_vectorize_mode="vector_entry_point",
+        )
         .training(
             train_batch_size_per_learner=train_batch,
             minibatch_size=minibatch,
@@ -80,6 +85,19 @@ def build(
         .debugging(seed=seed)
     )
     return config.build_algo()
+
+
+def placement(algo, envs_per_runner: int) -> str:
+    """Where ``algo`` samples: its env runners, the plates each steps, and the Ray nodes they run on."""
+    import ray
+
+    nodes = algo.env_runner_group.foreach_env_runner(
+        lambda runner: ray.get_runtime_context().get_node_id(), local_env_runner=False
+    )
+    if not nodes:
+        return f"sampling in the driver, {envs_per_runner} plates in one batched env"
+    return (f"sampling on {len(nodes)} env runners of {envs_per_runner} batched plates each, on "
+            f"{len(set(nodes))} Ray node{'s' if len(set(nodes)) > 1 else ''}")  # fmt: skip
 
 
 def _summary(result: dict) -> tuple[int, float]:
@@ -174,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             env_config=env_config,
         )
+        print(placement(algo, args.envs_per_runner), flush=True)
         start = time.perf_counter()
         done = steps = 0
         try:

@@ -29,21 +29,29 @@ _EXAMPLE = {"dask": "tcp://host:8786", "ray": "ray://host:10001"}
 
 
 def run_all(jobs: list, n_jobs: int = -1, desc: str = "runs", unit: str = "run", log_file=None) -> list:
-    """Run joblib ``delayed`` calls on the active backend, in order, showing progress as they
-    finish (:func:`flutter_env.progress.track`). A backend that cannot hand results back one by
-    one (Ray's) runs them all at once, and the progress shows at the end."""
+    """Run joblib ``delayed`` calls on the active backend and return their results in order,
+    showing progress as each finishes, in whatever order (:func:`flutter_env.progress.track`: a
+    long first run does not hide those done after it). A backend that cannot hand results back
+    one by one (Ray's) runs them all at once, and the progress shows at the end."""
     from joblib import Parallel
 
     from flutter_env.progress import track
 
     start = time.perf_counter()  # Ray's runs are all done before the first is counted
+    tagged = [(_numbered, (i, function, args, kwargs), {}) for i, (function, args, kwargs) in enumerate(jobs)]
     try:
-        results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
+        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tagged)
     except ValueError as err:
         if "return_as" not in str(err):
             raise
-        results = Parallel(n_jobs=n_jobs)(jobs)
-    return list(track(results, len(jobs), desc, unit=unit, log_file=log_file, start=start))
+        results = Parallel(n_jobs=n_jobs)(tagged)
+    found = dict(track(results, len(jobs), desc, unit=unit, log_file=log_file, start=start))
+    return [found[i] for i in range(len(jobs))]
+
+
+def _numbered(index: int, function, args: tuple, kwargs: dict) -> tuple[int, object]:
+    """``function(*args, **kwargs)`` with its place in the list of runs (for :func:`run_all`)."""
+    return index, function(*args, **kwargs)
 
 
 class EngineMissing(ImportError):

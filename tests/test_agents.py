@@ -318,17 +318,28 @@ def test_rllib_cli_without_ray_says_what_to_install(monkeypatch, capsys):
 
 
 @pytest.mark.slow
-def test_rllib_ppo_trains_on_a_tier_and_its_policy_scores_without_ray(tmp_path, capsys):
+def test_rllib_ppo_trains_on_a_two_node_cluster_and_its_policy_scores_without_ray(tmp_path, capsys):
     pytest.importorskip("ray.rllib")
+    from ray.cluster_utils import Cluster
+
     from agents.baselines import learned_controller
     from agents.policy_file import load_policy
     from agents.rllib import main
 
+    # a two-node Ray cluster on this machine (two raylets, as `ray start` on two hosts), one CPU
+    # each, so that the two env runners can only run one on each node
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
     out = tmp_path / "rllib"
-    argv = ["--task", "realistic", "--iterations", "2", "--env-runners", "1", "--train-batch", "400"]
-    argv += ["--minibatch", "100", "--epochs", "2", "--episode-steps", "200", "--start", "disturbance"]
-    assert main([*argv, "--out", str(out)]) == 0
-    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("iteration")]
+    argv = ["--task", "realistic", "--iterations", "2", "--env-runners", "2", "--envs-per-runner", "2"]
+    argv += ["--train-batch", "400", "--minibatch", "100", "--epochs", "2", "--episode-steps", "200"]
+    try:
+        assert main([*argv, "--start", "disturbance", "--address", cluster.address, "--out", str(out)]) == 0
+    finally:
+        cluster.shutdown()
+    printed = capsys.readouterr().out
+    assert "sampling on 2 env runners of 2 batched plates each, on 2 Ray nodes" in printed, printed
+    lines = [line for line in printed.splitlines() if line.startswith("iteration")]
     steps = [int(line.split(":")[1].split(" steps")[0].replace(",", "")) for line in lines]
     # RLlib's metrics from remote runners may trail by one iteration, so only the order and the end are fixed
     assert len(steps) == 2 and steps[0] < steps[1] and steps[1] >= 400, lines
@@ -338,7 +349,6 @@ def test_rllib_ppo_trains_on_a_tier_and_its_policy_scores_without_ray(tmp_path, 
     assert actor.spec.tier == "realistic" and actor.spec.history_length == 8
     assert actor.spec.observations == ("h", "theta", "theta_rate", "reduced_speed", "height")
 
-    import ray
     import torch
     from ray.rllib.core.rl_module.rl_module import RLModule
 
@@ -347,7 +357,6 @@ def test_rllib_ppo_trains_on_a_tier_and_its_policy_scores_without_ray(tmp_path, 
     observations = np.random.default_rng(0).normal(0.0, 0.5, (16, actor.spec.input_size)).astype(np.float32)
     with torch.no_grad():
         outputs = module.forward_inference({"obs": torch.from_numpy(observations)})["action_dist_inputs"]
-    ray.shutdown()
     np.testing.assert_allclose(actor(observations), np.clip(outputs[:, :1].numpy(), -1, 1), atol=1e-5)
     controller = learned_controller(out / "policy", "realistic")  # what agents.evaluate --policy loads
     assert controller.name == "rllib_ppo"

@@ -10,7 +10,7 @@ import pytest
 
 import flutter_env  # noqa: F401  (registers the ids)
 from agents.baselines import DESIGN_POINT, SCHEDULE_LENGTH, SCHEDULE_WEIGHTS, build_controllers, tier_schedule
-from agents.benchmark import REFERENCE, evaluate_case, run_benchmark
+from agents.benchmark import REFERENCE, envelope_searches, evaluate_case, run_benchmark
 from agents.controllers import GainScheduledLQG, OpenLoop, VelocityFeedback
 from agents.episodes import SEARCH, closed_loop_flutter_speed, recovers, recovery_envelope, run_episode
 from agents.linear_model import LinearModel, identify
@@ -328,6 +328,16 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     assert {"recovery", "regulation", "effort", "normalised", "success"} <= set(episode)
     assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
     assert len(data["margins"]) == 24
+
+
+def test_envelope_searches_are_chosen_by_name_or_by_tier_and_name():
+    controllers = {tier: {"lqg": None, "ppo": None} for tier in ("ideal", "realistic", "disturbed")}
+    assert envelope_searches(controllers) == [("ideal", "lqg"), ("ideal", "ppo"), ("realistic", "lqg"),
+                                              ("realistic", "ppo")]  # fmt: skip
+    assert envelope_searches(controllers, ["lqg"]) == [("ideal", "lqg"), ("realistic", "lqg")]
+    assert envelope_searches(controllers, ["lqg", "realistic:ppo"]) == [("ideal", "lqg"), ("realistic", "lqg"),
+                                                                       ("realistic", "ppo")]  # fmt: skip
+    assert envelope_searches(controllers, ["disturbed:ppo"]) == []
 
 
 @pytest.mark.parametrize(

@@ -92,3 +92,32 @@ def test_json_has_no_infinity_or_nan():
     text = cli.to_json({"H": None, "rate": math.inf, "rows": [1.0, -math.inf, math.nan], "n": 3})
     assert "Infinity" not in text and "NaN" not in text
     assert json.loads(text) == {"H": None, "rate": None, "rows": [1.0, None, None], "n": 3}
+
+
+def _after(seconds: float, value: int) -> int:
+    import time
+
+    time.sleep(seconds)
+    return value
+
+
+def test_runs_are_counted_as_they_finish_and_returned_in_order(monkeypatch):
+    """A slow first run must not hold back the count of those finished after it, nor reorder the results."""
+    import joblib
+
+    import flutter_env.progress
+    from flutter_env.clusters import parallel_backend, run_all
+
+    counted = []
+    track = flutter_env.progress.track
+
+    def recording(results, *args, **kwargs):
+        for done in track(results, *args, **kwargs):
+            counted.append(done[1])
+            yield done
+
+    monkeypatch.setattr(flutter_env.progress, "track", recording)
+    with parallel_backend("threading"):
+        found = run_all([joblib.delayed(_after)(1.0 if i == 0 else 0.0, i) for i in range(5)], 2)
+    assert found == list(range(5))
+    assert counted[-1] == 0, counted  # counted when it finished, last

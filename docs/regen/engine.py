@@ -84,7 +84,7 @@ class Run:
 
         tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
         runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
-        released = sorted({run_name(select(TRAINING, tier)) for tier in tiers})
+        released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
         options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
         return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
 
