@@ -42,18 +42,6 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
     return build
 
 
-class Log:
-    """Lines on stdout and, time-stamped, in the run's ``train.log``."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def __call__(self, line: str) -> None:
-        print(line, flush=True)
-        with self.path.open("a") as handle:
-            handle.write(time.strftime("%Y-%m-%d %H:%M:%S ") + line + "\n")
-
-
 def controller_factory(config: TrainConfig):
     """How an actor being trained becomes a benchmark controller: alone, or on its LQG."""
     from agents.controllers import GainScheduledLQG, PolicyController
@@ -87,7 +75,7 @@ def train(
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-    from agents.progress import ProgressCallback
+    from agents.progress import Log, ProgressCallback
     from agents.selection import ValidationCallback
     from agents.target import TargetCallback
     from flutter_env.envs.tiers import warm_starts
@@ -157,21 +145,22 @@ def train(
     except KeyboardInterrupt:
         interrupted = True
     seconds = time.perf_counter() - began
-    if validation.best is None and not interrupted:
+    validator = validation.validator
+    if validator.best is None and not interrupted:
         validation.check()  # at least one validation: the policy kept is the best one seen there
     model.save(out / "model.zip")  # SB3's own archive, to resume training (pickles: load only your own)
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
-    weights = validation.best_weights
-    best = None if validation.best is None else dataclasses.asdict(validation.best)
+    weights = validator.best_weights
+    best = None if validator.best is None else dataclasses.asdict(validator.best)
     files = export(model, venv, config, out, weights, env_steps=int(model.num_timesteps),
                    wall_seconds=round(seconds, 1), validation=best, interrupted=interrupted)  # fmt: skip
     return {
         "steps": int(model.num_timesteps),
         "seconds": seconds,
         "interrupted": interrupted,
-        "best": validation.best,
-        "passed_at": validation.passed_at,
+        "best": validator.best,
+        "passed_at": validator.passed_at,
         "target_at": None if target is None else (target.met_at, target.met_steps),
         "files": files,
     }

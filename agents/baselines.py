@@ -18,12 +18,16 @@ noise for every channel whichever a controller reads, so all meet the same noise
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PolicyController, VelocityFeedback
 from agents.linear_model import OUTPUTS, identify
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
+
+if TYPE_CHECKING:  # agents.residual imports Stable-Baselines3, which the baselines do not need
+    from agents.residual import ResidualController
 
 __all__ = [
     "build_controllers",
@@ -150,7 +154,9 @@ def seeded_names(policies: list[tuple[str, int | None]]) -> list[str]:
     return [f"{a}@{seed}" if algorithms.count(a) > 1 else a for a, seed in policies]
 
 
-def learned_controller(directory: Path, tier: str, schedule: GainSchedule | None = None) -> Controller:
+def learned_controller(
+    directory: Path, tier: str, schedule: GainSchedule | None = None
+) -> PolicyController | ResidualController:
     """The controller of a policy folder for ``tier``: the policy alone, or for a residual policy
     its correction on the tier's gain-scheduled LQG (``schedule``: built when not given)."""
     from agents.residual import ResidualController

@@ -254,12 +254,15 @@ def score_matrix(cases: list[CaseResult], controller: str) -> np.ndarray:
 
 def _do_no_harm(cases: list[CaseResult], members: list[str]) -> DoNoHarm:
     episodes = [s for c in cases if not c.fluttering for name in members for s in c.scores[name]]
+    normalised = [s.normalised for s in episodes if s.normalised is not None]
+    if len(normalised) != len(episodes):
+        raise ValueError("do no harm: every episode must be scored against the open loop first")
     return DoNoHarm(
         len(episodes),
-        sum(not s.terminated and s.normalised >= 0 for s in episodes),
+        sum(not s.terminated and score >= 0 for s, score in zip(episodes, normalised)),
         sum(s.success for s in episodes),
         sum(s.terminated for s in episodes),
-        min((s.normalised for s in episodes), default=math.nan),
+        min(normalised, default=math.nan),
         max((s.recovery.peak_pitch for s in episodes), default=math.nan),
     )
 
@@ -300,23 +303,21 @@ def run_benchmark(
     # a fresh pool: loky's leak check measures a worker after its first job, and one that ran other
     # work first (the LCO starts before training, say) would be restarted, with a warning
     get_reusable_executor().shutdown(wait=True)
-    jobs, kinds = [], []
-    for tier, mine in controllers.items():
-        for case in split_cases(split, tier):
-            jobs.append(delayed(evaluate_case)(mine, tier, case, steps))
-            kinds.append(("case", tier, None, None))
+    jobs = [
+        delayed(evaluate_case)(mine, tier, case, steps)
+        for tier, mine in controllers.items()
+        for case in split_cases(split, tier)
+    ]
+    n_cases = len(jobs)
+    searched: list[tuple[str, str, float | None]] = []  # (tier, controller, height) of each search
     if envelope:
         for tier, name in envelope_searches(controllers, envelope_for):
             for height in ENVELOPE_HEIGHTS:
                 jobs.append(delayed(_searches)(controllers[tier][name], tier, height))
-                kinds.append(("envelope", tier, name, height))
+                searched.append((tier, name, height))
     found = run_all(jobs, n_jobs, f"benchmark ({split} split)", unit="job", log_file=log_file)
-    cases = [value for kind, value in zip(kinds, found) if kind[0] == "case"]
-    searches = [
-        EnvelopeResult(tier, name, height, *value)
-        for (kind, tier, name, height), value in zip(kinds, found)
-        if kind == "envelope"
-    ]
+    cases = found[:n_cases]
+    searches = [EnvelopeResult(*key, *value) for key, value in zip(searched, found[n_cases:])]
     aggregates, harm = {}, {}
     for tier, mine in controllers.items():
         mine_cases = [c for c in cases if c.tier == tier]

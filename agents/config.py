@@ -6,6 +6,7 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from agents.policy_file import PolicyFile
 
@@ -102,7 +103,7 @@ class TrainConfig:
         noise and delays: 8 stacked frames (0.8 semichords) let the policy form rates and see its
         delayed moment act; they get 2M steps. A residual policy starts from the LQG's loop, so
         its exploration starts small (log-std -2: a correction of 0.07 of full command)."""
-        base = {"task": task, "algo": algo}
+        base: dict[str, Any] = {"task": task, "algo": algo}
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
         if algo == "residual_ppo":

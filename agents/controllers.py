@@ -253,7 +253,10 @@ class PolicyController(Controller):
         if (directory is None) == (actor is None):
             raise ValueError("PolicyController takes a policy folder or an actor in memory, one of them")
         self.directory = None if directory is None else Path(directory)
-        self._use(load_policy(self.directory) if actor is None else actor, tier)
+        if actor is None:
+            assert self.directory is not None  # exactly one of the two, checked above
+            actor = load_policy(self.directory)
+        self._use(actor, tier)
 
     def _use(self, actor: MLPActor, tier: str | None) -> None:
         spec = actor.spec

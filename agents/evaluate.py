@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Any
 
 from flutter_env import cli
 from flutter_env.envs.tiers import TIERS
@@ -86,9 +87,9 @@ def _print(result) -> None:
         print("\nper height: small-disturbance flutter speed / large-disturbance recovery speed")
         for e in result.envelope:
             height = "free air" if e.height is None else f"H = {e.height:g}"
-            flutter = "> 4" if e.flutter_speed is None else f"{e.flutter_speed:.2f}"
-            recovery = "< 1.5" if e.recovery_speed is None else f"{e.recovery_speed:.2f}"
-            print(f"  {e.tier:9s} {label(e.controller):34s} {height:>9s}: {flutter:>5s} / {recovery:>5s}")
+            speed = "> 4" if e.flutter_speed is None else f"{e.flutter_speed:.2f}"
+            recovers = "< 1.5" if e.recovery_speed is None else f"{e.recovery_speed:.2f}"
+            print(f"  {e.tier:9s} {label(e.controller):34s} {height:>9s}: {speed:>5s} / {recovers:>5s}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -134,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     from agents.baselines import build_controllers, margins, tier_schedule
     from agents.benchmark import run_benchmark
 
-    controllers, schedules = {}, {}
+    controllers: dict[str, dict] = {}
+    schedules: dict[tuple, Any] = {}  # a tier's loop (actuator, sensors, ...) -> its GainSchedule
     for tier in args.tiers:
         settings = TIERS[tier].settings
         loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations", "speed_range"))
@@ -142,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         schedules[loop] = schedules.get(loop) or tier_schedule(tier)
         controllers[tier] = build_controllers(tier, policies[tier], schedules[loop])
     if args.envelope_for:
-        known = {label for tier, mine in controllers.items() for name in mine for label in (name, f"{tier}:{name}")}
+        known = {key for tier, mine in controllers.items() for name in mine for key in (name, f"{tier}:{name}")}
         unknown = sorted(set(args.envelope_for) - known)
         if unknown:
             parser.error(f"--envelope-for: no controller {unknown}; the controllers are {sorted(known)}")

@@ -96,7 +96,7 @@ def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
     jobs = []
     for tier in tiers:
         case = next(c for c in split_cases("validation", tier) if c.category != "no_flutter")
-        learned = {}  # the first policy of each learned algorithm
+        learned: dict[str, str] = {}  # the first policy of each learned algorithm
         for name in controllers[tier]:
             learned.setdefault(name.split("@")[0], name)
         for base in HISTORY_CONTROLLERS:
@@ -142,7 +142,7 @@ def _flutter_map(result: BenchmarkResult, path: Path) -> None:
             ax.plot(xs, recovery, color=style["color"], marker=style["marker"], ms=3.5, lw=1.0, label=label(name))
             ax.plot(xs, flutter, color=style["color"], marker=style["marker"], ms=3.5, lw=0.7, ls=":",
                     mfc="none")  # fmt: skip
-        ax.set_xticks(sorted(x.values()), [_height_label(h).replace("H = ", "") for h in sorted(x, key=x.get)])
+        ax.set_xticks(sorted(x.values()), [_height_label(h).replace("H = ", "") for h in sorted(x, key=lambda h: x[h])])
         ax.set(title=f"{tier} tier", xlabel="height $H$ (chords; axis linear in $1/H$)")
         ax.set_ylim(RECOVERY.start - 0.1, SEARCH.stop + 0.15)
     axes[0, 0].set_ylabel("reduced speed $V$")

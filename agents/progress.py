@@ -1,15 +1,18 @@
-"""Progress of PPO training, in a terminal and in a log file alike (an SB3 callback)."""
+"""Progress of training, in a terminal and in a log file alike: an SB3 callback, and the lines of a
+run's log."""
 
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
+from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
 from flutter_env.progress import Progress
 
-__all__ = ["ProgressCallback"]
+__all__ = ["ProgressCallback", "Log"]
 
 
 class ProgressCallback(BaseCallback):
@@ -37,7 +40,7 @@ class ProgressCallback(BaseCallback):
         self._seen = 0
 
     def _on_training_start(self) -> None:
-        extra = {} if self.interval is None else {"interval": self.interval}
+        extra: dict[str, Any] = {} if self.interval is None else {"interval": self.interval}
         # on-policy algorithms collect whole rollouts: the last one may run past ``total``
         rollout = getattr(self.model, "n_steps", 1) * self.model.n_envs
         total = math.ceil(self.total / rollout) * rollout
@@ -45,6 +48,7 @@ class ProgressCallback(BaseCallback):
         self._seen = self.num_timesteps
 
     def _on_step(self) -> bool:
+        assert self._progress is not None, "SB3 starts training before its first step"
         self._progress.update(self.num_timesteps - self._seen)
         self._seen = self.num_timesteps
         return True
@@ -53,3 +57,15 @@ class ProgressCallback(BaseCallback):
         if self._progress is not None:
             self._progress.close()
             self._progress = None
+
+
+class Log:
+    """Lines on stdout and, time-stamped, in a run's log file (``train.log``)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __call__(self, line: str) -> None:
+        print(line, flush=True)
+        with self.path.open("a") as handle:
+            handle.write(time.strftime("%Y-%m-%d %H:%M:%S ") + line + "\n")

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -144,7 +145,7 @@ class EpisodeRun:
     @classmethod
     def from_dict(cls, data: dict) -> EpisodeRun:
         arrays = ("theta", "h", "clearance", "moment", "command", "rate_limited", "rewards")
-        values = {k: (np.asarray(v, dtype=bool if k == "rate_limited" else float) if k in arrays else v)
+        values: dict[str, Any] = {k: (np.asarray(v, dtype=bool if k == "rate_limited" else float) if k in arrays else v)
                   for k, v in data.items()}  # fmt: skip
         return cls(**values)
 

@@ -20,7 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.controllers import Controller, OpenLoop
 from agents.policy_file import MLPActor, PolicyFile, actor_from_sb3
 
-__all__ = ["ValidationCallback", "Validation", "validate"]
+__all__ = ["ValidationCallback", "Validation", "Validator", "validate"]
 
 
 @dataclass(frozen=True)
@@ -59,48 +59,39 @@ def validate(controller: Controller, tier: str, references: list, steps: int, n_
     return sum(s.success for s in flutter), len(flutter), ended, float(np.mean([s.normalised for s in flutter]))
 
 
-class ValidationCallback(BaseCallback):
-    """Every ``every`` environment steps, validate the policy being trained (module docstring).
+class Validator:
+    """Validations of a policy in training, by any trainer (module docstring): each :meth:`check`
+    plays the tier's validation split with an actor's weights and keeps the best.
 
     Parameters
     ----------
-    every
-        Environment steps between validations.
     spec
         The policy's description (the actor's architecture and observations).
     tier
         The tier whose validation split is played.
     make_controller
         The benchmark controller of an actor (the policy alone, or its residual loop).
-    stop
-        End training once a validation is passed.
     log
         Where the validation lines go (the terminal and the training log).
+    steps
+        Steps of each validation episode.
     """
 
     def __init__(
         self,
-        every: int,
         spec: PolicyFile,
         tier: str,
         make_controller: Callable[[MLPActor], Controller],
-        stop: bool = True,
-        log=print,
+        log: Callable[[str], None] = print,
         steps: int = 2000,
     ) -> None:
-        super().__init__()
-        self.every, self.spec, self.tier, self.make_controller = every, spec, tier, make_controller
-        self.stop, self.log, self.steps = stop, log, steps
+        self.spec, self.tier, self.make_controller, self.log, self.steps = spec, tier, make_controller, log, steps
         self.best: Validation | None = None
         self.best_weights: dict[str, np.ndarray] | None = None
         self.passed_at: tuple[float, int] | None = None  # (seconds, steps) of the first validation passed
         self.history: list[Validation] = []
-        self._next = every
-        self._start = time.perf_counter()
+        self.start = time.perf_counter()  # when training began (reset it there)
         self._references: list | None = None
-
-    def _on_training_start(self) -> None:
-        self._start = time.perf_counter()
 
     def _open_loop(self) -> list:
         from joblib import Parallel, delayed
@@ -113,6 +104,48 @@ class ValidationCallback(BaseCallback):
             delayed(evaluate_case)({"open_loop": OpenLoop()}, self.tier, c, self.steps) for c in cases
         )
 
+    def check(self, weights: dict[str, np.ndarray], env_steps: int) -> Validation:
+        """Validate the actor of ``weights`` after ``env_steps`` of training; keep it if best."""
+        self._references = self._references or self._open_loop()
+        controller = self.make_controller(MLPActor(self.spec, weights))
+        found = Validation(env_steps, *validate(controller, self.tier, self._references, self.steps))
+        self.history.append(found)
+        best = found.better_than(self.best)
+        if best:
+            self.best, self.best_weights = found, weights
+        elapsed = time.perf_counter() - self.start
+        self.log(
+            f"[validation] {found.steps:,} steps, {elapsed:.0f} s: {found.successes}/{found.episodes} succeed, "
+            f"{found.ended_early} ended early, mean score {found.mean_score:.3f}" + (" (best so far)" if best else "")
+        )
+        if found.passed and self.passed_at is None:
+            self.passed_at = (elapsed, found.steps)
+        return found
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` environment steps, validate the SB3 policy being trained with
+    :attr:`validator` (a :class:`Validator` of ``spec``, ``tier``, ``make_controller``, ``log``
+    and ``steps``); with ``stop``, end training at the first validation passed."""
+
+    def __init__(
+        self,
+        every: int,
+        spec: PolicyFile,
+        tier: str,
+        make_controller: Callable[[MLPActor], Controller],
+        stop: bool = True,
+        log: Callable[[str], None] = print,
+        steps: int = 2000,
+    ) -> None:
+        super().__init__()
+        self.every, self.stop, self.spec = every, stop, spec
+        self.validator = Validator(spec, tier, make_controller, log, steps)
+        self._next = every
+
+    def _on_training_start(self) -> None:
+        self.validator.start = time.perf_counter()
+
     def _on_step(self) -> bool:
         if self.num_timesteps < self._next:
             return True
@@ -121,20 +154,6 @@ class ValidationCallback(BaseCallback):
 
     def check(self) -> bool:
         """Validate now; ``False`` to stop training."""
-        self._references = self._references or self._open_loop()
-        weights = actor_from_sb3(self.model.policy, self.spec)
-        controller = self.make_controller(MLPActor(self.spec, weights))
-        found = Validation(self.num_timesteps, *validate(controller, self.tier, self._references, self.steps))
-        self.history.append(found)
-        best = found.better_than(self.best)
-        if best:
-            self.best, self.best_weights = found, weights
-        elapsed = time.perf_counter() - self._start
-        self.log(
-            f"[validation] {found.steps:,} steps, {elapsed:.0f} s: {found.successes}/{found.episodes} succeed, "
-            f"{found.ended_early} ended early, mean score {found.mean_score:.3f}" + (" (best so far)" if best else "")
-        )
-        if found.passed and self.passed_at is None:
-            self.passed_at = (elapsed, found.steps)
-            return not self.stop
-        return True
+        first = self.validator.passed_at is None
+        found = self.validator.check(actor_from_sb3(self.model.policy, self.spec), self.num_timesteps)
+        return not (self.stop and found.passed and first)

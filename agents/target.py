@@ -48,6 +48,7 @@ class _Reference:
     def __init__(self, seed: int) -> None:
         run = run_episode(OpenLoop(), "ideal", *DESIGN_POINT, seed, TARGET_STEPS)
         self.pitch = _amplitude(run.theta)
+        assert run.period is not None, "the target's open loop flutters"
         self.period_steps = int(run.period)  # the developed LCO's
 
 

@@ -322,13 +322,15 @@ class SimulationBatch:
                 coupled.compiled(_store_item, items, 0, item) for items, item in zip(self._lists, first)
             )
             return self._lists
+        setters = self._setters
+        assert setters is not None  # made with the lists
         for i, sim in enumerate(simulations):
             old = self._stored[i]
             if sim.dynamic_state is not old[1] or sim.work_area is not old[2] or sim.config is not old[0]:
                 new = (sim.config, sim.dynamic_state, sim.work_area)
                 for k in range(3):
                     if new[k] is not old[k]:
-                        self._setters[k](self._lists[k], i, new[k])
+                        setters[k](self._lists[k], i, new[k])
                 self._stored[i] = new
         return self._lists
 
@@ -339,7 +341,7 @@ class SimulationBatch:
     def step(
         self,
         simulations: Sequence[Simulation],
-        controls: np.ndarray,
+        controls: np.ndarray | Sequence[float],
         active: np.ndarray | None = None,
         on_finish: Callable[[int, SimulationError | None], None] | None = None,
     ) -> list[SimulationError | None]:

@@ -38,7 +38,9 @@ def run_all(jobs: list, n_jobs: int = -1, desc: str = "runs", unit: str = "run",
     from flutter_env.progress import track
 
     start = time.perf_counter()  # Ray's runs are all done before the first is counted
-    tagged = [(_numbered, (i, function, args, kwargs), {}) for i, (function, args, kwargs) in enumerate(jobs)]
+    tagged: list[tuple] = [
+        (_numbered, (i, function, args, kwargs), {}) for i, (function, args, kwargs) in enumerate(jobs)
+    ]
     try:
         results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tagged)
     except ValueError as err:

@@ -131,10 +131,10 @@ class Progress:
     def close(self) -> None:
         """Remove the bar (terminal) or write the final line (elsewhere), and log it, once: not
         again if the last update's line already said it."""
-        in_terminal = self._bar is not None
-        if in_terminal:
-            self._bar.close()
-            self._bar = None
+        bar, self._bar = self._bar, None
+        in_terminal = bar is not None
+        if bar is not None:
+            bar.close()
         if self._shown != self.done or in_terminal:
             self._emit(to_stream=not in_terminal)
 

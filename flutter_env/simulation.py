@@ -10,7 +10,7 @@ Z = 0 without ground), X downstream.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -281,11 +281,11 @@ class Simulation:
         """Take ``n_steps`` steps with a constant control moment; return the history."""
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f"Simulation.run: n_steps must be a non-negative integer, got {n_steps!r}")
-        steps = range(int(n_steps))
+        steps: Iterable[int] = range(int(n_steps))
         if progress:
             from flutter_env.progress import track
 
-            steps = track(steps, len(steps), "simulation", unit="step")
+            steps = track(steps, int(n_steps), "simulation", unit="step")
         for _ in steps:
             self.step(control_moment)
         return self.history

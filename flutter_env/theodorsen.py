@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy.integrate import quad
@@ -107,7 +108,7 @@ def harmonic_loads(k: float, a: float, plunge: complex = 0.0, pitch: complex = 0
 
 def _flutter_matrix_coefficients(plate: Plate, k: float) -> tuple[complex, complex, complex]:
     """Coefficients of the quadratic in ``X = (omega_theta/omega)^2 (1 + i g)`` from Eqs. (5)-(6)."""
-    ck = theodorsen_function(k)
+    ck = cast(complex, theodorsen_function(k))  # a scalar for a scalar k
     l_h = 1.0 - 2j * ck / k
     l_theta = 0.5 - 1j * (1.0 + 2.0 * ck) / k - 2.0 * ck / k**2
     m_h = 0.5

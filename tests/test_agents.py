@@ -332,7 +332,9 @@ def test_rllib_ppo_trains_on_a_two_node_cluster_and_its_policy_scores_without_ra
     cluster.add_node(num_cpus=1)
     out = tmp_path / "rllib"
     argv = ["--task", "realistic", "--iterations", "2", "--env-runners", "2", "--envs-per-runner", "2"]
-    argv += ["--train-batch", "400", "--minibatch", "100", "--epochs", "2", "--episode-steps", "200"]
+    # 100 steps of each of the 4 plates an iteration: episodes of 50 steps end in every iteration
+    argv += ["--train-batch", "400", "--minibatch", "100", "--epochs", "2", "--episode-steps", "50"]
+    argv += ["--validate-every", "0"]  # the validation split's 28 episodes would take longer than the training
     try:
         assert main([*argv, "--start", "disturbance", "--address", cluster.address, "--out", str(out)]) == 0
     finally:
@@ -343,7 +345,9 @@ def test_rllib_ppo_trains_on_a_two_node_cluster_and_its_policy_scores_without_ra
     steps = [int(line.split(":")[1].split(" steps")[0].replace(",", "")) for line in lines]
     # RLlib's metrics from remote runners may trail by one iteration, so only the order and the end are fixed
     assert len(steps) == 2 and steps[0] < steps[1] and steps[1] >= 400, lines
-    assert all("mean episode return" in line and "nan" not in line for line in lines)
+    # the first iteration's episodes may not be counted yet (the same lag); the last has a return
+    assert "mean episode return" in lines[-1] and not any("nan" in line for line in lines), lines
+    assert "on 2 Ray nodes" in (out / "train.log").read_text()  # the log holds what the terminal showed
     actor = load_policy(out / "policy")
     # the realistic tier's channels and the operating point, 8 frames, as train.py's PPO sees them
     assert actor.spec.tier == "realistic" and actor.spec.history_length == 8
@@ -358,6 +362,12 @@ def test_rllib_ppo_trains_on_a_two_node_cluster_and_its_policy_scores_without_ra
     with torch.no_grad():
         outputs = module.forward_inference({"obs": torch.from_numpy(observations)})["action_dist_inputs"]
     np.testing.assert_allclose(actor(observations), np.clip(outputs[:, :1].numpy(), -1, 1), atol=1e-5)
+    # the module RLlib trained rests: no moment where the plate is at rest, at any operating point
+    assert actor.spec.resting
+    at_rest = observations * np.asarray(actor.spec.rest_mask(), np.float32)
+    with torch.no_grad():
+        resting = module.forward_inference({"obs": torch.from_numpy(at_rest)})["action_dist_inputs"][:, 0]
+    assert np.abs(resting.numpy()).max() < 1e-6 < np.abs(outputs[:, 0].numpy()).max()
     controller = learned_controller(out / "policy", "realistic")  # what agents.evaluate --policy loads
     assert controller.name == "rllib_ppo"
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from docs.regen.engine import FIGURES, MACHINE, ROOT, TIER_NAMES, TRAINING, Block, Run, share
+from docs.regen.engine import FIGURES, MACHINE, RLLIB, ROOT, TIER_NAMES, TRAINING, Block, Run, share
 from flutter_env.progress import duration
 
 PROBE_NAMES = {"bang_bang": "bang-bang (probe)", "constant_moment": "constant moment (probe)",
@@ -333,15 +333,17 @@ def training_time(run: Run) -> str:
     record = FIGURES / "newcomer.json"
     if record.exists():
         data = json.loads(record.read_text())
-        rows = ["| command | first run (cold caches) | again (warm) |", "|---|---|---|"]
+        rows = ["| command | first run (cold caches) | again (warm) | measured on | load average while it ran |",
+                "|---|---|---|---|---|"]  # fmt: skip
         for name, times in data["timings"].items():
-            rows.append(
-                f"| {name} | {duration(times['cold'])} | {duration(times['warm']) if 'warm' in times else '–'} |"
-            )
-        text += (f"\n\nA newcomer's path in a fresh clone, measured by `python benchmarks/newcomer.py` ({data['date']},"
-                 " "
-                 f"{data['cores']} cores, load average {data['load_after']:.1f} at the end, pip's cache "
-                 f"{data['pip_cache']}; cold: numba's and the LCO cache empty):\n\n" + "\n".join(rows))  # fmt: skip
+            warm = duration(times["warm"]) if "warm" in times else "–"
+            load = ", ".join(f"{times['load'][state]:.1f} ({state})" for state in ("cold", "warm")
+                             if state in times.get("load", {})) or "not recorded"  # fmt: skip
+            rows.append(f"| {name} | {duration(times['cold'])} | {warm} | {times['date']} | {load} |")
+        text += ("\n\nA newcomer's path in a fresh clone, measured by `python benchmarks/newcomer.py` "
+                 f"({data['cores']} cores, pip's cache {data['pip_cache']}; cold: numba's and the LCO cache empty; "
+                 f"a load average above {data['cores']} means other work shared the cores):\n\n"
+                 + "\n".join(rows))  # fmt: skip
     return text.strip()
 
 
@@ -419,6 +421,44 @@ def test_time(run: Run) -> str:
     )
 
 
+def rllib_throughput(run: Run) -> str:
+    """PPO's training rate on SB3 and on RLlib, as ``benchmarks/bench_rllib.py`` measured it."""
+    record = FIGURES / "rllib_throughput.json"
+    if not record.exists():
+        return "(not measured yet: run `python benchmarks/bench_rllib.py --out docs/figures/rllib_throughput.json`)"
+    data = json.loads(record.read_text())
+    rates = data["steps_per_second"]
+    reference = next(iter(rates.values()))
+    rows = ["| trainer | env steps per second, training end to end | relative to SB3 |", "|---|---|---|"]
+    rows += [f"| {name} | {rate:,.0f} | {rate / reference:.2f} |" for name, rate in rates.items()]
+    return (f"The {data['task']} tier, medians of {data['repeats']} rounds ({data['date']}, {data['cores']} cores, "
+            f"load average {data['load']:.1f}):\n\n" + "\n".join(rows))  # fmt: skip
+
+
+def rllib_learning(run: Run) -> str:
+    """The ideal tier's validation scores during training, SB3 (docs/training, the main job's runs)
+    beside RLlib (docs/rllib, ``python -m agents.rllib --task ideal``), seed by seed."""
+    from agents.learning import curves_by_run
+    from agents.rllib import ALGORITHM
+
+    runs = {**curves_by_run(TRAINING), **curves_by_run(RLLIB)}
+    trainers = {("ideal", "ppo"): (TRAINING, "SB3 PPO (train.py)"), ("ideal", ALGORITHM): (RLLIB, "RLlib PPO")}
+    if ("ideal", ALGORITHM) not in runs:
+        return "(no RLlib runs in docs/rllib yet)"
+    # a validation comes at the first update past each 100,000 steps: SB3's at 100,000, RLlib's
+    # (2,048 a iteration) at 100,352; rounded, they share a column
+    steps = sorted({round(v.steps, -4) for key in trainers for curve in runs[key].values() for v in curve})
+    lines = ["| trainer | seed | " + " | ".join(f"≈ {s:,} steps" for s in steps) + " | training time |",
+             "|---" * (len(steps) + 3) + "|"]  # fmt: skip
+    for key, (folder, name) in trainers.items():
+        for seed, curve in sorted(runs[key].items()):
+            at = {round(v.steps, -4): f"{v.mean_score:.3f} ({v.successes}/{v.episodes})" for v in curve}
+            training = json.loads((folder / f"ideal-{key[1]}-{seed}" / "policy.json").read_text())["training"]
+            cells = " | ".join(at.get(s, "–") for s in steps)
+            lines.append(f"| {name} | {seed} | {cells} | {duration(training['wall_seconds'])} |")
+    return "\n".join(lines)
+
+
 BLOCKS = [
     Block("identified_model", "control.md", "checked", identified_model),
     Block("released_models", "control.md", "long", released_models),
@@ -438,4 +478,6 @@ BLOCKS = [
     Block("evaluate_time", "control.md", "measured", evaluate_time),
     Block("training_time", "control.md", "measured", training_time),
     Block("test_time", "control.md", "measured", test_time),
+    Block("rllib_throughput", "control.md", "measured", rllib_throughput),
+    Block("rllib_learning", "control.md", "measured", rllib_learning),
 ]

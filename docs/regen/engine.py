@@ -26,6 +26,7 @@ X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # the paper's Fig. 12 range of the cent
 WORK_HEIGHT = 0.5
 LCO_OFFSET = 0.05
 TRAINING = DOCS / "training"  # the training runs behind the learned controllers: TIER-ALGORITHM-SEED/
+RLLIB = DOCS / "rllib"  # RLlib's training runs (python -m agents.rllib), beside SB3's: TIER-rllib_ppo-SEED/
 TIER_NAMES = ("ideal", "realistic", "disturbed", "hard")
 BASELINES = ("open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg")
 MACHINE = "the 2-core development machine"

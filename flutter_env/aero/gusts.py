@@ -172,6 +172,7 @@ def gust_field(gust: Gust | None, n_elements: int, s_elastic_axis: float, height
         w_table = np.concatenate([w_table, w_table[:, :1]], axis=1)
         u_table = np.concatenate([u_table, u_table[:, :1]], axis=1)
         return GustField(True, True, front, 0.0, d_eta, HEIGHT_SPACING, _period(w, d_eta, True), w_table, u_table)
+    assert isinstance(gust, (SharpEdgedGust, OneMinusCosineGust))  # the periodic gusts returned above
     pad = int(math.ceil(AHEAD * n_elements / d_eta))
     # tabulate as far behind the gust's end as ahead of its front: the image's field trails it
     nodes = (np.arange(w.size + 2 * pad) - pad) * d_eta

@@ -118,6 +118,7 @@ class ActuatorState:
             self.moment, mean = self._lag(start, command, step)
             return mean
         self.rate_limited = True
+        assert rate is not None  # a ramp needs a rate limit
         corner = start + math.copysign(rate * min(ramp, step), command - start)
         if ramp >= step:  # rate-limited all step long
             self.moment = corner

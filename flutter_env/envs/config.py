@@ -135,8 +135,10 @@ class EnvConfig:
             return
         pitch = max(DISTURBANCE_PITCH[1], START_PITCH)
         worst = min(clearance(self.plate, lowest, DISTURBANCE_PLUNGE, sign * pitch) for sign in (1, -1))
-        if worst <= self.contact_clearance:
-            need = lowest - worst + self.contact_clearance
+        gap = self.contact_clearance
+        assert gap is not None  # resolved before this check
+        if worst <= gap:
+            need = lowest - worst + gap
             raise ValueError(
                 f"{name}: at H = {lowest:g} c a plate starting {DISTURBANCE_PLUNGE:g} c down and {pitch:g} rad "
                 f"off level is within the contact clearance ({self.contact_clearance:.4g} c) of the ground; the "
@@ -174,7 +176,7 @@ def _check_steps(name: str, value: object) -> tuple[float, float]:
     """Two grid steps (in V and in H), each positive and finite; their order is free."""
     if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_real(v) for v in value):
         raise ValueError(f"{name} must be a pair of grid steps (dV, dH), got {value!r}")
-    steps = tuple(float(v) for v in value)
+    steps = (float(value[0]), float(value[1]))
     if not all(math.isfinite(v) and v > 0 for v in steps):
         raise ValueError(f"{name} must be two positive, finite grid steps (dV, dH), got {value!r}")
     return steps

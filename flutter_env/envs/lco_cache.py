@@ -30,7 +30,7 @@ import tempfile
 import warnings
 import zipfile
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -309,16 +309,16 @@ def _compute(sim: Simulation, reduced_speed: float, height: float | None) -> Dev
 def _save(handle, result: DevelopedLCO) -> None:
     snap = result.snapshot
     arrays = {f"state.{k}": v for k, v in state_arrays(snap.state).items()}
-    np.savez(
-        handle,
-        format=CACHE_FORMAT,
-        fingerprint=snap.fingerprint,
-        settings=json.dumps(snap.settings),
-        level=snap.level,
-        amplitude=result.pitch_amplitude,
-        period=result.period,
+    entries: dict[str, Any] = {
+        "format": CACHE_FORMAT,
+        "fingerprint": snap.fingerprint,
+        "settings": json.dumps(snap.settings),
+        "level": snap.level,
+        "amplitude": result.pitch_amplitude,
+        "period": result.period,
         **arrays,
-    )
+    }
+    np.savez(handle, **entries)
 
 
 def _load(path: Path, sim: Simulation) -> DevelopedLCO | None:

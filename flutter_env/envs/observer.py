@@ -3,6 +3,8 @@ stacked frames of the observation (:class:`Observer`)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from flutter_env.envs.actuation import Sensors, SensorState
@@ -81,7 +83,7 @@ class Observer:
         if self.history_length > 1:
             frames[:-1] = frames[1:]
         row = frames[-1]
-        values = [self.values[index] for index in self._indices]
+        values: Sequence[float] | np.ndarray = [self.values[index] for index in self._indices]
         if not self._ideal:  # noise from the env's generator, then the delay line
             values = self._sensor_state.measure(np.array(values), rng, reset=reset)
         for i, value in enumerate(values):

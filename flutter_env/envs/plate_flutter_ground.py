@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -13,9 +13,12 @@ from flutter_env.envs.actuation import ActuatorState, action_value
 from flutter_env.envs.config import EnvConfig
 from flutter_env.envs.observer import ALTIMETER_RANGE, OBSERVATION_BOUND, OBSERVATION_SCALES, OPERATING_POINT, Observer
 from flutter_env.envs.reward import LOG_CEILING, LOG_FLOOR, RewardWeights
-from flutter_env.envs.starts import draw_start, on_grid, start_simulation
+from flutter_env.envs.starts import Start, draw_start, on_grid, start_simulation
 from flutter_env.registration import MAX_EPISODE_STEPS
 from flutter_env.simulation import Simulation, SimulationError
+
+if TYPE_CHECKING:  # rendering needs matplotlib, imported on the first render
+    from flutter_env.envs.rendering import PlateRenderer
 
 __all__ = ["PlateFlutterGroundEnv", "RewardWeights", "OBSERVATION_SCALES", "OPERATING_POINT", "ALTIMETER_RANGE",
            "LOG_FLOOR", "LOG_CEILING", "MAX_EPISODE_STEPS", "on_grid"]  # fmt: skip
@@ -141,7 +144,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     (4,)
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
     def __init__(self, render_mode: str | None = None, **arguments: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -160,15 +163,15 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         bound = np.full(self._observer.size, OBSERVATION_BOUND, dtype=np.float32)
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
         self.sim: Simulation | None = None
-        self._renderer = None
+        self._renderer: PlateRenderer | None = None
         self._termination: str | None = None
-        self._start = None  # the start the last reset chose
+        self._start: Start | None = None  # the start the last reset chose
         self._applied = self._commanded = 0.0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        self._start = draw_start(self.config, self.np_random, options)
-        self.sim = start_simulation(self.config, self._start)
+        self._start = start = draw_start(self.config, self.np_random, options)
+        self.sim = start_simulation(self.config, start)
         self._termination = None
         self._applied = self._commanded = 0.0
         self._actuator_state.reset()
@@ -183,6 +186,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         if value is None:
             return self.step_after_termination()
         error = None
+        assert self.sim is not None  # begin_step refuses a step before reset
         try:
             self.sim.step(self._applied)
         except SimulationError as err:
@@ -231,6 +235,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     def finish_step(self, value: float, error: SimulationError | None) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Observation, reward, termination and info after the physics advanced (or failed)."""
         cause = None if error is None else error.cause
+        assert self.sim is not None, "finish_step before reset"
         self._observer.read(self.sim)
         h, theta = self._observer.values[0], self._observer.values[2]
         if cause is None and abs(theta) > self.config.max_pitch:
@@ -245,6 +250,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info(self, cause: str | None) -> dict[str, Any]:
         h, _, theta, _, cn, cm, gap, _, _ = self._observer.values
+        assert self.sim is not None and self._start is not None, "info before reset"
         return {
             "termination": cause,
             "start": self._start.kind,

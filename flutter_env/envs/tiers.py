@@ -187,13 +187,14 @@ def hard_vector(num_envs: int = 1, **kwargs: Any):
 def envelope_cells(arguments: dict[str, Any]) -> list[tuple[float, float | None]]:
     """Every (V, H) the resets of an env made with ``arguments`` can draw (H ``None``: free air)."""
     config = PlateFlutterGroundEnv(**arguments).config
-    speeds, heights = [config.reduced_speed], [config.height]
+    speeds: list[float] = [config.reduced_speed]
+    heights: list[float | None] = [config.height]
     if config.speed_range is not None:
         (v0, v1), dv = config.speed_range, config.draw_grid[0]
         speeds = sorted({on_grid(v0 + k * dv, dv, (v0, v1)) for k in range(round((v1 - v0) / dv) + 1)})
     if config.height_range is not None:
         (h0, h1), dh = config.height_range, config.draw_grid[1]
-        heights = sorted({on_grid(h0 + k * dh, dh, (h0, h1)) for k in range(round((h1 - h0) / dh) + 1)})
+        heights = [h for h in sorted({on_grid(h0 + k * dh, dh, (h0, h1)) for k in range(round((h1 - h0) / dh) + 1)})]
     heights += [None] if config.free_air_probability > 0 and None not in heights else []
     return [(v, h) for v in speeds for h in heights]
 

@@ -11,7 +11,7 @@ follows the single env seeded with ``s + i`` bit for bit.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -19,6 +19,9 @@ from gymnasium.vector.utils import batch_space
 
 from flutter_env.batch import SimulationBatch
 from flutter_env.envs.plate_flutter_ground import MAX_EPISODE_STEPS, PlateFlutterGroundEnv
+
+if TYPE_CHECKING:
+    from flutter_env.simulation import Simulation
 
 __all__ = ["PlateFlutterGroundVectorEnv"]
 
@@ -76,7 +79,8 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         raise TypeError(f"reset: seed must be a non-negative int, a list of {self.num_envs} such or None, got {seed!r}")
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
-        observations, infos = [], {}
+        observations: list[np.ndarray] = []
+        infos: dict[str, Any] = {}
         for i, (env, s) in enumerate(zip(self.envs, self._seeds(seed))):
             obs, info = env.reset(seed=s, options=options)
             observations.append(obs)
@@ -103,12 +107,15 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         results: list[tuple | None] = [None] * self.num_envs
 
         def conclude(i: int, error) -> None:
-            results[i] = self.envs[i].finish_step(values[i], error)
+            value = values[i]
+            assert value is not None  # only the plates begun are concluded
+            results[i] = result = self.envs[i].finish_step(value, error)
             if on_result is not None:
-                on_result(i, results[i])
+                on_result(i, result)
 
         try:
-            self.batch.step([env.sim for env in self.envs], controls, stepping, on_finish=conclude)
+            sims = cast("list[Simulation]", [env.sim for env in self.envs])  # begin_step refuses a step before reset
+            self.batch.step(sims, controls, stepping, on_finish=conclude)
         except BaseException:
             for i, env in enumerate(self.envs):
                 if stepping[i] and results[i] is None:  # begun, never concluded: the episode is over
@@ -116,9 +123,9 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             raise
         for i, env in enumerate(self.envs):
             if active[i] and not stepping[i]:  # stepped after termination: the single env's warning and reply
-                results[i] = env.step_after_termination()
+                results[i] = reply = env.step_after_termination()
                 if on_result is not None:
-                    on_result(i, results[i])
+                    on_result(i, reply)
         return results
 
     def step(self, actions: np.ndarray):
@@ -133,7 +140,9 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
                 observations[i], info = env.reset()
                 self._steps[i] = 0
             else:
-                observations[i], rewards[i], terminated[i], _, info = results[i]
+                result = results[i]
+                assert result is not None  # every active plate has its result
+                observations[i], rewards[i], terminated[i], _, info = result
                 self._steps[i] += 1
                 truncated[i] = not terminated[i] and self.reached_limit(self._steps[i])
             infos = self._add_info(infos, info, i)
@@ -156,7 +165,7 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
             raise ValueError(f"step: the actions of plates {bad.tolist()} are not finite ({array[bad, 0].tolist()})")
         return array
 
-    def render(self) -> tuple[np.ndarray, ...] | None:
+    def render(self) -> tuple[np.ndarray | None, ...] | None:
         if self.render_mode is None:
             return None
         return tuple(env.render() for env in self.envs)
