@@ -43,12 +43,25 @@ if TYPE_CHECKING:
 
     from agents.policy_file import PolicyFile
 
-__all__ = ["build", "actor_weights", "actor_spec", "export_policy", "placement", "main", "ALGORITHM", "HIDDEN"]
+__all__ = [
+    "build",
+    "sampled_steps",
+    "actor_weights",
+    "actor_spec",
+    "export_policy",
+    "placement",
+    "main",
+    "ALGORITHM",
+    "HIDDEN",
+]
 
 ALGORITHM = "rllib_ppo"  # the policy files' algorithm name
 HIDDEN = (64, 64)  # SB3's default actor, as train.py's PPO uses
 SB3_VALUE_WEIGHT = 0.5  # SB3 PPO's vf_coef (RLlib's default is 1)
 SB3_GRADIENT_NORM = 0.5  # SB3 PPO's max_grad_norm (RLlib clips none by default)
+# iterations without a sampled step after which the runners count as failing: their counts may
+# trail by one iteration, never by three
+STALLED_ITERATIONS = 3
 
 
 def env_id(task: str) -> str:
@@ -141,10 +154,16 @@ def placement(algo, envs_per_runner: int) -> str:
             f"{len(set(nodes))} Ray node{'s' if len(set(nodes)) > 1 else ''}")  # fmt: skip
 
 
+def sampled_steps(result: dict) -> int:
+    """The env steps sampled so far, from an iteration's result (a remote runner's count may trail
+    by one iteration)."""
+    runners = result.get("env_runners", {})
+    return int(result.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0)))
+
+
 def _summary(result: dict) -> tuple[int, float]:
     runners = result.get("env_runners", {})
-    steps = int(result.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0)))
-    return steps, float(runners.get("episode_return_mean", float("nan")))
+    return sampled_steps(result), float(runners.get("episode_return_mean", float("nan")))
 
 
 def actor_weights(algo) -> dict[str, np.ndarray]:
@@ -282,10 +301,15 @@ def main(argv: list[str] | None = None) -> int:
             for i in range(1, args.iterations + 1):
                 steps, mean_return = _summary(algo.train())
                 done = i
+                if steps == 0 and i >= STALLED_ITERATIONS:  # RLlib restarts failing runners without a word
+                    algo.stop()
+                    print(f"agents.rllib: after {i} iterations the env runners have sampled nothing: they fail, "
+                          "see the worker logs under /tmp/ray/session_latest/logs (on each node)")  # fmt: skip
+                    return 1
                 elapsed = time.perf_counter() - start
                 left = elapsed / i * (args.iterations - i)
                 returns = (f"mean episode return {mean_return:.1f}" if math.isfinite(mean_return)
-                           else "no episode ended yet")  # fmt: skip
+                           else "no episode ended in this iteration")  # fmt: skip
                 log(f"iteration {i}/{args.iterations}: {steps:,} steps, {returns}, {steps / elapsed:,.0f} steps/s, "
                     f"{duration(elapsed)}, about {duration(left)} left")  # fmt: skip
                 if validator is not None and (steps >= next_validation or i == args.iterations):

@@ -69,9 +69,16 @@ def rllib_case(task: str, runners: int, plates: int):
     env_config = {**config.env_arguments(), "max_episode_steps": config.episode_steps}
     algo = build(task, env_runners=runners, envs_per_runner=plates, env_config=env_config, rest_mask=config.rest_mask())
 
+    from agents.rllib import sampled_steps
+
+    counted = [0]  # the lifetime count at the end of the last block
+
     def train() -> int:
-        results = [algo.train() for _ in range(UPDATES)]
-        return sum(int(r["learners"]["__all_modules__"]["num_env_steps_trained"]) for r in results)
+        for _ in range(UPDATES):
+            result = algo.train()
+        # remote runners' counts may trail by an iteration: block after block, the lag cancels
+        steps, counted[0] = sampled_steps(result) - counted[0], sampled_steps(result)
+        return steps
 
     return train
 

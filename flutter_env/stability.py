@@ -336,9 +336,10 @@ def extrapolated_critical_speeds(
     entries = []
     for i, h in enumerate(heights):
         entry: dict = {"H": h, "V_c_levels": [{"n_elements": n, "V_c": f.get(i)} for n, f in zip(counts, found)]}
-        speeds = [f.get(i) for f in found]
+        found_speeds = [f.get(i) for f in found]
         entry.update(V_c_extrapolated=None, order=None, order_observed=False, error_estimate=None)
-        if all(v is not None for v in speeds):
+        if all(v is not None for v in found_speeds):
+            speeds = [float(v) for v in found_speeds if v is not None]
             first_order = 2 * speeds[-1] - speeds[-2]
             if levels == 2:
                 entry.update(V_c_extrapolated=first_order, order=1.0, error_estimate=abs(speeds[1] - speeds[0]))
@@ -451,7 +452,8 @@ def boundary_map(
     if parameter not in MAP_PARAMETERS:
         raise ValueError(f"boundary_map: parameter must be one of {', '.join(MAP_PARAMETERS)}, got {parameter!r}")
     plates = [dataclasses.replace(plate, **{parameter: float(v)}) for v in values]  # validated here, first
-    rows, theodorsen = [], []
+    rows: list[list[float | None]] = []
+    theodorsen: list[float | None] = []
     for p in plates:
         try:
             theodorsen.append(flutter_solution(p).V_c)

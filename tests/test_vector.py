@@ -54,6 +54,24 @@ def test_native_vector_env_matches_single_envs():
     envs.close()
 
 
+def test_plates_in_free_air_beside_plates_near_the_ground_batch_their_infos():
+    """A height that is a number on one plate and None (free air) on the next must batch, in either
+    order (Gymnasium's own info batching fixes the first plate's type and then fails on None)."""
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=6, start="disturbance", speed_range=(1.9, 2.0),
+                        height_range=(0.5, 1.0), free_air_probability=0.5)  # fmt: skip
+    for seed in range(20):
+        _, infos = envs.reset(seed=seed)
+        air = [h is None for h in infos["height"]]
+        if not air[0] and any(air) and air != sorted(air):
+            break
+    assert not air[0] and any(air), air
+    assert all(isinstance(h, float) for h, free in zip(infos["height"], air) if not free)
+    assert infos["_height"].all()
+    _, _, _, _, infos = envs.step(np.zeros((6, 1), dtype=np.float32))
+    assert [h is None for h in infos["height"]] == air
+    envs.close()
+
+
 def test_native_vector_env_truncates_and_autoresets():
     envs = gym.make_vec("PlateFlutterGround-v0", num_envs=2, start="disturbance", max_episode_steps=10)
     envs.reset(seed=0)

@@ -80,8 +80,9 @@ class PlateRenderer:
         self._gust = bool(sim.config.gust.on)
         ax = self.figure.add_axes(AXES)
         self.ax = ax
-        ground = sim.flow.height is not None
-        z_ref = sim.flow.height if ground else 0.0
+        height = sim.flow.height
+        ground = height is not None
+        z_ref = height if height is not None else 0.0
         # equal scales in X and Z, so that the pitch angle is seen as it is
         span = (VIEW[1] - VIEW[0]) * (AXES[3] * SIZE_INCHES[1]) / (AXES[2] * SIZE_INCHES[0])
         bottom = -GROUND_SHOWN if ground and z_ref + GROUND_SHOWN < span / 2 else z_ref - span / 2

@@ -149,6 +149,25 @@ class PlateFlutterGroundVectorEnv(VectorEnv):
         self._ended = terminated | truncated
         return observations, rewards, terminated, truncated, infos
 
+    def _add_info(self, infos: dict[str, Any], info: dict[str, Any], i: int) -> dict[str, Any]:
+        """Plate ``i``'s ``info`` added to the batched ``infos`` in Gymnasium's layout (per key an
+        array over the plates and a ``_key`` mask of the plates that set it), with one change: a
+        key that is ``None`` on some plate (the height in free air, the cycle of a disturbance
+        start) holds objects, whichever plate comes first; Gymnasium's fixes the first plate's
+        number type and then cannot store ``None``."""
+        for key, value in info.items():
+            array = infos.get(key)
+            if array is None:
+                number = isinstance(value, (bool, int, float, np.number))
+                array = np.zeros(self.num_envs, type(value)) if number else np.full(self.num_envs, None, object)
+            elif value is None and array.dtype != object:
+                array = array.astype(object)
+            array[i] = value
+            mask = infos.get(f"_{key}", np.zeros(self.num_envs, dtype=bool))
+            mask[i] = True
+            infos[key], infos[f"_{key}"] = array, mask
+        return infos
+
     def reached_limit(self, steps: int) -> bool:
         return self.max_episode_steps is not None and steps >= self.max_episode_steps
 
