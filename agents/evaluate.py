@@ -28,7 +28,7 @@ from flutter_env.envs.tiers import TIERS
 from flutter_env.progress import duration
 from flutter_env.registration import MAX_EPISODE_STEPS
 
-__all__ = ["main", "MIN_STEPS", "DEFAULT_OUT"]
+__all__ = ["main", "tier_controllers", "MIN_STEPS", "DEFAULT_OUT"]
 
 # An episode must span several flutter cycles (about 155 steps each) in each of its two windows.
 MIN_STEPS = 600
@@ -92,6 +92,22 @@ def _print(result) -> None:
             print(f"  {e.tier:9s} {label(e.controller):34s} {height:>9s}: {speed:>5s} / {recovers:>5s}")
 
 
+def tier_controllers(tiers: list[str], policies: dict[str, list[Path]]) -> dict[str, dict[str, Any]]:
+    """Every controller of the benchmark per tier (:func:`agents.baselines.build_controllers`),
+    with ``policies[tier]``'s learned ones; tiers with the same loop share one gain schedule."""
+    from agents.baselines import build_controllers, tier_schedule
+
+    controllers: dict[str, dict] = {}
+    schedules: dict[tuple, Any] = {}  # a tier's loop (actuator, sensors, ...) -> its GainSchedule
+    for tier in tiers:
+        settings = TIERS[tier].settings
+        loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations", "speed_range"))
+        # designed here: the evaluation starts a fresh pool, which would replace one warmed here
+        schedules[loop] = schedules.get(loop) or tier_schedule(tier)
+        controllers[tier] = build_controllers(tier, policies[tier], schedules[loop])
+    return controllers
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m agents.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -132,17 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     cli.output_folder(parser, args.out)
     start = time.perf_counter()
     print(f"agents.evaluate: designing the controllers of {', '.join(args.tiers)}", flush=True)
-    from agents.baselines import build_controllers, margins, tier_schedule
+    from agents.baselines import margins
     from agents.benchmark import run_benchmark
 
-    controllers: dict[str, dict] = {}
-    schedules: dict[tuple, Any] = {}  # a tier's loop (actuator, sensors, ...) -> its GainSchedule
-    for tier in args.tiers:
-        settings = TIERS[tier].settings
-        loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations", "speed_range"))
-        # designed here: the evaluation starts a fresh pool, which would replace one warmed here
-        schedules[loop] = schedules.get(loop) or tier_schedule(tier)
-        controllers[tier] = build_controllers(tier, policies[tier], schedules[loop])
+    controllers = tier_controllers(args.tiers, policies)
     if args.envelope_for:
         known = {key for tier, mine in controllers.items() for name in mine for key in (name, f"{tier}:{name}")}
         unknown = sorted(set(args.envelope_for) - known)

@@ -113,8 +113,7 @@ def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
         axes[1, column].plot(s, run.h, lw=0.7, color=colour)
         axes[2, column].plot(s[1:], run.moment, lw=0.7, color=colour)
         axes[0, column].set_title(f"{tier}: {case.describe()}", fontsize=7)
-    for column in range(len(tiers)):
-        axes[2, column].set_xlabel("reduced time $s$ (semichords)")
+    fig.supxlabel("reduced time $s$ (semichords)")  # the columns share their time axis
     for column in range(len(tiers)):  # each column has its own scale, so each its own labels
         axes[0, column].set_ylabel(r"pitch $\theta$ (rad)")
         axes[1, column].set_ylabel("plunge $h$ (chords)")
@@ -151,7 +150,7 @@ def _flutter_map(result: BenchmarkResult, path: Path) -> None:
     (dotted,) = axes[0, 0].plot([], [], color="gray", lw=0.7, ls=":", marker="o", mfc="none", ms=3.5)
     handles += [solid, dotted]
     labels += ["recovery speed (0.2 rad, 10 periods)", f"flutter speed (0.02 rad; {SEARCH.stop:g}: none below)"]
-    fig.legend(handles, labels, loc="outside upper center", ncols=4)
+    fig.legend(handles, labels, loc="outside upper center", ncols=3)
     save(fig, path)
 
 
@@ -175,9 +174,9 @@ def _loop(controller, path: Path) -> None:
     fig.legend(*nyquist.get_legend_handles_labels(), loc="outside lower center", ncols=3)
     magnitude.semilogx(frequencies, 20 * np.log10(np.abs(loop)), lw=0.9)
     magnitude.axhline(0, color="gray", lw=0.6)
-    magnitude.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop gain (dB)", title="Bode magnitude")
+    magnitude.set(xlabel=r"frequency $\omega$ (1/semichord)", ylabel="loop gain (dB)", title="Bode magnitude")
     phase.semilogx(frequencies, np.degrees(np.angle(loop)), lw=0.9)  # wrapped to (-180, 180]
-    phase.set(xlabel=r"frequency $\omega$ (rad per semichord)", ylabel="loop phase (degrees)", title="Bode phase",
+    phase.set(xlabel=r"frequency $\omega$ (1/semichord)", ylabel="loop phase (degrees)", title="Bode phase",
               ylim=(-180, 180), yticks=(-180, -90, 0, 90, 180))  # fmt: skip
     fig.suptitle(
         f"Gain-scheduled LQG, realistic tier, design point V = {v:g}, H = {h:g} c (loop broken at the plant input)\n"

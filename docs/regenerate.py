@@ -29,7 +29,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from docs.regen import control, validation  # noqa: E402
-from docs.regen.engine import KINDS, Block, Run, check, read_block, write_block  # noqa: E402
+from docs.regen.engine import FIGURES, KINDS, Block, Run, check, read_block, write_block  # noqa: E402
 from flutter_env.progress import duration  # noqa: E402
 
 __all__ = ["BLOCKS", "KINDS", "Block", "Run", "check", "read_block", "write_block", "main"]
@@ -46,6 +46,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="skip the long studies")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="only these blocks")
     parser.add_argument("--list", action="store_true", help="list the blocks and their kinds")
+    parser.add_argument(
+        "--saved-test", action="store_true",
+        help="take the test split's result from docs/figures/evaluation.json (the last run's, e.g. when its "
+        "figures failed after the hour of evaluation) and draw its figures again; test_time is then left as it is",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     names = {b.name for b in BLOCKS}
     unknown = sorted(set(args.only or ()) - names)
@@ -64,7 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1 if differences else 0
     if args.quick:
         chosen = [b for b in chosen if b.kind != "long"]
-    run = Run(figures=True)
+    if args.saved_test:
+        if not (FIGURES / "evaluation.json").exists():
+            parser.error("--saved-test: no docs/figures/evaluation.json; run the test split first (without it)")
+        chosen = [b for b in chosen if b.name != "test_time"]
+    run = Run(figures=True, saved_test=args.saved_test)
     start = time.perf_counter()
     for i, block in enumerate(chosen, 1):
         began = time.perf_counter()

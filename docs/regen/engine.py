@@ -46,8 +46,8 @@ class Run:
     """Shared computations of one regeneration, each done once; ``figures`` says whether the
     blocks that have figures also write them."""
 
-    def __init__(self, figures: bool, out: Path = FIGURES) -> None:
-        self.figures, self.out = figures, out
+    def __init__(self, figures: bool, out: Path = FIGURES, saved_test: bool = False) -> None:
+        self.figures, self.out, self.saved_test = figures, out, saved_test
         self.timings: dict[str, tuple[float, str]] = {}  # split -> (seconds, load) of the benchmark runs
 
     @functools.cached_property
@@ -87,6 +87,16 @@ class Run:
         runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
         released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
         options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
+        if self.saved_test:  # the last run's result, its figures drawn again (its time is not measured)
+            from agents.benchmark import BenchmarkResult
+            from agents.evaluate import tier_controllers
+            from agents.figures import evaluation_figures
+
+            result = BenchmarkResult.load(self.out / "evaluation.json")
+            policies = {tier: runs_of(TRAINING, tier) for tier in result.tiers}
+            if self.figures:
+                evaluation_figures(result, tier_controllers(list(result.tiers), policies), self.out)
+            return result
         return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
 
     def _evaluate(self, split: str, options: list[str]):
