@@ -138,14 +138,19 @@ def _flutter_map(result: BenchmarkResult, path: Path) -> None:
             style = _style(name)
             recovery = np.array([RECOVERY.start if e.recovery_speed is None else e.recovery_speed for e in mine])
             flutter = np.array([SEARCH.stop if e.flutter_speed is None else e.flutter_speed for e in mine])
-            ax.plot(xs, recovery, color=style["color"], marker=style["marker"], ms=3.5, lw=1.0, label=label(name))
+            # by algorithm: each tier shows its own released seed, in its algorithm's style
+            algorithm = name.split("@")[0]
+            ax.plot(xs, recovery, color=style["color"], marker=style["marker"], ms=3.5, lw=1.0, label=label(algorithm))
             ax.plot(xs, flutter, color=style["color"], marker=style["marker"], ms=3.5, lw=0.7, ls=":",
                     mfc="none")  # fmt: skip
         ax.set_xticks(sorted(x.values()), [_height_label(h).replace("H = ", "") for h in sorted(x, key=lambda h: x[h])])
         ax.set(title=f"{tier} tier", xlabel="height $H$ (chords; axis linear in $1/H$)")
         ax.set_ylim(RECOVERY.start - 0.1, SEARCH.stop + 0.15)
     axes[0, 0].set_ylabel("reduced speed $V$")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    legend: dict[str, object] = {}  # every panel's controllers, each once: label -> handle
+    for ax in axes[0]:
+        legend.update(zip(*reversed(ax.get_legend_handles_labels())))
+    labels, handles = list(legend), list(legend.values())
     (solid,) = axes[0, 0].plot([], [], color="gray", lw=1.0)
     (dotted,) = axes[0, 0].plot([], [], color="gray", lw=0.7, ls=":", marker="o", mfc="none", ms=3.5)
     handles += [solid, dotted]
