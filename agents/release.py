@@ -43,13 +43,10 @@ def run_name(run: Path) -> str:
     """The benchmark's name of a run's controller when every run of its folder is evaluated
     (:func:`agents.baselines.build_controllers`): ``ALGORITHM@SEED`` where the tier has several
     runs of its algorithm, ``ALGORITHM`` where it is the only one."""
-    specs = {r.name: json.loads((r / METADATA).read_text()) for r in runs_of(run.parent, _tier(run))}
+    tier = json.loads((run / METADATA).read_text())["tier"]
+    specs = {r.name: json.loads((r / METADATA).read_text()) for r in runs_of(run.parent, tier)}
     names = seeded_names([(spec["algorithm"], spec["training"].get("seed")) for spec in specs.values()])
     return dict(zip(specs, names))[run.name]
-
-
-def _tier(run: Path) -> str:
-    return json.loads((run / METADATA).read_text())["tier"]
 
 
 def release(run: Path, tier: str, card: str) -> Path:

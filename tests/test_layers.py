@@ -113,27 +113,18 @@ def test_the_physics_and_the_env_run_without_the_rl_stack(tmp_path):
 
 def test_no_module_reaches_into_another_objects_private_names():
     """Modules talk through public names: an attribute ``x._name`` is read only on ``self`` or
-    ``cls`` (or on the standard library's and NumPy's own modules), or as ``super()._name`` by an
-    override of the same hook (a framework's extension point, such as RLlib's ``_forward``)."""
+    ``cls`` (or on the standard library's and NumPy's own modules)."""
     allowed_bases = {"self", "cls", "sys", "os", "np", "numpy"}
     named_tuple = {"_fields", "_replace", "_asdict", "_make", "_field_defaults"}
     found = []
     for folder in ("flutter_env", "agents"):
         for path in sorted((ROOT / folder).rglob("*.py")):
-            tree = ast.parse(path.read_text())
-            overrides = {f.name for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)}  # hooks defined here
-            for node in ast.walk(tree):
+            for node in ast.walk(ast.parse(path.read_text())):
                 if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")):
                     continue
                 if node.attr.startswith("__") or node.attr in named_tuple:
                     continue
                 if isinstance(node.value, ast.Name) and node.value.id in allowed_bases:
                     continue
-                if node.attr in overrides and _is_super(node.value):
-                    continue
                 found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
     assert not found, "\n".join(found)
-
-
-def _is_super(node: ast.expr) -> bool:
-    return isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "super"

@@ -83,10 +83,6 @@ class Run:
         releases, and the figures (the long blocks)."""
         from agents.release import run_name, runs_of, select
 
-        tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
-        runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
-        released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
-        options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
         if self.saved_test:  # the last run's result, its figures drawn again (its time is not measured)
             from agents.benchmark import BenchmarkResult
             from agents.evaluate import tier_controllers
@@ -97,6 +93,10 @@ class Run:
             if self.figures:
                 evaluation_figures(result, tier_controllers(list(result.tiers), policies), self.out)
             return result
+        tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
+        runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
+        released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
+        options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
         return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
 
     def _evaluate(self, split: str, options: list[str]):
