@@ -15,6 +15,7 @@ from pathlib import Path
 
 from flutter_env import cli
 from flutter_env.clusters import BACKENDS, EngineMissing, EngineUnreachable, parallel_backend
+from flutter_env.onset_results import OnsetSweep
 from flutter_env.params import Flow, Plate
 from flutter_env.stability import (
     MAP_PARAMETERS,
@@ -138,31 +139,35 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         if map_values is not None:
             return _run_map(args, plate, settings, map_values, log, begin)
-        result = onset_sweep(plate, args.heights, settings, n_jobs=args.jobs)
+        onset = onset_sweep(plate, args.heights, settings, n_jobs=args.jobs)
         if args.extrapolate:
-            result["extrapolation"] = extrapolated_critical_speeds(
+            extrapolation = extrapolated_critical_speeds(
                 plate, args.heights, settings, levels=args.extrapolate, n_jobs=args.jobs
             )
-        result["conventions"] = CONVENTIONS
-        result["elapsed_s"] = time.perf_counter() - start
-        (args.out / "onset.json").write_text(cli.to_json(result, indent=2))
-        _write_csv(result, args.out / "onset.csv")
+            onset = dataclasses.replace(onset, extrapolation=tuple(extrapolation))
+        elapsed = time.perf_counter() - start
+        saved = {**onset.to_dict(), "conventions": CONVENTIONS, "elapsed_s": elapsed}
+        (args.out / "onset.json").write_text(cli.to_json(saved, indent=2))
+        _write_csv(onset, args.out / "onset.csv")
         written = [args.out / "onset.json", args.out / "onset.csv"]
         if args.json:
-            print(cli.to_json(result))
+            print(cli.to_json(saved))
         else:
-            _print_table(result)
+            _print_table(onset)
         if args.plots:
+            from flutter_env.onset_figures import onset_figure_data
             from flutter_env.plots import onset_figures
 
             print(f"figures into {args.out} ...", file=log, flush=True)
-            paths = onset_figures(result, plate, args.out, n_jobs=args.jobs)
-            written += paths
-            figures_s = time.perf_counter() - start - result["elapsed_s"]
+            data = onset_figure_data(onset, n_jobs=args.jobs)
+            data.save(args.out / "onset_figures.npz")
+            paths = onset_figures(onset, data, args.out)
+            written += [args.out / "onset_figures.npz", *paths]
+            figures_s = time.perf_counter() - start - elapsed
             print(f"{len(paths)} figures (PNG and PDF) in {figures_s:.0f} s", file=log)
     print(f"wrote {', '.join(str(p) for p in written)}", file=log)
     if not args.json:
-        print(f"total {time.perf_counter() - begin:.0f} s (sweep {result['elapsed_s']:.0f} s)")
+        print(f"total {time.perf_counter() - begin:.0f} s (sweep {elapsed:.0f} s)")
     return 0
 
 
@@ -188,14 +193,14 @@ def _map_values(parser: argparse.ArgumentParser, args: argparse.Namespace, plate
 
 def _run_map(args, plate: Plate, settings: SweepSettings, values: list[float], log, begin: float) -> int:
     result = boundary_map(plate, args.map[0], values, args.heights, settings, n_jobs=args.jobs)
-    result["conventions"] = CONVENTIONS
-    (args.out / "boundary_map.json").write_text(cli.to_json(result, indent=2))
+    saved = {**result.to_dict(), "conventions": CONVENTIONS}
+    (args.out / "boundary_map.json").write_text(cli.to_json(saved, indent=2))
     if args.json:
-        print(cli.to_json(result))
+        print(cli.to_json(saved))
     else:
-        heights = ["inf" if h is None else f"{h:g}" for h in result["heights"]]
-        print(f"{result['parameter']:>8s} " + " ".join(f"{'H = ' + h:>10s}" for h in heights) + "  Theodorsen")
-        for value, row, v_t in zip(result["values"], result["V_c"], result["theodorsen"]):
+        heights = ["inf" if h is None else f"{h:g}" for h in result.heights]
+        print(f"{result.parameter:>8s} " + " ".join(f"{'H = ' + h:>10s}" for h in heights) + "  Theodorsen")
+        for value, row, v_t in zip(result.values, result.critical_speeds, result.theodorsen):
             cells = " ".join(f"{'-' if v is None else f'{v:.4f}':>10s}" for v in row)
             print(f"{value:8g} {cells}  {'-' if v_t is None else f'{v_t:.4f}'}")
     if args.plots:
@@ -217,7 +222,7 @@ def _engine(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[
     return args.backend or implied or "loky", args.scheduler or args.ray_address
 
 
-def _write_csv(result: dict, path: Path) -> None:
+def _write_csv(sweep: OnsetSweep, path: Path) -> None:
     import csv
 
     with path.open("w", newline="") as handle:
@@ -237,53 +242,51 @@ def _write_csv(result: dict, path: Path) -> None:
                 "plunge_amplitude2",
             ]
         )
-        for r in result["results"]:
-            lco = [x for c in r["lco"] for x in (c["V"], c["pitch_amplitude"], c["plunge_amplitude"])]
+        for r in sweep.heights:
+            lco = [x for c in r.lco for x in (c.reduced_speed, c.pitch_amplitude, c.plunge_amplitude)]
             writer.writerow(
                 [
-                    "inf" if r["H"] is None else r["H"],
-                    r["V_c_damping"],
-                    r["V_c_damping_uncertainty"],
-                    r["V_c_eq12"],
-                    r["bifurcation"],
+                    "inf" if r.height is None else r.height,
+                    r.critical_speed,
+                    r.critical_speed_uncertainty,
+                    r.critical_speed_eq12,
+                    r.bifurcation,
                     *lco,
                 ]
             )
 
 
-def _print_table(result: dict) -> None:
-    t = result["theodorsen"]
-    print(
-        f"Theodorsen (no ground): V_c = {t['V_c']:.4f}  k = {t['k']:.4f}  omega_theta/omega_f = {t['omega_ratio']:.4f}"
-    )
+def _print_table(sweep: OnsetSweep) -> None:
+    t = sweep.theodorsen
+    print(f"Theodorsen (no ground): V_c = {t.V_c:.4f}  k = {t.k:.4f}  omega_theta/omega_f = {t.omega_ratio:.4f}")
     print(f"{'H':>6s} {'V_c (damping)':>18s} {'V_c (Eq. 12)':>13s} {'bifurcation':>13s}   LCOs (V: pitch, plunge)")
-    for r in result["results"]:
-        h = "inf" if r["H"] is None else f"{r['H']:g}"
-        if r["V_c_damping"] is None:
-            print(f"{h:>6s}   {r['note']}")
+    for r in sweep.heights:
+        h = "inf" if r.height is None else f"{r.height:g}"
+        if r.critical_speed is None or r.critical_speed_uncertainty is None:
+            print(f"{h:>6s}   {r.note}")
             continue
-        eq12 = f"{r['V_c_eq12']:.4f}" if r["V_c_eq12"] is not None else "-"
+        eq12 = f"{r.critical_speed_eq12:.4f}" if r.critical_speed_eq12 is not None else "-"
         lcos = "  ".join(
-            f"{c['V']:.3f}: {c['pitch_amplitude']:.3f}, {c['plunge_amplitude']:.3f}"
-            + (" (ground)" if c["ground_strike"] else "")
-            for c in r["lco"]
+            f"{c.reduced_speed:.3f}: {c.pitch_amplitude:.3f}, {c.plunge_amplitude:.3f}"
+            + (" (ground)" if c.ground_strike else "")
+            for c in r.lco
         )
         print(
-            f"{h:>6s} {r['V_c_damping']:>10.4f} +- {r['V_c_damping_uncertainty']:.4f} {eq12:>13s} "
-            f"{r['bifurcation']:>13s}   {lcos}"
+            f"{h:>6s} {r.critical_speed:>10.4f} +- {r.critical_speed_uncertainty:.4f} {eq12:>13s} "
+            f"{r.bifurcation:>13s}   {lcos}"
         )
-    for e in result.get("extrapolation", []):
-        h = "inf" if e["H"] is None else f"{e['H']:g}"
+    for e in sweep.extrapolation or ():
+        h = "inf" if e.height is None else f"{e.height:g}"
         levels = ", ".join(
-            f"{lv['n_elements']}: " + ("-" if lv["V_c"] is None else f"{lv['V_c']:.4f}") for lv in e["V_c_levels"]
+            f"{lv.n_elements}: " + ("-" if lv.critical_speed is None else f"{lv.critical_speed:.4f}") for lv in e.levels
         )
-        if e["V_c_extrapolated"] is None:
+        if e.extrapolated is None or e.error_estimate is None or e.order is None:
             print(f"{h:>6s} extrapolation failed (V_c at N_el {levels})")
             continue
-        kind = "observed" if e["order_observed"] else "assumed"
+        kind = "observed" if e.order_observed else "assumed"
         print(
-            f"{h:>6s} V_c extrapolated {e['V_c_extrapolated']:.4f} +- {e['error_estimate']:.4f} "
-            f"(order {e['order']:.2f} {kind}; N_el {levels})"
+            f"{h:>6s} V_c extrapolated {e.extrapolated:.4f} +- {e.error_estimate:.4f} "
+            f"(order {e.order:.2f} {kind}; N_el {levels})"
         )
 
 

@@ -24,6 +24,7 @@ __all__ = [
     "SinusoidalGust",
     "Turbulence",
     "Gust",
+    "SweepSettings",
     "clearance",
 ]
 
@@ -414,3 +415,49 @@ class SolverSettings:
             "max_iterations",
             "must be a positive integer",
         )
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """What the onset sweep runs, in semichords of travel and reduced speeds.
+
+    The damping crossing is bracketed on ``coarse_speeds`` speeds over ``speed_range`` (default:
+    0.75 to 1.15 times Theodorsen's V_c), then fitted on ``fine_speeds`` speeds within
+    ``fine_half_width`` of the bracketed crossing (re-centred on the fitted crossing, up to
+    ``REFINEMENTS`` times, while they do not bracket it). LCOs run at ``V_c + lco_offsets`` from
+    ``theta0 = 0.05`` until steady (``limit_cycle``); where one strikes the ground both offsets are
+    halved, up to ``CLEARANCE_RETRIES`` times, and the result records the offsets used; a large
+    disturbance (``theta0 = 0.25``) at ``V_c - subcritical_offset`` tells a subcritical bifurcation
+    (it keeps an LCO) from a supercritical one (it decays).
+    """
+
+    n_elements: int = 20
+    speed_range: tuple[float, float] | None = None
+    coarse_speeds: int = 7
+    fine_speeds: int = 4
+    fine_half_width: float = 0.02
+    skip: float = 100.0
+    window: float = 400.0
+    lco_offsets: tuple[float, float] = (0.03, 0.06)
+    subcritical_offset: float = 0.02
+    lco_max_length: float = 20000.0
+
+    def __post_init__(self) -> None:
+        Flow(n_elements=self.n_elements)  # the same rule as every simulation
+        if self.speed_range is not None:
+            low, high = self.speed_range
+            if not (0 < low < high and math.isfinite(high)):
+                raise ValueError(f"SweepSettings.speed_range = {self.speed_range!r}: need 0 < V_min < V_max")
+        for name in ("coarse_speeds", "fine_speeds"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+                raise ValueError(f"SweepSettings.{name} = {value!r}: need an integer of at least 2")
+        for name in ("fine_half_width", "window", "subcritical_offset", "lco_max_length"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SweepSettings.{name} = {value!r}: must be positive")
+        if not (math.isfinite(self.skip) and self.skip >= 0):
+            raise ValueError(f"SweepSettings.skip = {self.skip!r}: cannot be negative")
+        first, second = self.lco_offsets
+        if not (0 < first and 0 < second and first != second):
+            raise ValueError(f"SweepSettings.lco_offsets = {self.lco_offsets!r}: need two different positive offsets")

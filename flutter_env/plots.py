@@ -1,25 +1,24 @@
 """The paper's figures, regenerated (matplotlib, PNG, off-screen).
 
-``onset_figures`` draws what an onset sweep found and runs the few extra simulations the
-figures need: response histories, phase planes, LCO amplitude against speed, V_c against height
-and x0, loads and work over one near-ground LCO cycle against the same motion imposed far from
-the ground, wake shapes and disturbance-velocity fields.
+``onset_figures`` draws what an onset sweep found and the saved results of the figures' extra
+simulations (:mod:`flutter_env.onset_figures`): response histories, phase planes, LCO amplitude
+against speed, V_c against height and x0, loads and work over one near-ground LCO cycle against
+the same motion imposed far from the ground, wake shapes and disturbance-velocity fields. Nothing
+here simulates.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
+from typing import Literal
 
 import matplotlib
 import numpy as np
-from joblib import Parallel, delayed
 
 from flutter_env.analysis import last_cycle
-from flutter_env.params import Flow, InitialState, Plate
-from flutter_env.simulation import History, Simulation, recorded_motion
-from flutter_env.stability import SweepSettings, boundary_map, imposed_motion_comparison, limit_cycle
+from flutter_env.onset_figures import HEIGHT_STUDY_SPEED, OnsetFigureData
+from flutter_env.onset_results import BoundaryMap, OnsetSweep
 
 __all__ = [
     "onset_figures",
@@ -55,23 +54,11 @@ STYLE = {
     "pdf.fonttype": 42,
 }
 
-# What the figures simulate, following the paper's figures. Speeds are offsets from each height's
-# damping-crossing V_c; lengths are semichords of travel.
-HISTORY_OFFSETS = (-0.05, 0.03)  # Figs. 5, 6, 9, 10: a decaying and a growing response
-HISTORY_LENGTH = 2500.0  # long enough for the growing response to settle on its LCO
+# How the figures show what was simulated (flutter_env.onset_figures says what that is).
 DECAY_VIEW = 600.0  # semichords of the decaying response shown: it has died out by then
 PLUNGE_ROOM = 1.8  # the plunge axis spans this times its largest value, so both curves show
-LCO_OFFSET = 0.05  # Figs. 7, 13-17: a developed LCO clear of the onset
-# Fig. 7: initial pitches as fractions of the LCO's pitch amplitude, two inside and two outside it
-PHASE_PLANE_STARTS = (0.2, 0.7, 1.4, 2.0)
-PHASE_PLANE_LENGTH = 1500.0
-AMPLITUDE_OFFSETS = (0.01, 0.02, 0.04, 0.06, 0.08)  # Fig. 8: LCO amplitude against speed
-HEIGHT_STUDY_SPEED = 2.1  # Fig. 11: the paper's LCO at V = 2.1 against height
-WORK_HEIGHT = 0.5  # Figs. 13-17 use the height nearest to the paper's H = 0.5
-WAKE_STEPS = 12000  # steps run before the wake snapshots: a developed cycle and wake
 WAKE_VIEW = (-0.5, 6.0)  # chords of the wake shown behind the elastic axis (Fig. 15)
 WAKE_PANELS = 4  # instants of the cycle drawn: a quarter period apart
-X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # Fig. 12: centre-of-mass positions (semichords)
 
 
 def figure(
@@ -79,8 +66,8 @@ def figure(
     height: float = 2.6,
     rows: int = 1,
     cols: int = 1,
-    sharex: bool | str = False,
-    sharey: bool | str = False,
+    sharex: bool | Literal["none", "all", "row", "col"] = False,
+    sharey: bool | Literal["none", "all", "row", "col"] = False,
 ):
     """An off-screen figure in the project's style (no pyplot state) and its ``(rows, cols)`` axes.
 
@@ -212,45 +199,6 @@ def _peaks(x: np.ndarray) -> np.ndarray:
     return find_peaks(x)[0]
 
 
-def _run(plate: Plate, v: float, h: float | None, theta0: float, steps: int, n: int) -> History:
-    sim = Simulation(plate, Flow(reduced_speed=v, height=h, n_elements=n, initial=InitialState(theta=theta0)))
-    return sim.run(steps)
-
-
-def _velocity_grid(sim: Simulation, ground: bool) -> tuple[np.ndarray, ...]:
-    x, z = np.meshgrid(np.linspace(-0.6, 2.5, 14), np.linspace(0.1, 1.1, 7))  # clear of the ground line
-    if not ground:  # the same box around the plate
-        z = z - 0.56 + sim.plate_points(2)[:, 1].mean()
-    u, w = sim.induced_velocity(x, z)
-    return x, z, u, w
-
-
-def _wake_snapshots(plate: Plate, v: float, height: float, n: int, steps: int, phases: int = 8) -> list:
-    """Plate, wake and disturbance velocity at ``phases`` instants of one cycle, near the ground
-    and with the same motion imposed far from it."""
-    near = Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n))
-    history = near.run(steps)
-    cycle = last_cycle(history.theta)
-    period = cycle.stop - cycle.start - 1
-    replay = [
-        Simulation(plate, Flow(reduced_speed=v, height=height, n_elements=n)),
-        Simulation(plate, Flow(reduced_speed=v, height=None, n_elements=n), motion=recorded_motion(history)),
-    ]
-    for sim in replay:
-        sim.run(cycle.start)
-    shots = []
-    for _ in range(phases):
-        shots.append(
-            [
-                (sim.plate_points(2), sim.wake_positions, sim.wake_circulation, _velocity_grid(sim, i == 0))
-                for i, sim in enumerate(replay)
-            ]
-        )
-        for sim in replay:
-            sim.run(period // phases)
-    return shots
-
-
 def _wake_legend(fig) -> None:
     from matplotlib.lines import Line2D
 
@@ -264,12 +212,12 @@ def _wake_legend(fig) -> None:
 
 
 @styled
-def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> list[Path]:
-    """Write the figures for an onset sweep's ``result`` into ``out``; return their paths."""
-    n = int(result["settings"]["n_elements"])
+def onset_figures(sweep: OnsetSweep, data: OnsetFigureData, out: Path) -> list[Path]:
+    """Write the figures of an onset ``sweep`` and its figure ``data``
+    (:func:`flutter_env.onset_figures.onset_figure_data`) into ``out``; return their paths."""
     out = Path(out)
     paths: list[Path] = []
-    found = [r for r in result["results"] if r["V_c_damping"] is not None]
+    found = sweep.fluttering
 
     def write(fig, name: str) -> None:
         save(fig, out / f"{name}.png")
@@ -277,23 +225,19 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
 
     # damping against speed, with the fitted crossings
     fig, ax = figure(COLUMN_WIDTH, 2.6)
-    for r in result["results"]:
-        pts = r["coarse"] + r.get("growth_rates", [])
-        pts = sorted((p["V"], p["rate"]) for p in pts if p["rate"] is not None and math.isfinite(p["rate"]))
-        ax[0, 0].plot(*zip(*pts), "o-", label=_label(r["H"]))
+    for r in sweep.heights:
+        pts = sorted((p.reduced_speed, p.rate) for p in (*r.coarse, *r.growth_rates) if p.rate is not None)
+        ax[0, 0].plot(*zip(*pts), "o-", label=_label(r.height))
     ax[0, 0].axhline(0.0, color="black", lw=0.8)
-    ax[0, 0].axvline(result["theodorsen"]["V_c"], color="gray", ls="--", label="Theodorsen $V_c$")
+    ax[0, 0].axvline(sweep.theodorsen.V_c, color="gray", ls="--", label="Theodorsen $V_c$")
     ax[0, 0].set(xlabel=SPEED_LABEL, ylabel="growth rate (1/semichord)", title="Small-amplitude damping")
     ax[0, 0].legend()
     write(fig, "damping")
 
     # response histories below and above onset (Figs. 5, 6, 9, 10)
-    cases = [(r["H"], r["V_c_damping"] + HISTORY_OFFSETS[0], r["V_c_damping"] + HISTORY_OFFSETS[1]) for r in found]
-    steps = int(HISTORY_LENGTH * n / 2)
-    runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v, h, 0.05, steps, n) for h, lo, hi in cases for v in (lo, hi))
-    fig, axes = figure(PAGE_WIDTH, 1.5 * len(cases) + 0.6, len(cases), 2, sharex="col")
-    for i, (h, lo, hi) in enumerate(cases):
-        for j, (v, hist) in enumerate(((lo, runs[2 * i]), (hi, runs[2 * i + 1]))):
+    fig, axes = figure(PAGE_WIDTH, 1.5 * len(data.histories) + 0.6, len(data.histories), 2, sharex="col")
+    for i, pair in enumerate(data.histories):
+        for j, hist in enumerate(pair):
             a = axes[i, j]
             plunge = a.twinx()  # plunge on its own axis and unit, in its own colour
             if j == 0:  # decaying: the oscillation itself, over the time it takes to die out
@@ -305,7 +249,8 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                     for sign in (1.0, -1.0):
                         peaks = _peaks(sign * x)
                         ax.plot(hist.s[peaks], x[peaks], lw=0.9, color=colour)
-            a.set_title(f"{_label(h)}, V = {v:.3f} ({'decays' if j == 0 else 'grows into the LCO: envelope'})")
+            what = "decays" if j == 0 else "grows into the LCO: envelope"
+            a.set_title(f"{_label(hist.height)}, V = {hist.reduced_speed:.3f} ({what})")
             a.set_ylabel(PITCH_LABEL, color="tab:blue")
             plunge.set_ylabel(PLUNGE_LABEL, color="tab:orange")
             plunge.grid(False)
@@ -316,14 +261,10 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     write(fig, "histories")
 
     # phase planes from inside and outside the LCO, all reaching it (Fig. 7)
-    first = found[0]
-    v7 = first["V_c_damping"] + LCO_OFFSET
-    cycle = limit_cycle(v7, first["H"], plate, n)
-    thetas0 = [round(f * cycle.pitch_amplitude, 3) for f in PHASE_PLANE_STARTS]
-    steps = int(PHASE_PLANE_LENGTH * n / 2)
-    runs = Parallel(n_jobs=n_jobs)(delayed(_run)(plate, v7, first["H"], t0, steps, n) for t0 in thetas0)
-    fig, axes = figure(PAGE_WIDTH, 2.2, 1, len(thetas0), sharex=True, sharey=True)
-    for a, t0, hist in zip(axes[0], thetas0, runs):
+    cycle = data.phase_cycle
+    fig, axes = figure(PAGE_WIDTH, 2.2, 1, len(data.phase_planes), sharex=True, sharey=True)
+    for a, hist in zip(axes[0], data.phase_planes):
+        t0 = float(hist.theta[0])
         settled = last_cycle(hist.theta)
         a.plot(hist.theta, hist.theta_rate, lw=0.3, color="tab:blue", label="approach")
         a.plot(hist.theta[settled], hist.theta_rate[settled], lw=1.2, color="black", label="last cycle")
@@ -332,27 +273,28 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         a.set(title=rf"$\theta_0$ = {t0:g} rad ({where})", xlabel=PITCH_LABEL)
     axes[0, 0].set_ylabel(r"pitch rate $d\theta/ds$ (rad/semichord)")
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=3)
+    first = data.phase_planes[0]
     fig.suptitle(
-        f"Phase planes, {_label(first['H'])}, V = {v7:.3f} (LCO pitch amplitude {cycle.pitch_amplitude:.3f} rad)"
+        f"Phase planes, {_label(first.height)}, V = {first.reduced_speed:.3f} "
+        f"(LCO pitch amplitude {cycle.pitch_amplitude:.3f} rad)"
     )
     write(fig, "phase_planes")
 
     # LCO amplitude against speed (Fig. 8) with the supercritical parabola through V_c
-    grid = [(r["H"], r["V_c_damping"] + d) for r in found for d in AMPLITUDE_OFFSETS]
-    cycles = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(v, h, plate, n) for h, v in grid)
     fig, ax = figure(COLUMN_WIDTH, 2.8)
     for r in found:
+        assert r.critical_speed is not None  # found: the heights with a crossing
         pts = [
             (c.reduced_speed, c.pitch_amplitude)
-            for (h, _), c in zip(grid, cycles)
-            if h == r["H"] and not c.ground_strike
+            for h, c in zip(data.amplitude_heights, data.amplitude_cycles)
+            if h == r.height and not c.ground_strike
         ]
-        line = ax[0, 0].plot(*zip(*pts), "o", label=_label(r["H"]))[0] if pts else None
-        if pts and r["V_c_eq12"] is not None:
-            v_fit = np.linspace(r["V_c_damping"], max(p[0] for p in pts), 50)
-            a2 = np.polyfit([p[0] - r["V_c_damping"] for p in pts[:2]], [p[1] ** 2 for p in pts[:2]], 1)[0]
+        line = ax[0, 0].plot(*zip(*pts), "o", label=_label(r.height))[0] if pts else None
+        if line is not None and r.critical_speed_eq12 is not None:
+            v_fit = np.linspace(r.critical_speed, max(p[0] for p in pts), 50)
+            a2 = np.polyfit([p[0] - r.critical_speed for p in pts[:2]], [p[1] ** 2 for p in pts[:2]], 1)[0]
             ax[0, 0].plot(
-                v_fit, np.sqrt(np.maximum(a2 * (v_fit - r["V_c_damping"]), 0)), "--", color=line.get_color(), lw=0.8
+                v_fit, np.sqrt(np.maximum(a2 * (v_fit - r.critical_speed), 0)), "--", color=line.get_color(), lw=0.8
             )
     ax[0, 0].set(
         xlabel=SPEED_LABEL,
@@ -363,21 +305,20 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     write(fig, "lco_amplitude")
 
     # V_c and the LCO pitch amplitude at V = 2.1 against height (Fig. 11)
-    grounded = [r for r in found if r["H"] is not None]
+    grounded = [r for r in found if r.height is not None]
     if grounded:
-        at21 = Parallel(n_jobs=n_jobs)(delayed(limit_cycle)(HEIGHT_STUDY_SPEED, r["H"], plate, n) for r in grounded)
         fig, axes = figure(PAGE_WIDTH, 2.6, 1, 2)
-        hs = [r["H"] for r in grounded]
-        axes[0, 0].plot(hs, [r["V_c_damping"] for r in grounded], "o-", label="time domain")
-        far = [r for r in found if r["H"] is None]
+        hs = [r.height for r in grounded]
+        axes[0, 0].plot(hs, [r.critical_speed for r in grounded], "o-", label="time domain")
+        far = [r for r in found if r.height is None]
         if far:
-            axes[0, 0].axhline(far[0]["V_c_damping"], color="gray", ls="--", label="no ground")
+            axes[0, 0].axhline(far[0].critical_speed, color="gray", ls="--", label="no ground")
         axes[0, 0].set(
             xlabel="height $H$ of the elastic axis (chords)", ylabel="critical speed $V_c$", title="Critical speed"
         )
         axes[0, 0].legend()
-        held = [(hh, c.pitch_amplitude) for hh, c in zip(hs, at21) if not c.ground_strike]
-        struck = [(hh, c.pitch_amplitude) for hh, c in zip(hs, at21) if c.ground_strike]
+        held = [(hh, c.pitch_amplitude) for hh, c in zip(hs, data.height_study) if not c.ground_strike]
+        struck = [(hh, c.pitch_amplitude) for hh, c in zip(hs, data.height_study) if c.ground_strike]
         if held:
             axes[0, 1].plot(*zip(*held), "o-", label="LCO")
         if struck:
@@ -391,21 +332,18 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         write(fig, "height")
 
     # loads over one cycle near the ground and imposed far from it; work per cycle (Figs. 13, 14)
-    near_h = min((r["H"] for r in grounded), default=None, key=lambda x: abs(x - WORK_HEIGHT))
-    if near_h is not None:
-        v_w = next(r["V_c_damping"] for r in grounded if r["H"] == near_h) + LCO_OFFSET
-        near, far, cycle, works = imposed_motion_comparison(plate, v_w, near_h, n)
+    if data.loads is not None and data.work_speed is not None:
+        near_h, v_w = data.work_height, data.work_speed
         fig, axes = figure(PAGE_WIDTH, 6.0, 3, 2, sharey="row")
-        for col, (hist, w, name) in enumerate(
-            ((near, works[0], f"near the ground (LCO, H = {near_h:g} c)"), (far, works[1], "far, same motion imposed"))
-        ):
-            s = hist.s[cycle] - hist.s[cycle][0]
-            axes[0, col].plot(s, hist.cn[cycle], label="$C_n$")
-            axes[0, col].plot(s, hist.cm[cycle], label="$C_m$")
+        names = (f"near the ground (LCO, H = {near_h:g} c)", "far, same motion imposed")
+        for col, (load, name) in enumerate(zip(data.loads, names)):
+            w = load.work
+            axes[0, col].plot(load.s, load.cn, label="$C_n$")
+            axes[0, col].plot(load.s, load.cm, label="$C_m$")
             axes[0, col].set(title=f"{name}\nnet work per cycle $W$ = {w.net:+.4f}", xlabel=CYCLE_LABEL)
-            axes[1, col].plot(hist.h[cycle], hist.cn[cycle] * np.cos(hist.theta[cycle]))
+            axes[1, col].plot(load.h, load.cn * np.cos(load.theta))
             axes[1, col].set(xlabel=PLUNGE_LABEL, title=f"lift: $W_h = -\\oint C_n\\cos\\theta\\,dh$ = {w.lift:+.4f}")
-            axes[2, col].plot(hist.theta[cycle], hist.cm[cycle], color="tab:orange")
+            axes[2, col].plot(load.theta, load.cm, color="tab:orange")
             axes[2, col].set(xlabel=PITCH_LABEL, title=f"moment: $W_\\theta = \\oint C_m\\,d\\theta$ = {w.moment:+.4f}")
         fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
         fig.suptitle(
@@ -418,25 +356,27 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         write(fig, "work_per_cycle")
 
         # wake shapes over one cycle (Fig. 15) and disturbance velocity (Fig. 17)
-        shots = _wake_snapshots(plate, v_w, near_h, n, WAKE_STEPS)
+        shots = data.wake
         shown_phases = range(0, len(shots), len(shots) // WAKE_PANELS)  # every other eighth of the cycle
         fig, axes = figure(PAGE_WIDTH, 1.25 * WAKE_PANELS + 0.9, WAKE_PANELS, 2, sharex=True, sharey="col")
         names = (f"near the ground (H = {near_h:g} c, V = {v_w:.3f}, LCO)", "the same motion, far from the ground")
         for row, k in enumerate(shown_phases):
-            for col, (plate_xy, wake, gamma, _) in enumerate(shots[k]):
+            for col, shot in enumerate(shots[k]):
                 a = axes[row, col]
                 a.grid(False)
-                a.scatter(wake[:, 0], wake[:, 1], s=2, c=np.where(gamma >= 0, "tab:blue", "tab:red"), linewidths=0)
-                a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
+                colours = np.where(shot.circulation >= 0, "tab:blue", "tab:red")
+                a.scatter(shot.wake[:, 0], shot.wake[:, 1], s=2, c=colours, linewidths=0)
+                a.plot(shot.plate[:, 0], shot.plate[:, 1], "k", lw=2)
                 if col == 0:
                     a.axhline(0.0, color="saddlebrown", lw=1.5)
                 a.set_aspect("equal", adjustable="box")
                 a.set(title=f"{names[col]}, t/T = {k}/{len(shots)}", ylabel="Z / c")
         for col in range(2):  # each column's vertical extent: all that its wakes and plates reach in view
-            inside = [
-                np.vstack([p[col][0], p[col][1][(p[col][1][:, 0] >= WAKE_VIEW[0]) & (p[col][1][:, 0] <= WAKE_VIEW[1])]])
-                for p in (shots[k] for k in shown_phases)
-            ]
+            inside = []
+            for k in shown_phases:
+                shot = shots[k][col]
+                seen = (shot.wake[:, 0] >= WAKE_VIEW[0]) & (shot.wake[:, 0] <= WAKE_VIEW[1])
+                inside.append(np.vstack([shot.plate, shot.wake[seen]]))
             z = np.concatenate([xy[:, 1] for xy in inside])
             bottom = -0.05 if col == 0 else z.min() - 0.05
             axes[0, col].set(xlim=WAKE_VIEW, ylim=(bottom, z.max() + 0.05))
@@ -447,16 +387,16 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
 
         fig, axes = figure(PAGE_WIDTH, 3.0, 2, 2, sharex=True)
         for row, k in enumerate((len(shots) // 4, 3 * len(shots) // 4)):
-            for col, (plate_xy, _, _, (x, z, u, w)) in enumerate(shots[k]):
+            for col, shot in enumerate(shots[k]):
                 a = axes[row, col]
                 a.grid(False)
-                speed = np.hypot(u, w)
+                speed = np.hypot(shot.u, shot.w)
                 shrink = np.minimum(1.0, ARROW_CAP / np.maximum(speed, 1e-300))
                 arrows = a.quiver(
-                    x,
-                    z,
-                    u * shrink,
-                    w * shrink,
+                    shot.x,
+                    shot.z,
+                    shot.u * shrink,
+                    shot.w * shrink,
                     np.minimum(speed, ARROW_CAP),
                     cmap="viridis",
                     angles="xy",
@@ -465,7 +405,7 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
                     width=0.005,
                     clim=(0.0, ARROW_CAP),
                 )
-                a.plot(plate_xy[:, 0], plate_xy[:, 1], "k", lw=2)
+                a.plot(shot.plate[:, 0], shot.plate[:, 1], "k", lw=2)
                 if col == 0:
                     a.axhline(0.0, color="saddlebrown", lw=1.5)
                 a.set_aspect("equal")
@@ -483,17 +423,16 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
         write(fig, "velocity_field")
 
     # V_c against x0, time domain beside Theodorsen (Fig. 12)
-    heights = [r["H"] for r in found][:2]
+    x0_map = data.x0_map
     fig, ax = figure(COLUMN_WIDTH, 2.6)
-    x0_map = boundary_map(plate, "x0", list(X0_VALUES), heights, SweepSettings(n_elements=n), n_jobs=n_jobs)
-    for j, h in enumerate(heights):
+    for j, h in enumerate(x0_map.heights):
         ax[0, 0].plot(
-            X0_VALUES,
-            _speeds(x0_map["V_c"])[:, j],
+            x0_map.values,
+            _speeds(x0_map.critical_speeds)[:, j],
             "o-",
             label=f"time domain, {_label(h)}",
         )
-    ax[0, 0].plot(X0_VALUES, _speeds(x0_map["theodorsen"]), "k--", label="Theodorsen")
+    ax[0, 0].plot(x0_map.values, _speeds(x0_map.theodorsen), "k--", label="Theodorsen")
     ax[0, 0].set(
         xlabel=PARAMETER_LABELS["x0"],
         ylabel="critical speed $V_c$",
@@ -504,8 +443,8 @@ def onset_figures(result: dict, plate: Plate, out: Path, n_jobs: int = -1) -> li
     return paths
 
 
-def _speeds(values: list) -> np.ndarray:
-    """A boundary map's critical speeds (nested lists, ``None`` where none was found) as floats,
+def _speeds(values: tuple) -> np.ndarray:
+    """A boundary map's critical speeds (nested tuples, ``None`` where none was found) as floats,
     NaN for the gaps (matplotlib leaves them out)."""
     return np.array(values, dtype=float)
 
@@ -521,31 +460,31 @@ PARAMETER_SYMBOLS = {"mu": r"\mu", "sigma": r"\sigma", "r2": "r^2", "a": "a", "x
 
 
 @styled
-def boundary_map_figure(result: dict, path: Path) -> Path:
+def boundary_map_figure(result: BoundaryMap, path: Path) -> Path:
     """The flutter boundary V_c(H, parameter) of :func:`flutter_env.stability.boundary_map`: V_c
     against the parameter at each height beside Theodorsen's far-field line, and (with three or
     more finite heights and values) its contours over (parameter, H)."""
-    values, heights = result["values"], result["heights"]
-    speeds = _speeds(result["V_c"])
-    label = PARAMETER_LABELS[result["parameter"]]
-    finite = [j for j, h in enumerate(heights) if h is not None]
+    values, heights = result.values, result.heights
+    speeds = _speeds(result.critical_speeds)
+    label = PARAMETER_LABELS[result.parameter]
+    finite = {j: h for j, h in enumerate(heights) if h is not None}
     contour = len(finite) >= 3 and len(values) >= 3
     fig, axes = figure(PAGE_WIDTH if contour else COLUMN_WIDTH, 2.8, 1, 2 if contour else 1)
     ax = axes[0, 0]
     for j, h in enumerate(heights):
         ax.plot(values, speeds[:, j], "o-", label=f"time domain, {_label(h)}")
-    ax.plot(values, _speeds(result["theodorsen"]), "k--", label="Theodorsen (no ground)")
+    ax.plot(values, _speeds(result.theodorsen), "k--", label="Theodorsen (no ground)")
     ax.set(xlabel=label, ylabel="critical speed $V_c$", title="Flutter boundary")
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3)
     if contour:
         ax = axes[0, 1]
         ax.grid(False)
-        order = sorted(finite, key=lambda j: heights[j])
-        grid_h = [heights[j] for j in order]
+        order = sorted(finite, key=finite.__getitem__)
+        grid_h = [finite[j] for j in order]
         levels = ax.contourf(values, grid_h, speeds[:, order].T, levels=12, cmap="viridis")
         ax.contour(values, grid_h, speeds[:, order].T, levels=levels.levels, colors="white", linewidths=0.4)
-        ax.plot(*np.meshgrid(values, grid_h), "o", color="black", mfc="white", ms=3)
-        symbol = PARAMETER_SYMBOLS[result["parameter"]]
+        ax.plot(*np.meshgrid(np.array(values), np.array(grid_h)), "o", color="black", mfc="white", ms=3)
+        symbol = PARAMETER_SYMBOLS[result.parameter]
         ax.set(xlabel=label, ylabel="height $H$ of the elastic axis (chords)",
                title=f"$V_c(H, {symbol})$ (dots: computed)")  # fmt: skip
         colorbar = fig.colorbar(levels, ax=ax)

@@ -27,7 +27,16 @@ from flutter_env.analysis import (
     zero_crossing,
 )
 from flutter_env.clusters import run_all
-from flutter_env.params import Flow, InitialState, Plate, SinusoidalGust, SolverSettings, WakeSettings
+from flutter_env.onset_results import (
+    BoundaryMap,
+    CriticalSpeedLevel,
+    Extrapolation,
+    GrowthRate,
+    HeightOnset,
+    LimitCycle,
+    OnsetSweep,
+)
+from flutter_env.params import Flow, InitialState, Plate, SinusoidalGust, SolverSettings, SweepSettings, WakeSettings
 from flutter_env.simulation import History, Simulation, SimulationError, recorded_motion
 from flutter_env.theodorsen import flutter_solution
 
@@ -95,21 +104,6 @@ def critical_speed_from_damping(speeds, height: float | None = None, **kwargs) -
     """Zero crossing of the growth rate fitted over ``speeds``; returns the fit and the rates."""
     rates = np.array([growth_rate_at(float(v), height, **kwargs) for v in speeds])
     return zero_crossing(np.asarray(speeds, dtype=float), rates), rates
-
-
-@dataclass(frozen=True)
-class LimitCycle:
-    """A limit cycle: pitch (rad) and plunge (chords) amplitudes, frequency per semichord, whether
-    the amplitude test judged it steady, and whether the plate came within half an element of
-    the ground (then the run stops: the lattice cannot resolve the gap)."""
-
-    reduced_speed: float
-    pitch_amplitude: float
-    plunge_amplitude: float
-    frequency: float
-    steady: bool
-    steps: int
-    ground_strike: bool = False
 
 
 @dataclass(frozen=True)
@@ -203,52 +197,6 @@ def critical_speed_from_lcos(first: LimitCycle, second: LimitCycle) -> float:
 # -- the onset sweep -----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class SweepSettings:
-    """What the onset sweep runs, in semichords of travel and reduced speeds.
-
-    The damping crossing is bracketed on ``coarse_speeds`` speeds over ``speed_range`` (default:
-    0.75 to 1.15 times Theodorsen's V_c), then fitted on ``fine_speeds`` speeds within
-    ``fine_half_width`` of the bracketed crossing (re-centred on the fitted crossing, up to
-    ``REFINEMENTS`` times, while they do not bracket it). LCOs run at ``V_c + lco_offsets`` from
-    ``theta0 = 0.05`` until steady (``limit_cycle``); where one strikes the ground both offsets are
-    halved, up to ``CLEARANCE_RETRIES`` times, and the result records the offsets used; a large
-    disturbance (``theta0 = 0.25``) at ``V_c - subcritical_offset`` tells a subcritical bifurcation
-    (it keeps an LCO) from a supercritical one (it decays).
-    """
-
-    n_elements: int = 20
-    speed_range: tuple[float, float] | None = None
-    coarse_speeds: int = 7
-    fine_speeds: int = 4
-    fine_half_width: float = 0.02
-    skip: float = 100.0
-    window: float = 400.0
-    lco_offsets: tuple[float, float] = (0.03, 0.06)
-    subcritical_offset: float = 0.02
-    lco_max_length: float = 20000.0
-
-    def __post_init__(self) -> None:
-        Flow(n_elements=self.n_elements)  # the same rule as every simulation
-        if self.speed_range is not None:
-            low, high = self.speed_range
-            if not (0 < low < high and math.isfinite(high)):
-                raise ValueError(f"SweepSettings.speed_range = {self.speed_range!r}: need 0 < V_min < V_max")
-        for name in ("coarse_speeds", "fine_speeds"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
-                raise ValueError(f"SweepSettings.{name} = {value!r}: need an integer of at least 2")
-        for name in ("fine_half_width", "window", "subcritical_offset", "lco_max_length"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"SweepSettings.{name} = {value!r}: must be positive")
-        if not (math.isfinite(self.skip) and self.skip >= 0):
-            raise ValueError(f"SweepSettings.skip = {self.skip!r}: cannot be negative")
-        first, second = self.lco_offsets
-        if not (0 < first and 0 < second and first != second):
-            raise ValueError(f"SweepSettings.lco_offsets = {self.lco_offsets!r}: need two different positive offsets")
-
-
 def _rate_job(plate: Plate, height: float | None, v: float, settings: SweepSettings) -> float:
     return growth_rate_at(v, height, plate, settings.n_elements, skip=settings.skip, window=settings.window)
 
@@ -316,14 +264,14 @@ def bracketed(rates: np.ndarray) -> bool:
 
 def extrapolated_critical_speeds(
     plate: Plate, heights: list[float | None], settings: SweepSettings, levels: int = 2, n_jobs: int = -1
-) -> list[dict]:
+) -> list[Extrapolation]:
     """V_c at ``N_el``, ``2 N_el`` (and ``4 N_el`` with ``levels=3``), Richardson-extrapolated.
 
     With two levels the order is taken as 1 (the lattice's observed order of convergence, see
     docs/validation.md) and the error estimate is the size of the correction, ``|V_2N - V_N|``.
     With three the order ``p = log2((V_N - V_2N) / (V_2N - V_4N))`` is observed, the extrapolation
     uses it, and the error estimate is its distance from the first-order extrapolation of the two
-    finest levels. Returns one JSON-ready dict per height (``V_c_extrapolated`` ``None`` where a
+    finest levels. Returns one :class:`Extrapolation` per height (``extrapolated`` ``None`` where a
     level found no bracketed crossing).
     """
     if levels not in (2, 3):
@@ -332,27 +280,25 @@ def extrapolated_critical_speeds(
     found = []
     for n in counts:
         _, _, fits, _, rates = critical_speeds(plate, heights, dataclasses.replace(settings, n_elements=n), n_jobs)
-        found.append({i: fits[i].V_c for i in fits if bracketed(rates[i])})
+        found.append({i: float(fits[i].V_c) for i in fits if bracketed(rates[i])})
     entries = []
     for i, h in enumerate(heights):
-        entry: dict = {"H": h, "V_c_levels": [{"n_elements": n, "V_c": f.get(i)} for n, f in zip(counts, found)]}
-        found_speeds = [f.get(i) for f in found]
-        entry.update(V_c_extrapolated=None, order=None, order_observed=False, error_estimate=None)
-        if all(v is not None for v in found_speeds):
-            speeds = [float(v) for v in found_speeds if v is not None]
-            first_order = 2 * speeds[-1] - speeds[-2]
+        levels_found = tuple(CriticalSpeedLevel(n, f.get(i)) for n, f in zip(counts, found))
+        speeds = [level.critical_speed for level in levels_found]
+        entry = Extrapolation(height=h, levels=levels_found)
+        if all(v is not None for v in speeds):
+            v = [float(x) for x in speeds if x is not None]
+            first_order = 2 * v[-1] - v[-2]
             if levels == 2:
-                entry.update(V_c_extrapolated=first_order, order=1.0, error_estimate=abs(speeds[1] - speeds[0]))
+                entry = dataclasses.replace(entry, extrapolated=first_order, order=1.0, error_estimate=abs(v[1] - v[0]))
             else:
-                ratio = (speeds[0] - speeds[1]) / (speeds[1] - speeds[2])
+                ratio = (v[0] - v[1]) / (v[1] - v[2])
                 if ratio > 1:  # monotone and converging: an order can be observed
                     order = math.log2(ratio)
-                    value = speeds[2] + (speeds[2] - speeds[1]) / (2**order - 1)
-                    entry.update(
-                        V_c_extrapolated=value,
-                        order=order,
-                        order_observed=True,
-                        error_estimate=abs(value - first_order),
+                    value = v[2] + (v[2] - v[1]) / (2**order - 1)
+                    error = abs(value - first_order)
+                    entry = dataclasses.replace(
+                        entry, extrapolated=value, order=order, order_observed=True, error_estimate=error
                     )
         entries.append(entry)
     return entries
@@ -365,8 +311,8 @@ def _speed_range(plate: Plate, settings: SweepSettings) -> tuple[float, float]:
     return 0.75 * v_t, 1.15 * v_t
 
 
-def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> dict:
-    """Critical speeds, LCOs and the bifurcation type at each height; a JSON-ready dict."""
+def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettings, n_jobs: int = -1) -> OnsetSweep:
+    """Critical speeds, LCOs and the bifurcation type at each height."""
     from joblib import delayed
 
     theodorsen = flutter_solution(plate)
@@ -399,40 +345,39 @@ def onset_sweep(plate: Plate, heights: list[float | None], settings: SweepSettin
 
     results = []
     for i, h in enumerate(heights):
-        entry: dict = {"H": h, "coarse": [{"V": float(v), "rate": float(r)} for v, r in zip(coarse, coarse_rates[i])]}
+        coarse_points = tuple(GrowthRate.of(v, r) for v, r in zip(coarse, coarse_rates[i]))
         if i not in fits:
-            entry.update(
-                V_c_damping=None,
-                V_c_damping_uncertainty=None,
-                V_c_eq12=None,
-                lco=[],
-                bifurcation=None,
-                note=f"no flutter between V = {low:.3f} and {high:.3f}",
+            results.append(
+                HeightOnset(
+                    height=h,
+                    coarse=coarse_points,
+                    critical_speed=None,
+                    critical_speed_uncertainty=None,
+                    critical_speed_eq12=None,
+                    note=f"no flutter between V = {low:.3f} and {high:.3f}",
+                )
             )
-            results.append(entry)
             continue
         fit = fits[i]
         lcos = cycles[i]["lco"]
         below = cycles[i]["below"][0]
         usable = all(c.steady and not c.ground_strike and c.pitch_amplitude > 0 for c in lcos)
-        entry.update(
-            V_c_damping=fit.V_c,
-            V_c_damping_uncertainty=fit.uncertainty,
-            growth_rates=[{"V": float(v), "rate": float(r)} for v, r in zip(fine[i], fine_rates[i])],
-            bracketed=bracketed(fine_rates[i]),
-            V_c_eq12=critical_speed_from_lcos(lcos[0], lcos[1]) if usable else None,
-            lco=[_lco_dict(c) for c in lcos],
-            lco_offsets=list(offsets[i]),
-            below_onset=_lco_dict(below),
-            bifurcation="subcritical" if below.pitch_amplitude > 0 and below.steady else "supercritical",
+        results.append(
+            HeightOnset(
+                height=h,
+                coarse=coarse_points,
+                critical_speed=float(fit.V_c),
+                critical_speed_uncertainty=float(fit.uncertainty),
+                critical_speed_eq12=critical_speed_from_lcos(lcos[0], lcos[1]) if usable else None,
+                growth_rates=tuple(GrowthRate.of(v, r) for v, r in zip(fine[i], fine_rates[i])),
+                bracketed=bracketed(fine_rates[i]),
+                lco=tuple(lcos),
+                lco_offsets=tuple(float(d) for d in offsets[i]),
+                below_onset=below,
+                bifurcation="subcritical" if below.pitch_amplitude > 0 and below.steady else "supercritical",
+            )
         )
-        results.append(entry)
-    return {
-        "plate": dataclasses.asdict(plate),
-        "settings": dataclasses.asdict(settings),
-        "theodorsen": {"V_c": theodorsen.V_c, "k": theodorsen.k, "omega_ratio": theodorsen.omega_ratio},
-        "results": results,
-    }
+    return OnsetSweep(plate=plate, settings=settings, theodorsen=theodorsen, heights=tuple(results))
 
 
 MAP_PARAMETERS = ("mu", "sigma", "r2", "a", "x0")  # the plate's parameters a boundary map can vary
@@ -445,14 +390,13 @@ def boundary_map(
     heights: list[float | None],
     settings: SweepSettings,
     n_jobs: int = -1,
-) -> dict:
+) -> BoundaryMap:
     """The flutter boundary V_c(H, parameter): the damping crossing at every height for the plate
-    with ``parameter`` set to each of ``values``, beside Theodorsen's far-field V_c. JSON-ready:
-    ``V_c[i][j]`` is at ``values[i]`` and ``heights[j]`` (``None`` where no crossing was found)."""
+    with ``parameter`` set to each of ``values``, beside Theodorsen's far-field V_c."""
     if parameter not in MAP_PARAMETERS:
         raise ValueError(f"boundary_map: parameter must be one of {', '.join(MAP_PARAMETERS)}, got {parameter!r}")
     plates = [dataclasses.replace(plate, **{parameter: float(v)}) for v in values]  # validated here, first
-    rows: list[list[float | None]] = []
+    rows: list[tuple[float | None, ...]] = []
     theodorsen: list[float | None] = []
     for p in plates:
         try:
@@ -460,30 +404,20 @@ def boundary_map(
         except ValueError:  # no flutter point in the V-g solution
             theodorsen.append(None)
         if theodorsen[-1] is None and settings.speed_range is None:  # nowhere to look: give a speed_range
-            rows.append([None] * len(heights))
+            rows.append((None,) * len(heights))
             continue
         _, _, fits, _, rates = critical_speeds(p, heights, settings, n_jobs)
-        rows.append([fits[j].V_c if j in fits and bracketed(rates[j]) else None for j in range(len(heights))])
-    return {
-        "plate": dataclasses.asdict(plate),
-        "parameter": parameter,
-        "values": [float(v) for v in values],
-        "heights": list(heights),
-        "V_c": rows,
-        "theodorsen": theodorsen,
-        "settings": dataclasses.asdict(settings),
-    }
-
-
-def _lco_dict(c: LimitCycle) -> dict:
-    return {
-        "V": c.reduced_speed,
-        "pitch_amplitude": c.pitch_amplitude,
-        "plunge_amplitude": c.plunge_amplitude,
-        "frequency": c.frequency,
-        "steady": c.steady,
-        "ground_strike": c.ground_strike,
-    }
+        found = {j: float(fits[j].V_c) for j in fits if bracketed(rates[j])}
+        rows.append(tuple(found.get(j) for j in range(len(heights))))
+    return BoundaryMap(
+        plate=plate,
+        parameter=parameter,
+        values=tuple(float(v) for v in values),
+        heights=tuple(heights),
+        critical_speeds=tuple(rows),
+        theodorsen=tuple(theodorsen),
+        settings=settings,
+    )
 
 
 def imposed_motion_comparison(

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -132,7 +132,7 @@ class Wake(NamedTuple):
     w_held: np.ndarray
     u_slope: np.ndarray  # (capacity,) their change per step between refreshes
     w_slope: np.ndarray
-    count: np.ndarray  # (1,) int64: elements in use
+    count: np.ndarray  # type: ignore[assignment]  # (1,) int64: elements in use (the kernels' name; shadows tuple.count)
 
 
 class FarWake(NamedTuple):
@@ -206,7 +206,7 @@ def trajectory_settings(plate: Plate, flow: Flow, wake: WakeSettings, solver: So
     still-air limit cycle is a valid start for a gusty run).
     """
     settings = {"physics_version": PHYSICS_VERSION}
-    groups = {"plate": plate, "flow": flow, "wake": wake, "solver": solver}
+    groups: dict[str, Any] = {"plate": plate, "flow": flow, "wake": wake, "solver": solver}
     for group, value in groups.items():
         for name, item in dataclasses.asdict(value).items():
             if group == "flow" and name == "initial":
@@ -257,7 +257,7 @@ def make_config(
         s_elastic_axis=(1.0 + plate.a) * n / 2.0,
         core_radius=float(wake.core_radius),
         ground=flow.ground,
-        z_reference=flow.height * n if flow.ground else 0.0,
+        z_reference=flow.height * n if flow.height is not None else 0.0,
         aerodynamics=bool(solver.aerodynamics),
         coarsening=float(wake.coarsening),
         n_free_max=n_free_max,
@@ -279,7 +279,7 @@ def _counter() -> np.ndarray:
 
 
 def _wake(capacity: int) -> Wake:
-    return Wake(*(np.zeros(capacity) for _ in range(11)), count=_counter())
+    return Wake._make([*(np.zeros(capacity) for _ in Wake._fields[:-1]), _counter()])
 
 
 def make_state(config: Config, y0: np.ndarray, capacity: int = INITIAL_WAKE_CAPACITY) -> State:
@@ -347,7 +347,7 @@ def make_work(config: Config, capacity: int = INITIAL_WAKE_CAPACITY) -> Work:
 def grow_wake(config: Config, state: State, work: Work) -> tuple[State, Work]:
     """Double the wake capacity (the elements in use are kept)."""
     wake = state.wake
-    grown = Wake(*(np.concatenate([a, np.zeros_like(a)]) for a in wake[:-1]), count=wake.count)
+    grown = Wake._make([*(np.concatenate([a, np.zeros_like(a)]) for a in wake[:-1]), wake.count])
     return state._replace(wake=grown), work._replace(**_capacity_arrays(config, grown.x.shape[0]))
 
 
@@ -364,12 +364,13 @@ def copy_state(state: State) -> State:
 
 def state_arrays(state: State) -> dict[str, np.ndarray]:
     """The state's arrays keyed by their path, e.g. ``"wake.x"`` (for saving)."""
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for name, value in zip(State._fields, state):
         if isinstance(value, np.ndarray):
             out[name] = value
         else:
-            for field, array in zip(value._fields, value):
+            group: Any = value  # one of the state's NamedTuples of arrays
+            for field, array in zip(group._fields, group):
                 out[f"{name}.{field}"] = array
     return out
 
@@ -381,13 +382,14 @@ def state_from_arrays(arrays: dict[str, np.ndarray], config: Config) -> State:
     discretisation or a damaged one is refused rather than restored.
     """
     template = make_state(config, np.zeros(4), capacity=1)
-    parts = {}
+    parts: dict[str, Any] = {}
     for name, value in zip(State._fields, template):
         if isinstance(value, np.ndarray):
             parts[name] = _checked(arrays, name, value, config)
         else:
-            fields = {f: _checked(arrays, f"{name}.{f}", v, config) for f, v in zip(value._fields, value)}
-            parts[name] = type(value)(**fields)
+            group: Any = value  # one of the state's NamedTuples of arrays
+            fields = {f: _checked(arrays, f"{name}.{f}", v, config) for f, v in zip(group._fields, group)}
+            parts[name] = type(group)(**fields)
     wake = parts["wake"]
     capacity = wake.x.shape[0]
     if any(a.shape != (capacity,) for a in wake[:-1]) or not 0 <= wake.count[0] < capacity:

@@ -19,6 +19,8 @@ PHYSICS = {
     "flutter_env.analysis",
     "flutter_env.theodorsen",
     "flutter_env.stability",
+    "flutter_env.onset_results",
+    "flutter_env.onset_figures",
     "flutter_env.validation",
     "flutter_env.progress",
     "flutter_env.registration",
@@ -56,7 +58,7 @@ def graph() -> dict[str, set[str]]:
 def test_physics_imports_nothing_above_it():
     edges = graph()
     for module in PHYSICS:
-        above = {t for t in edges[module] if t.startswith(ABOVE_PHYSICS)}
+        above = {t for t in edges[module] if any(t == x or t.startswith(f"{x}.") for x in ABOVE_PHYSICS)}
         assert not above, f"{module} imports {sorted(above)}"
 
 

@@ -127,7 +127,9 @@ def test_work_per_cycle_vanishes_on_a_closed_lco_and_is_negative_for_imposed_mot
 
 
 @pytest.mark.slow
-def test_onset_cli_json_schema_and_trend(tmp_path):
+def test_onset_cli_json_schema_trend_and_figures(tmp_path, monkeypatch):
+    """One run of the CLI (a sweep is minutes): its JSON, its trend, and every figure, which
+    are drawn again from the saved results alone."""
     import json
     import subprocess
 
@@ -140,6 +142,7 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
             str(tmp_path),
             "--json",
             "--extrapolate",
+            "--plots",
         ],
         capture_output=True,
         text=True,
@@ -162,6 +165,41 @@ def test_onset_cli_json_schema_and_trend(tmp_path):
     # standard JSON: the strict parser refuses Infinity and NaN, which the sweep's rates can be
     strict = json.loads((tmp_path / "onset.json").read_text(), parse_constant=lambda name: pytest.fail(name))
     assert "null" in strict["conventions"]["H"]
+
+    assert "9 figures (PNG and PDF)" in out.stderr  # with --json, stdout holds the JSON alone
+    expected = {
+        "damping",
+        "histories",
+        "phase_planes",
+        "lco_amplitude",
+        "height",
+        "work_per_cycle",
+        "wake_shapes",
+        "velocity_field",
+        "x0",
+    }
+    assert expected <= {p.stem for p in tmp_path.glob("*.png")}
+    assert expected <= {p.stem for p in tmp_path.glob("*.pdf")}  # vector beside every PNG
+
+    # the figures are drawn from the saved results alone: redrawn with simulation refused, the same pixels
+    from matplotlib.image import imread
+
+    import flutter_env.simulation
+    from flutter_env.cli import to_json
+    from flutter_env.onset_figures import OnsetFigureData
+    from flutter_env.onset_results import METADATA, OnsetSweep
+    from flutter_env.plots import onset_figures
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a figure ran a simulation")
+
+    monkeypatch.setattr(flutter_env.simulation.Simulation, "__init__", refuse)
+    sweep, data = OnsetSweep.load(tmp_path / "onset.json"), OnsetFigureData.load(tmp_path / "onset_figures.npz")
+    assert json.loads(to_json(sweep.to_dict())) == {k: v for k, v in strict.items() if k not in METADATA}
+    again = tmp_path / "again"
+    again.mkdir()
+    for path in onset_figures(sweep, data, again):
+        np.testing.assert_array_equal(imread(path), imread(tmp_path / path.name), err_msg=path.name)
 
 
 @pytest.mark.parametrize(
@@ -232,37 +270,6 @@ def test_an_unwritable_output_folder_is_a_usage_error_before_any_work(tmp_path, 
     assert_usage_error(main, ["--out", str(tmp_path / "file" / "results")], "--out", capsys)
 
 
-@pytest.mark.slow
-def test_onset_plots_write_every_figure(tmp_path):
-    import subprocess
-
-    out = subprocess.run(
-        [
-            *SMALL_SWEEP,
-            "--out",
-            str(tmp_path),
-            "--plots",
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    assert "9 figures (PNG and PDF)" in out.stdout and "total" in out.stdout.splitlines()[-1]
-    expected = {
-        "damping",
-        "histories",
-        "phase_planes",
-        "lco_amplitude",
-        "height",
-        "work_per_cycle",
-        "wake_shapes",
-        "velocity_field",
-        "x0",
-    }
-    assert expected <= {p.stem for p in tmp_path.glob("*.png")}
-    assert expected <= {p.stem for p in tmp_path.glob("*.pdf")}  # vector beside every PNG
-
-
 def test_a_missing_engine_is_a_usage_error_naming_the_extra(monkeypatch, capsys):
     from flutter_env.onset import main
 
@@ -310,10 +317,10 @@ def test_extrapolated_critical_speed_meets_theodorsen_on_unseen_plates(plate):
 
     (far,) = extrapolated_critical_speeds(plate, [None], SweepSettings(), levels=2)
     v_t = flutter_solution(plate).V_c
-    coarse = far["V_c_levels"][0]["V_c"]
+    coarse = far.levels[0].critical_speed
     assert abs(coarse / v_t - 1) > 0.003  # N_el = 20 alone is off by more than the target
-    assert far["V_c_extrapolated"] == pytest.approx(v_t, rel=0.002)
-    assert abs(far["V_c_extrapolated"] - v_t) < far["error_estimate"]  # the estimate covers the error
+    assert far.extrapolated == pytest.approx(v_t, rel=0.002)
+    assert abs(far.extrapolated - v_t) < far.error_estimate  # the estimate covers the error
 
 
 @pytest.mark.slow
@@ -322,11 +329,11 @@ def test_eq12_offsets_are_halved_until_both_cycles_clear_the_ground():
 
     asked = (0.15, 0.3)  # V_c + 0.3 at H = 0.25 strikes the ground
     settings = SweepSettings(n_elements=10, window=200.0, lco_max_length=4000.0, lco_offsets=asked)
-    (row,) = onset_sweep(Plate(), [0.25], settings)["results"]
-    assert row["lco_offsets"][1] < asked[1]
-    assert row["lco_offsets"][0] / row["lco_offsets"][1] == pytest.approx(0.5)  # both halved together
-    assert not any(c["ground_strike"] for c in row["lco"])
-    assert row["V_c_eq12"] == pytest.approx(row["V_c_damping"], abs=0.01)
+    (row,) = onset_sweep(Plate(), [0.25], settings).heights
+    assert row.lco_offsets[1] < asked[1]
+    assert row.lco_offsets[0] / row.lco_offsets[1] == pytest.approx(0.5)  # both halved together
+    assert not any(c.ground_strike for c in row.lco)
+    assert row.critical_speed_eq12 == pytest.approx(row.critical_speed, abs=0.01)
 
 
 @pytest.mark.slow

@@ -28,7 +28,7 @@ def identified_model(run: Run) -> str:
 
     below, design = identify(1.90, 0.5, length=1000), identify(1.95, 0.5, length=1000)
     model_vc = zero_crossing(np.array([1.90, 1.95]), np.array([below.growth_rate, design.growth_rate])).V_c
-    uvlm_vc = next(r["V_c_damping"] for r in run.onset["results"] if r["H"] == 0.5)
+    uvlm_vc = run.onset.at(0.5).critical_speed
     return (
         f"The identified model's least-damped growth rate at V = 1.90 and 1.95 ({below.growth_rate:+.5f} and "
         f"{design.growth_rate:+.5f} per semichord) puts its flutter speed at {model_vc:.3f}, against the UVLM's "

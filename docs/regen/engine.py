@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flutter_env import Plate
+from flutter_env.onset_results import OnsetSweep
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
@@ -22,9 +23,6 @@ KINDS = ("checked", "long", "measured")
 # table (the paper's Fig. 11 range).
 FIGURE_HEIGHTS = (None, 1.0, 0.5, 0.25)
 MORE_HEIGHTS = (2.0, 1.5, 0.75)
-X0_VALUES = (0.1, 0.15, 0.2, 0.25, 0.3)  # the paper's Fig. 12 range of the centre of mass
-WORK_HEIGHT = 0.5
-LCO_OFFSET = 0.05
 TRAINING = DOCS / "training"  # the training runs behind the learned controllers: TIER-ALGORITHM-SEED/
 RLLIB = DOCS / "rllib"  # RLlib's training runs (python -m agents.rllib), beside SB3's: TIER-rllib_ppo-SEED/
 TIER_NAMES = ("ideal", "realistic", "disturbed", "hard")
@@ -51,22 +49,23 @@ class Run:
         self.timings: dict[str, tuple[float, str]] = {}  # split -> (seconds, load) of the benchmark runs
 
     @functools.cached_property
-    def onset(self) -> dict:
+    def onset(self) -> OnsetSweep:
         from flutter_env.stability import SweepSettings, onset_sweep
 
         result = onset_sweep(Plate(), list(FIGURE_HEIGHTS), SweepSettings())
         if self.figures:
             from flutter_env import cli
             from flutter_env.onset import CONVENTIONS
+            from flutter_env.onset_figures import onset_figure_data
             from flutter_env.plots import onset_figures
 
-            result["conventions"] = CONVENTIONS
-            (self.out / "onset.json").write_text(cli.to_json(result, indent=2))
-            onset_figures(result, Plate(), self.out)
+            saved = {**result.to_dict(), "conventions": CONVENTIONS}
+            (self.out / "onset.json").write_text(cli.to_json(saved, indent=2))
+            onset_figures(result, onset_figure_data(result), self.out)
         return result
 
     @functools.cached_property
-    def more_onset(self) -> dict:
+    def more_onset(self) -> OnsetSweep:
         from flutter_env.stability import SweepSettings, onset_sweep
 
         return onset_sweep(Plate(), list(MORE_HEIGHTS), SweepSettings())

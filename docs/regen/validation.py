@@ -10,9 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from docs.regen.engine import FIGURE_HEIGHTS, LCO_OFFSET, WORK_HEIGHT, X0_VALUES, Block, Run, load_average, share
+from docs.regen.engine import FIGURE_HEIGHTS, MACHINE, Block, Run, load_average, share
 from flutter_env import Plate
 from flutter_env.cli import signed_percent
+from flutter_env.onset_figures import LCO_OFFSET, WORK_HEIGHT, X0_VALUES  # the figures' study points
+from flutter_env.onset_results import LimitCycle
 from flutter_env.progress import duration
 
 
@@ -133,12 +135,11 @@ def extrapolated(run: Run) -> str:
         "|---|---|---|---|---|---|",
     ]
     for e in entries:
-        h = "∞" if e["H"] is None else f"{e['H']:g}"
-        coarse, fine = (level["V_c"] for level in e["V_c_levels"])
-        rel = signed_percent(e["V_c_extrapolated"] / v_t - 1, 3) if e["H"] is None else ""
-        lines.append(
-            f"| {h} | {coarse:.4f} | {fine:.4f} | {e['V_c_extrapolated']:.4f} | ± {e['error_estimate']:.4f} | {rel} |"
-        )
+        h = "∞" if e.height is None else f"{e.height:g}"
+        coarse, fine = (level.critical_speed for level in e.levels)
+        assert coarse and fine and e.extrapolated and e.error_estimate  # the documented plate flutters everywhere
+        rel = signed_percent(e.extrapolated / v_t - 1, 3) if e.height is None else ""
+        lines.append(f"| {h} | {coarse:.4f} | {fine:.4f} | {e.extrapolated:.4f} | ± {e.error_estimate:.4f} | {rel} |")
     return "\n".join(lines)
 
 
@@ -218,6 +219,21 @@ def throughput(run: Run) -> str:
     return "\n".join(lines) + f"\n\n(measured {time.strftime('%Y-%m-%d')}, {load})"
 
 
+def batch_engines(run: Run) -> str:
+    from benchmarks import bench_batch_engines
+
+    result = bench_batch_engines.measure()
+    rates = result["plate_steps_per_second"]
+    reference = rates["scheduler"]
+    lines = ["| engine | plate-steps/s | relative to the scheduler |", "|---|---|---|"]
+    lines += [f"| {name} | {rate:,.0f} | {rate / reference:.2f} |" for name, rate in rates.items()]
+    lines += [f"| {name} | not built: {why} | |" for name, why in result["refused"].items()]
+    return "\n".join(lines) + (
+        f"\n\n({result['plates']} plates, {result['threads']} threads, medians of {result['repeats']} rounds of "
+        f"{result['steps']} steps; measured {result['date']} on {MACHINE}, load average {result['load']:.1f})"
+    )
+
+
 def gust_tables(run: Run) -> str:
     from benchmarks import gust_validation
 
@@ -234,18 +250,18 @@ def gust_tables(run: Run) -> str:
     return "\n\n".join(parts)
 
 
-def _lco_cells(cycle: dict, k: bool) -> str:
-    text = f"{cycle['pitch_amplitude']:.3f}, {cycle['plunge_amplitude']:.3f}"
+def _lco_cells(cycle: LimitCycle, k: bool) -> str:
+    text = f"{cycle.pitch_amplitude:.3f}, {cycle.plunge_amplitude:.3f}"
     if k:
-        text += f", {cycle['frequency']:.3f}"
-    return text + (" (ground)" if cycle["ground_strike"] else "")
+        text += f", {cycle.frequency:.3f}"
+    return text + (" (ground)" if cycle.ground_strike else "")
 
 
 def onset_sweep(run: Run) -> str:
     from flutter_env.stability import limit_cycle
 
     rows = sorted(
-        run.onset["results"] + run.more_onset["results"], key=lambda r: -math.inf if r["H"] is None else -r["H"]
+        run.onset.heights + run.more_onset.heights, key=lambda r: -math.inf if r.height is None else -r.height
     )
     lines = [
         "| H | V_c (damping) | V_c (Eq. 12) | LCO at V_c + 0.03: pitch, plunge (c), k | LCO at V_c + 0.06 "
@@ -253,29 +269,29 @@ def onset_sweep(run: Run) -> str:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        h = "∞" if r["H"] is None else f"{r['H']:g}"
-        if r["V_c_damping"] is None:
-            lines.append(f"| {h} | {r['note']} | | | | |")
+        h = "∞" if r.height is None else f"{r.height:g}"
+        if r.critical_speed is None or r.critical_speed_uncertainty is None:
+            lines.append(f"| {h} | {r.note} | | | | |")
             continue
-        if r["V_c_damping"] > 2.1:
+        if r.critical_speed > 2.1:
             at21 = "decays (below V_c)"
         else:
-            cycle = limit_cycle(2.1, r["H"])
+            cycle = limit_cycle(2.1, r.height)
             at21 = "strikes the ground" if cycle.ground_strike else f"{cycle.pitch_amplitude:.3f}"
-        eq12 = "−" if r["V_c_eq12"] is None else f"{r['V_c_eq12']:.4f}"
+        eq12 = "−" if r.critical_speed_eq12 is None else f"{r.critical_speed_eq12:.4f}"
         lines.append(
-            f"| {h} | {r['V_c_damping']:.4f} ± {r['V_c_damping_uncertainty']:.4f} | {eq12} | "
-            f"{_lco_cells(r['lco'][0], True)} | {_lco_cells(r['lco'][1], False)} | {at21} |"
+            f"| {h} | {r.critical_speed:.4f} ± {r.critical_speed_uncertainty:.4f} | {eq12} | "
+            f"{_lco_cells(r.lco[0], True)} | {_lco_cells(r.lco[1], False)} | {at21} |"
         )
-    far = next(r for r in rows if r["H"] is None)
-    low = rows[-1]
-    highest = rows[1]
+    far = next(r for r in rows if r.height is None)
+    low, highest = rows[-1], rows[1]
+    assert far.critical_speed and low.critical_speed and highest.critical_speed and low.height  # all flutter
     lines += [
         "",
-        f"V_c falls monotonically from {far['V_c_damping']:.3f} without ground to {low['V_c_damping']:.3f} at "
-        f"H = {low['H']:g}, already {share(1 - highest['V_c_damping'] / far['V_c_damping'])} below its "
-        f"far-field value at H = {highest['H']:g}. Near the ground the flutter frequency rises (k = "
-        f"{far['lco'][0]['frequency']:.3f} → {low['lco'][0]['frequency']:.3f}).",
+        f"V_c falls monotonically from {far.critical_speed:.3f} without ground to {low.critical_speed:.3f} at "
+        f"H = {low.height:g}, already {share(1 - highest.critical_speed / far.critical_speed)} below its "
+        f"far-field value at H = {highest.height:g}. Near the ground the flutter frequency rises (k = "
+        f"{far.lco[0].frequency:.3f} → {low.lco[0].frequency:.3f}).",
     ]
     return "\n".join(lines)
 
@@ -301,8 +317,9 @@ def onset_time(run: Run) -> str:
 def work_per_cycle(run: Run) -> str:
     from flutter_env.stability import imposed_motion_comparison
 
-    row = next(r for r in run.onset["results"] if r["H"] == WORK_HEIGHT)
-    v = row["V_c_damping"] + LCO_OFFSET
+    v_c = run.onset.at(WORK_HEIGHT).critical_speed
+    assert v_c is not None  # the plate flutters at every documented height
+    v = v_c + LCO_OFFSET
     _, _, _, (near, far) = imposed_motion_comparison(Plate(), v, WORK_HEIGHT)
     return "\n".join(
         [
@@ -331,10 +348,10 @@ def x0_table(run: Run) -> str:
 
         boundary_map_figure(result, run.out / "boundary_map.png")
     lines = ["| x0 | " + " | ".join(f"{x:.2f}" for x in X0_VALUES) + " |", "|---" * (len(X0_VALUES) + 1) + "|"]
-    lines.append("| Theodorsen | " + " | ".join(f"{v:.4f}" for v in result["theodorsen"]) + " |")
+    lines.append("| Theodorsen | " + " | ".join(f"{v:.4f}" for v in result.theodorsen if v is not None) + " |")
     for j, h in enumerate(FIGURE_HEIGHTS):
         name = "no ground" if h is None else f"H = {h:g}"
-        cells = ["−" if row[j] is None else f"{row[j]:.4f}" for row in result["V_c"]]
+        cells = ["−" if row[j] is None else f"{row[j]:.4f}" for row in result.critical_speeds]
         lines.append(f"| time domain, {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -351,6 +368,7 @@ BLOCKS = [
     Block("far_wake", "validation.md", "long", far_wake),
     Block("speed", "validation.md", "measured", speed),
     Block("throughput", "validation.md", "measured", throughput),
+    Block("batch_engines", "design.md", "measured", batch_engines),
     Block("gust_tables", "validation.md", "checked", gust_tables),
     Block("onset_time", "validation.md", "measured", onset_time),
     Block("onset_sweep", "validation.md", "checked", onset_sweep),
