@@ -47,7 +47,7 @@ class TrainConfig:
     # PPO (Stable-Baselines3 names)
     learning_rate: float = 6e-4  # with batch 512: 3e-4 left the 1M-step policy's closed-loop flutter speed near 3
     n_steps: int = 128  # per plate: 2048 samples per update, as 1024 x 2 before
-    batch_size: int = 512  # 4 minibatches an epoch: half the optimiser steps of 256 (PPO at 5,000+ steps/s, not 4,100)
+    batch_size: int = 512  # 4 minibatches an epoch: half the optimiser steps of 256, so PPO trains faster
     n_epochs: int = 10
     gamma: float = 0.995
     gae_lambda: float = 0.95

@@ -2,21 +2,22 @@
 parallel over plates on threads (the batched vector env's engine; nothing of RL here).
 
 The plates' configurations, states and work areas live in numba typed Lists that persist between
-steps (passing them costs 3 us; unboxing 16 plates' NamedTuples afresh cost 110 us a step, all of
-it under the GIL), and a slot is replaced only when its plate's objects change (a reset, a grown
-wake). On threads, the plates are split into contiguous chunks (``CHUNKS_PER_THREAD`` per
-thread, one plate each at 16 plates on 2 threads); each chunk is stepped in one compiled call
-that holds no GIL (numba's parallel loops take only arrays and
-scalars, not the typed states, so the threads are Python's, each running machine code). The
-calling thread is one of the ``num_threads``: it and ``num_threads - 1`` workers claim the chunks
-in turn, so a core that runs slow (a shared machine) takes fewer, and between its chunks the
-calling thread finishes (the Python around the physics) those already computed.
+steps (passing them is cheap; unboxing the plates' NamedTuples afresh at every step cost a large
+share of a step, all of it under the GIL), and a slot is replaced only when its plate's objects
+change (a reset, a grown wake). On threads, the plates are split into contiguous chunks
+(``CHUNKS_PER_THREAD`` per thread, one plate each at 16 plates on 2 threads); each chunk is
+stepped in one compiled call that holds no GIL (the threads are Python's, each running machine
+code; a numba ``prange`` loop over the plates and a plain thread pool were measured against this
+scheduler, see docs/design.md). The calling thread is one of the ``num_threads``: it and
+``num_threads - 1`` workers claim the chunks in turn, so a core that runs slow (a shared machine)
+takes fewer, and between its chunks the calling thread finishes (the Python around the physics)
+those already computed.
 
 The workers never take the GIL while steps follow each other: each waits for the next step in
 machine code, polling a shared word that holds the step's generation and its next unclaimed
 chunk, for ``WAIT_POLLS`` polls (about a millisecond, longer than the policy's forward pass
-between two steps of training) before it sleeps on an event. Waking a sleeping thread took about
-140 us a step on the development machine, more than a tenth of a 16-plate step. A sleeping worker
+between two steps of training) before it sleeps on an event: waking a sleeping thread costs a
+sizeable share of a step, and polling costs nothing a step needs. A sleeping worker
 is woken by the next step and joins it when it can; chunks it does not reach are the calling
 thread's. What a worker raises is raised again in the calling thread.
 
@@ -46,8 +47,7 @@ __all__ = ["SimulationBatch", "step_batch"]
 
 # chunks of plates per thread: with more than one, a slow core takes fewer of them and the calling
 # thread finishes the first chunks' plates while the others compute the rest; small chunks share
-# best (16 plates on 2 threads, each case twice in one run of 15 alternating rounds: 14,986 /
-# 15,417 steps/s with 8, against 14,803 / 14,710 with 2 and 14,187 / 14,447 with 4)
+# best (8 was measured faster than 2 and 4 at 16 plates on 2 threads)
 CHUNKS_PER_THREAD = 8
 
 # the words of sync: generation << CHUNK_BITS | next chunk to claim; the stop flag; a worker's failure
@@ -55,7 +55,7 @@ CLAIM, STOP, FAILED = 0, 1, 2
 CHUNK_BITS = 24  # up to 16 million chunks; the generation (steps of the batch) has 39 bits
 CHUNK_MASK = (1 << CHUNK_BITS) - 1
 
-# polls of a waiting worker before it sleeps: 1.2 ms on the development machine (0.6 ns a poll)
+# polls of a waiting worker before it sleeps: about a millisecond on a current core
 WAIT_POLLS = 2_000_000
 # a worker steps as many chunks as it can claim
 ANY_NUMBER = np.iinfo(np.int64).max
@@ -155,7 +155,7 @@ def serve(
     ``mine`` (int64, ``(2,)``) is the caller's own: the last generation seen, and the chunk it
     is stepping (-1 between chunks; an error leaves it set). A worker's loop and the calling
     thread's one chunk at a time (``polls = most = 1``) are this one kernel, because each entry
-    point compiles the whole step again (3 to 7 s on the development machine).
+    point compiles the whole step again (seconds).
     """
     n_chunks = bounds.shape[0] - 1
     idle = stepped = 0

@@ -19,9 +19,9 @@ once more. The helpers that only the step calls are therefore inlined into it
 and :mod:`~flutter_env.structure`), only the wake's advance, the load solution and the kernels
 are compiled on their own, one step function serves free and prescribed motion and the initial
 level, and no call passes a literal integer or boolean (numba compiles a callee once more for
-each). With the array copies of :mod:`~flutter_env.arrays` this took a first step's compilation
-from 88 s to 39 s, side by side on the development machine
-(``benchmarks/bench_revisions.py --compile``); trajectories are bit-identical.
+each). With the array copies of :mod:`~flutter_env.arrays` this more than halved a first step's
+compilation (``benchmarks/bench_revisions.py --compile`` times two trees side by side);
+trajectories are bit-identical.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def compiled(kernel, *args) -> Callable:
     """The machine-code entry of ``kernel`` for the types of ``args``, compiled if need be.
 
     Calling it skips numba's per-call typing of the arguments, which for the nested NamedTuples
-    of :mod:`flutter_env.state` cost about 10 us (8 % of a step when it was measured). Valid for
+    of :mod:`flutter_env.state` costs a noticeable share of a step. Valid for
     arguments of the same types only: the state's constructors make every array C-contiguous
     float64 (or int64 or complex128) of fixed dimensions, so a state grown, copied or loaded keeps
     its types.

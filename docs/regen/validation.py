@@ -220,18 +220,37 @@ def throughput(run: Run) -> str:
 
 
 def batch_engines(run: Run) -> str:
-    from benchmarks import bench_batch_engines
+    """The batch engine against a thread pool and prange, as ``benchmarks/bench_batch_engines.py``
+    measured them (``--out docs/figures/batch_engines.json``)."""
+    import json
 
-    result = bench_batch_engines.measure()
-    rates = result["plate_steps_per_second"]
-    reference = rates["scheduler"]
-    lines = ["| engine | plate-steps/s | relative to the scheduler |", "|---|---|---|"]
-    lines += [f"| {name} | {rate:,.0f} | {rate / reference:.2f} |" for name, rate in rates.items()]
-    lines += [f"| {name} | not built: {why} | |" for name, why in result["refused"].items()]
-    return "\n".join(lines) + (
-        f"\n\n({result['plates']} plates, {result['threads']} threads, medians of {result['repeats']} rounds of "
-        f"{result['steps']} steps; measured {result['date']} on {MACHINE}, load average {result['load']:.1f})"
-    )
+    from docs.regen.engine import FIGURES
+
+    record = FIGURES / "batch_engines.json"
+    if not record.exists():
+        return (
+            "(not measured yet: run `python benchmarks/bench_batch_engines.py --out docs/figures/batch_engines.json`)"
+        )
+    result = json.loads(record.read_text())
+    rates, env = result["plate_steps_per_second"], result["env_steps_per_second"]
+    same = result["same_trajectories"]
+    lines = ["| engine | physics and bookkeeping, plate-steps/s | relative | same states, bit for bit |",
+             "|---|---|---|---|"]  # fmt: skip
+    lines += [f"| {name} | {rate:,.0f} | {rate / rates['scheduler']:.2f} | {'yes' if same[name] else 'no'} |"
+              for name, rate in rates.items()]  # fmt: skip
+    lines += [f"| {name} | not built: {why} | | |" for name, why in result["refused"].items()]
+    lines += [
+        "",
+        "| engine in the batched vector env | env steps/s | relative |",
+        "|---|---|---|",
+        *(f"| {name} | {rate:,.0f} | {rate / env['scheduler']:.2f} |" for name, rate in env.items()),
+        "",
+        f"({result['plates']} plates, {result['threads']} threads, medians of {result['repeats']} alternating rounds "
+        f"of {result['steps']} steps; the two envs' observations are "
+        f"{'the same' if result['env_same_observations'] else 'NOT the same'} bit for bit; measured {result['date']} "
+        f"on {MACHINE}, load average {result['load']:.1f})",
+    ]
+    return "\n".join(lines)
 
 
 def gust_tables(run: Run) -> str:
