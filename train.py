@@ -59,35 +59,13 @@ def controller_factory(config: TrainConfig):
     return make, schedule
 
 
-def train(
-    config: TrainConfig,
-    out: Path,
-    tensorboard: bool = False,
-    progress: bool = True,
-    stop: str = "validation",
-) -> dict:
-    """Train and save. ``stop``: ``"validation"`` (when the validation split is passed),
-    ``"target"`` (the near-ground target of ``agents.target``) or ``"budget"`` (all of
-    ``config.total_timesteps``). Returns what happened: steps, seconds, when the stop criterion
-    was met, the best validation and the files written."""
-    import torch
+def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = None):
+    """PPO (SB3) on ``config``'s training env: the batched vector env (or a process per plate),
+    around the gain-scheduled LQG of ``schedule`` for a residual policy, monitored and normalised
+    as ``config`` says; SB3's logger writes nothing unless ``tensorboard`` names a folder."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-    from agents.progress import Log, ProgressCallback
-    from agents.selection import ValidationCallback
-    from agents.target import TargetCallback
-    from flutter_env.envs.tiers import warm_starts
-
-    torch.set_num_threads(1)  # the cores belong to the environments; the MLP is small
-    out.mkdir(parents=True, exist_ok=True)
-    config.save(out / "config.json")
-    log = Log(out / "train.log")
-    log(f"train.py: {config.algo} on the {config.task} tier; computing the envelope's starts (cached after the "
-        "first run), then compiling and training")  # fmt: skip
-    warm_starts(config.env_arguments(), log_file=out / "train.log" if progress else None)
-    make_controller, schedule = controller_factory(config)
     if config.vec == "batched":  # every plate's physics in one process, on config.num_threads threads
         from flutter_env.envs.sb3 import SB3VecEnv
         from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
@@ -114,13 +92,45 @@ def train(
         env=venv,
         seed=config.seed,
         verbose=0,
-        tensorboard_log=str(out / "tensorboard") if tensorboard else None,
+        tensorboard_log=None if tensorboard is None else str(tensorboard),
         **config.ppo_arguments(),
     )
-    if not tensorboard:  # SB3's own default logger would leave an empty folder in the temp dir at every run
+    if tensorboard is None:  # SB3's own default logger would leave an empty folder in the temp dir at every run
         from stable_baselines3.common.logger import Logger
 
         model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def train(
+    config: TrainConfig,
+    out: Path,
+    tensorboard: bool = False,
+    progress: bool = True,
+    stop: str = "validation",
+) -> dict:
+    """Train and save. ``stop``: ``"validation"`` (when the validation split is passed),
+    ``"target"`` (the near-ground target of ``agents.target``) or ``"budget"`` (all of
+    ``config.total_timesteps``). Returns what happened: steps, seconds, when the stop criterion
+    was met, the best validation and the files written."""
+    import torch
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    from agents.progress import Log, ProgressCallback
+    from agents.selection import ValidationCallback
+    from agents.target import TargetCallback
+    from flutter_env.envs.tiers import warm_starts
+
+    torch.set_num_threads(1)  # the cores belong to the environments; the MLP is small
+    out.mkdir(parents=True, exist_ok=True)
+    config.save(out / "config.json")
+    log = Log(out / "train.log")
+    log(f"train.py: {config.algo} on the {config.task} tier; computing the envelope's starts (cached after the "
+        "first run), then compiling and training")  # fmt: skip
+    warm_starts(config.env_arguments(), log_file=out / "train.log" if progress else None)
+    make_controller, schedule = controller_factory(config)
+    model = make_model(config, schedule, out / "tensorboard" if tensorboard else None)
+    venv = model.get_env()
     every = max(config.eval_every // config.n_envs, 1)
     spec = config.policy_file()
     validation = ValidationCallback(config.validate_every, spec, config.task, make_controller,

@@ -39,18 +39,13 @@ RLLIB_CASES = {  # name -> (env runners, plates per runner)
 def sb3_case(task: str):
     """train.py's PPO on its batched env; returns a function that trains one block, giving its steps."""
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecMonitor
 
     from agents.config import TrainConfig
-    from flutter_env.envs.sb3 import SB3VecEnv
-    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+    from train import make_model
 
     torch.set_num_threads(1)  # as train.py: the cores belong to the environments
-    config = TrainConfig.for_task(task)
-    plates = PlateFlutterGroundVectorEnv(num_envs=config.n_envs, num_threads=config.num_threads,
-                                         max_episode_steps=config.episode_steps, **config.env_arguments())  # fmt: skip
-    model = PPO(env=VecMonitor(SB3VecEnv(plates)), seed=0, verbose=0, **config.ppo_arguments())
+    config = TrainConfig.for_task(task)  # seed 0
+    model = make_model(config)
     block = UPDATES * config.n_steps * config.n_envs
 
     def train() -> int:
