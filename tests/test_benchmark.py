@@ -10,7 +10,7 @@ import pytest
 
 import flutter_env  # noqa: F401  (registers the ids)
 from agents.baselines import DESIGN_POINT, SCHEDULE_LENGTH, SCHEDULE_WEIGHTS, build_controllers, tier_schedule
-from agents.benchmark import REFERENCE, envelope_searches, evaluate_case, run_benchmark
+from agents.benchmark import REFERENCE, envelope_searches, evaluate_case
 from agents.controllers import GainScheduledLQG, OpenLoop, VelocityFeedback
 from agents.episodes import SEARCH, closed_loop_flutter_speed, recovers, recovery_envelope, run_episode
 from agents.linear_model import LinearModel, identify
@@ -311,9 +311,11 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     from agents.benchmark import BenchmarkResult
     from agents.evaluate import main
 
+    # the shortest episodes the scores allow: the released policies' success over whole episodes,
+    # on every tier, is checked where the docs' validation results are (tests/test_docs.py)
     learned = committed_controller("realistic").name  # the released policy: "ppo", "residual_ppo", ...
     out = tmp_path / "ev"
-    assert main(["--tiers", "realistic", "--out", str(out)]) == 0  # 2000 steps an episode, by default
+    assert main(["--tiers", "realistic", "--steps", "600", "--out", str(out)]) == 0
     text = (out / "evaluation.json").read_text()
     data = json.loads(text, parse_constant=lambda c: pytest.fail(c))
     assert data["benchmark_version"] == 2 and data["split"] == "validation" and data["reference"] == REFERENCE
@@ -326,11 +328,8 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
         assert (row["probability_of_improvement"] is None) == (name == REFERENCE)
     episode = data["cases"][0]["scores"][learned][0]
     assert {"recovery", "regulation", "effort", "normalised", "success"} <= set(episode)
-    result = BenchmarkResult.from_json(text)
-    assert result.to_dict() == data  # typed, and back
+    assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
     assert len(data["margins"]) == 24
-    # the released realistic policy (with its LQG, if residual) succeeds on every fluttering case
-    assert_succeeds_on_every_fluttering_case(result, learned)
 
 
 def test_envelope_searches_are_chosen_by_name_or_by_tier_and_name():
@@ -377,21 +376,3 @@ def test_envelope_cells_are_the_draws_of_the_tier():
     env = make_tier("realistic", start="disturbance")
     draws = {(info["reduced_speed"], info["height"]) for info in (env.reset(seed=s)[1] for s in range(300))}
     assert draws <= cells and len(cells) == 11 * 16 + 11
-
-
-def assert_succeeds_on_every_fluttering_case(result, name: str) -> None:
-    for case in result.cases:
-        for score in case.scores[name]:
-            assert score.success or not case.fluttering, (case.description, score)
-            if case.fluttering:  # resting at zero pitch
-                assert abs(score.regulation.pitch_offset) <= 0.0005, (case.description, score.regulation)
-
-
-@pytest.mark.slow
-def test_committed_ideal_policy_succeeds_on_every_fluttering_validation_case():
-    # the realistic tier's released policy is held to the same in the evaluate CLI's test
-    from agents.baselines import committed_controller
-
-    ppo = committed_controller("ideal")
-    result = run_benchmark({"ideal": {"open_loop": OpenLoop(), "ppo": ppo}}, "validation", 2000, n_jobs=2)
-    assert_succeeds_on_every_fluttering_case(result, "ppo")

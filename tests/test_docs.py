@@ -61,5 +61,18 @@ def test_unknown_block_is_a_usage_error(capsys):
 def test_the_numbers_quoted_in_docs_are_what_the_code_produces():
     module = regenerate()
     checked = [b for b in module.BLOCKS if b.kind == "checked"]
-    differences = module.check(checked)
+    run = module.Run(figures=False)
+    differences = module.check(checked, run)
     assert not differences, "\n".join(differences) + "\n(regenerate with: python docs/regenerate.py)"
+    # the validation split those blocks quote (every tier, 2000 steps an episode): the ideal and
+    # realistic tiers' released policies (with the LQG, if residual) succeed on every fluttering
+    # case and rest at zero pitch there
+    from agents.baselines import committed_controller
+
+    result = run.evaluation
+    for tier in ("ideal", "realistic"):
+        learned = committed_controller(tier).name
+        for case in (c for c in result.cases if c.tier == tier and c.fluttering):
+            for score in case.scores[learned]:
+                assert score.success, (tier, case.description, score)
+                assert abs(score.regulation.pitch_offset) <= 0.0005, (tier, case.description, score.regulation)

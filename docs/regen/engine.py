@@ -61,7 +61,9 @@ class Run:
 
             saved = {**result.to_dict(), "conventions": CONVENTIONS}
             (self.out / "onset.json").write_text(cli.to_json(saved, indent=2))
-            onset_figures(result, onset_figure_data(result), self.out)
+            data = onset_figure_data(result)
+            data.save(self.out / "onset_figures.npz")  # to redraw from (not committed: it holds whole histories)
+            onset_figures(result, data, self.out)
         return result
 
     @functools.cached_property
