@@ -110,7 +110,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, default=Path("runs/onset"), help="output folder (default runs/onset)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
-    parser.add_argument("--plots", action="store_true", help="also write the figures (PNG) to --out")
+    parser.add_argument(
+        "--plots",
+        action="store_true",
+        help="also write the figures (PNG, PDF) and the simulations they are drawn from (onset_figures.npz) to --out",
+    )
     args = parser.parse_args(argv)
     try:
         plate = Plate(mu=args.mu, sigma=args.sigma, r2=args.r2, a=args.a, x0=args.x0)
