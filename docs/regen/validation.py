@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from docs.regen.engine import FIGURE_HEIGHTS, MACHINE, Block, Run, load_average, share
+from docs.regen.engine import FIGURE_HEIGHTS, FIGURES, MACHINE, Block, Run, load_average, share
 from flutter_env import Plate
 from flutter_env.cli import signed_percent
 from flutter_env.onset_figures import LCO_OFFSET, WORK_HEIGHT, X0_VALUES  # the figures' study points
@@ -137,7 +137,8 @@ def extrapolated(run: Run) -> str:
     for e in entries:
         h = "∞" if e.height is None else f"{e.height:g}"
         coarse, fine = (level.critical_speed for level in e.levels)
-        assert coarse and fine and e.extrapolated and e.error_estimate  # the documented plate flutters everywhere
+        # the documented plate flutters at every height, on both lattices
+        assert None not in (coarse, fine, e.extrapolated, e.error_estimate)
         rel = signed_percent(e.extrapolated / v_t - 1, 3) if e.height is None else ""
         lines.append(f"| {h} | {coarse:.4f} | {fine:.4f} | {e.extrapolated:.4f} | ± {e.error_estimate:.4f} | {rel} |")
     return "\n".join(lines)
@@ -224,8 +225,6 @@ def batch_engines(run: Run) -> str:
     measured them (``--out docs/figures/batch_engines.json``)."""
     import json
 
-    from docs.regen.engine import FIGURES
-
     record = FIGURES / "batch_engines.json"
     if not record.exists():
         return (
@@ -304,7 +303,7 @@ def onset_sweep(run: Run) -> str:
         )
     far = next(r for r in rows if r.height is None)
     low, highest = rows[-1], rows[1]
-    assert far.critical_speed and low.critical_speed and highest.critical_speed and low.height  # all flutter
+    assert None not in (far.critical_speed, low.critical_speed, highest.critical_speed, low.height)  # all flutter
     lines += [
         "",
         f"V_c falls monotonically from {far.critical_speed:.3f} without ground to {low.critical_speed:.3f} at "
@@ -367,7 +366,7 @@ def x0_table(run: Run) -> str:
 
         boundary_map_figure(result, run.out / "boundary_map.png")
     lines = ["| x0 | " + " | ".join(f"{x:.2f}" for x in X0_VALUES) + " |", "|---" * (len(X0_VALUES) + 1) + "|"]
-    lines.append("| Theodorsen | " + " | ".join(f"{v:.4f}" for v in result.theodorsen if v is not None) + " |")
+    lines.append("| Theodorsen | " + " | ".join("−" if v is None else f"{v:.4f}" for v in result.theodorsen) + " |")
     for j, h in enumerate(FIGURE_HEIGHTS):
         name = "no ground" if h is None else f"H = {h:g}"
         cells = ["−" if row[j] is None else f"{row[j]:.4f}" for row in result.critical_speeds]
