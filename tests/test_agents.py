@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, assert_usage_error, closed_port
 
-from agents.baselines import DESIGN_POINT, policy_directory
+from agents.baselines import DESIGN_POINT, committed_controller, policy_directory
 from agents.benchmark import evaluate_case
 from agents.controllers import LQG, OpenLoop, PolicyController, VelocityFeedback
 from agents.linear_model import identify
@@ -19,7 +19,9 @@ from agents.splits import Case
 from flutter_env.analysis import zero_crossing
 from flutter_env.stability import critical_speed_from_damping
 
-DEFAULT_POLICY = policy_directory("ideal")
+# A committed PPO run (an MLP policy on its own), for what any policy file must do; the released
+# policies' own performance is checked through `committed_controller`, whatever their algorithm.
+PPO_POLICY = ROOT / "docs" / "training" / "ideal-ppo-2"
 
 
 pytestmark = pytest.mark.usefixtures("shared_cache")
@@ -43,7 +45,7 @@ def test_controllers_obey_the_action_bounds(design_model, rng):
         OpenLoop(),
         VelocityFeedback(2.0, -4.0),
         LQG(design_lqg(design_model)),
-        PolicyController(DEFAULT_POLICY),
+        PolicyController(PPO_POLICY),
     ]
     for controller in controllers:
         controller.reset()
@@ -96,22 +98,23 @@ def test_train_runs_end_to_end_and_writes_a_loadable_model(tmp_path):
     assert controller.predict(np.zeros(6, dtype=np.float32)).shape == (1,)
 
 
-def test_committed_policy_holds_a_disturbed_plate():
+def test_released_ideal_policy_holds_a_disturbed_plate():
     from flutter_env import InitialState
     from flutter_env.envs import PlateFlutterGroundEnv
 
-    controller = PolicyController(DEFAULT_POLICY)
+    controller = committed_controller("ideal")
     thetas = {}
-    for name, policy in (("ppo", controller), ("open_loop", OpenLoop())):
+    for name, policy in (("released", controller), ("open_loop", OpenLoop())):
         env = PlateFlutterGroundEnv(start="disturbance", **policy.env_arguments)
-        obs, _ = env.reset(seed=0, options={"initial_state": InitialState(theta=0.05)})
+        obs, info = env.reset(seed=0, options={"initial_state": InitialState(theta=0.05)})
+        policy.reset(info)
         history = []
         for _ in range(600):
             obs, _, terminated, _, info = env.step(policy.predict(obs))
             history.append(info["theta"])
             assert not terminated
         thetas[name] = np.abs(history[-150:]).max()  # the last flutter cycle
-    assert thetas["ppo"] < 0.01 < thetas["open_loop"]
+    assert thetas["released"] < 0.01 < thetas["open_loop"]
 
 
 def test_a_cache_error_is_not_taken_for_a_missing_cycle(monkeypatch):
@@ -126,7 +129,7 @@ def test_a_cache_error_is_not_taken_for_a_missing_cycle(monkeypatch):
 def test_policy_controller_travels_to_worker_processes():
     import pickle
 
-    controller = PolicyController(DEFAULT_POLICY)
+    controller = PolicyController(PPO_POLICY)
     clone = pickle.loads(pickle.dumps(controller))
     obs = np.linspace(-0.3, 0.5, len(controller.observations)).astype(np.float32)
     np.testing.assert_array_equal(clone.predict(obs), controller.predict(obs))
@@ -138,10 +141,10 @@ def test_missing_policy_tells_what_to_do(tmp_path):
 
 
 @pytest.mark.slow
-def test_committed_ppo_policy_meets_the_near_ground_target():
+def test_released_ideal_policy_meets_the_near_ground_target():
     from agents.target import meets_target
 
-    result = meets_target(PolicyController(DEFAULT_POLICY))
+    result = meets_target(committed_controller("ideal"))
     assert result.met and not result.ground_strike, result
 
 
@@ -275,7 +278,7 @@ def test_reward_threshold_separates_suppression_from_the_open_loop_and_gaming_pr
     threshold = gym.spec("PlateFlutterGround-v0").reward_threshold
     controllers = {
         "lqg": LQG(design_lqg(design_model)),
-        "ppo": PolicyController(DEFAULT_POLICY),
+        "released": committed_controller("ideal"),
         "open_loop": OpenLoop(),
         **{name: probe for name, probe in probes("ideal").items() if name != "biased_lqg"},
     }
@@ -291,9 +294,9 @@ def test_reward_threshold_separates_suppression_from_the_open_loop_and_gaming_pr
                 obs, reward, terminated, truncated, _ = env.step(controller.predict(obs))
                 total, done = total + reward, terminated or truncated
             episode.append(total)
-        returns[name] = min(episode) if name in ("lqg", "ppo") else max(episode)
-    assert returns["lqg"] >= threshold and returns["ppo"] >= threshold, returns
-    assert max(returns[name] for name in controllers if name not in ("lqg", "ppo")) < threshold, returns
+        returns[name] = min(episode) if name in ("lqg", "released") else max(episode)
+    assert returns["lqg"] >= threshold and returns["released"] >= threshold, returns
+    assert max(returns[name] for name in controllers if name not in ("lqg", "released")) < threshold, returns
 
 
 @pytest.mark.parametrize(
@@ -412,7 +415,7 @@ def test_an_evaluation_after_other_pool_work_restarts_no_worker():
     assert Parallel(n_jobs=2)(delayed(_light_job)(i) for i in range(4)) == [0, 1, 2, 3]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        controllers = {"ideal": {"open_loop": OpenLoop(), "ppo": PolicyController(DEFAULT_POLICY)}}
+        controllers = {"ideal": {"open_loop": OpenLoop(), "ppo": PolicyController(PPO_POLICY)}}
         result = run_benchmark(controllers, "validation", 600, n_jobs=2)
     assert len(result.cases) == 8
     assert not [w for w in caught if "worker stopped" in str(w.message)]

@@ -256,6 +256,36 @@ def test_recovery_is_judged_on_the_large_disturbance(small_schedule):
     assert recovers(controller, "realistic", 2.05, 0.5)
 
 
+def test_headroom_probes_amplify_the_lqg_or_damp_large_motion_at_full_moment(small_schedule, rng):
+    from agents.headroom import AmplifiedLQG, SwitchedLQG
+
+    observations = ("h", "theta", "theta_rate", *OPERATING_POINT)
+    reference = GainScheduledLQG(small_schedule, observations)
+    amplified = AmplifiedLQG(2.0, small_schedule, observations)
+    switched = SwitchedLQG(0.1, small_schedule, observations)
+    full = 0
+    for step in range(40):
+        # an ordinary motion, and a large one (0.2 rad) every fourth step, at V = 2.1, H = 0.5
+        pitch = 0.2 if step % 4 == 0 else rng.normal(0.0, 0.01)
+        obs = np.array([rng.normal(0.0, 0.01), pitch, rng.normal(0.0, 0.05), 2.1, 0.5], dtype=np.float32)
+        command = reference.commands(obs)[0]
+        reference.applied(np.clip([command], -1.0, 1.0))
+        assert amplified.predict(obs)[0] == pytest.approx(np.clip(2.0 * command, -1.0, 1.0), abs=1e-6)
+        amplified.applied(np.clip([command], -1.0, 1.0))  # keep its filters on the reference's inputs
+        action = switched.predict(obs)[0]
+        if abs(pitch) > 0.1:
+            assert action == (-1.0 if obs[2] > 0 else 1.0)
+            full += 1
+        else:
+            assert action == pytest.approx(np.clip(command, -1.0, 1.0), abs=1e-6)
+        switched.applied(np.clip([command], -1.0, 1.0))
+    assert full == 10
+    with pytest.raises(ValueError, match="gain"):
+        AmplifiedLQG(float("nan"), small_schedule, observations)
+    with pytest.raises(ValueError, match="pitch"):
+        SwitchedLQG(-0.1, small_schedule, observations)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("height", [0.5, None])
 def test_flutter_speed_search_finds_the_open_loop_flutter_speed(height):

@@ -292,17 +292,25 @@ def released_models(run: Run) -> str:
 
 def targets(run: Run) -> str:
     """Issue 27's targets on the test split: the best learned algorithm (all its seeds) against the
-    gain-scheduled LQG."""
+    gain-scheduled LQG. The algorithm is chosen on the validation split (the mean of its runs' kept
+    policies' validation scores), never on the test split it is reported on."""
     from agents.aggregates import difference
+    from agents.release import runs_of
 
     result = run.test_evaluation
-    lines = ["| tier | best learned (all seeds) | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | strikes where the LQG "
-             "has none | cases within 2 % of the LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| tier | best learned (all seeds), chosen on validation | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | "
+             "strikes where the LQG has none | cases within 2 % of the LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+    notes: list[str] = []
     for tier in result.tiers:
         groups = [n for n in result.aggregates[tier] if n.endswith(" (seeds)")]
         if not groups:
             continue
-        best = max(groups, key=lambda n: result.aggregates[tier][n].iqm.value)
+        validation: dict[str, list[float]] = {}
+        for folder in runs_of(TRAINING, tier):
+            metadata = json.loads((folder / "policy.json").read_text())
+            kept = metadata["training"]["validation"]["mean_score"]
+            validation.setdefault(f"{metadata['algorithm']} (seeds)", []).append(kept)
+        best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         cases = [c for c in result.cases if c.tier == tier and c.fluttering]
         members = [m for m in result.controllers(tier) if m.startswith(best.split(" (")[0] + "@")]
@@ -310,11 +318,64 @@ def targets(run: Run) -> str:
         struck = sum(any(s.recovery.ground_strike for m in members for s in c.scores[m]) and not lqg_struck[c.case]
                      for c in cases)  # fmt: skip
         reference = {c.case: np.mean([s.normalised for s in c.scores[result.reference]]) for c in cases}
-        close = sum(np.mean([s.normalised for m in members for s in c.scores[m]]) >= reference[c.case]
-                    - 0.02 * abs(reference[c.case]) for c in cases)  # fmt: skip
+        learned = {c.case: np.mean([s.normalised for m in members for s in c.scores[m]]) for c in cases}
+        close = sum(learned[c.case] >= reference[c.case] - 0.02 * abs(reference[c.case]) for c in cases)
+        if tier == "ideal":  # its target: not below the LQG anywhere inside the envelope
+            inside = [c.case for c in cases if c.category == "envelope"]
+            below = [reference[k] - learned[k] for k in inside if learned[k] < reference[k]]
+            shortfall = f", by at most {max(below):.4f}" if below else ""
+            notes.append(f"On the ideal tier, {_name(best)} (the mean over seeds and training seeds) is below the "
+                         f"LQG in {len(below)} of the {len(inside)} envelope cases{shortfall}.")  # fmt: skip
         lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
                      f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
                      f"{struck} of {len(cases)} | {close / len(cases):.0%} |")  # fmt: skip
+    return "\n".join(lines + ([""] + notes if notes else []))
+
+
+def headroom(run: Run) -> str:
+    """What more of the actuator's authority buys the gain-scheduled LQG on the validation split
+    of the tiers where learning ties it (``agents.headroom``)."""
+    from agents.aggregates import difference
+    from agents.baselines import build_controllers, tier_schedule
+    from agents.benchmark import run_benchmark
+    from agents.headroom import AmplifiedLQG, SwitchedLQG, headroom_probes
+
+    controllers = {}
+    for tier in ("realistic", "disturbed"):
+        schedule = tier_schedule(tier)
+        baselines = build_controllers(tier, [], schedule)
+        controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg")}
+        controllers[tier].update(headroom_probes(tier, schedule))
+    result = run_benchmark(controllers, "validation", 2000)
+
+    def describe(controller) -> str:
+        if isinstance(controller, AmplifiedLQG):
+            return f"gain-scheduled LQG, command × {controller.gain:g}"
+        if isinstance(controller, SwitchedLQG):
+            return f"full moment against the pitch rate while \\|θ\\| > {controller.pitch:g} rad, then the LQG"
+        return _name(controller.name)
+
+    lines = ["| tier | controller | IQM [95 % CI] | P(> GS-LQG) | recovery cost | regulation cost | saturated |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for tier, mine in controllers.items():
+        for name, controller in mine.items():
+            if name == "open_loop":
+                continue
+            episodes = list(result.episodes(tier, name))
+            agg = result.aggregates[tier][name]
+            improvement = "reference" if name == result.reference else str(agg.probability_of_improvement)
+            lines.append(f"| {tier} | {describe(controller)} | {agg.iqm} | {improvement} | "
+                         f"{_mean(s.recovery.cost for s in episodes):.3f} | "
+                         f"{_mean(s.regulation.cost for s in episodes):.1e} | "
+                         f"{share(_mean(s.effort.saturation for s in episodes), 0)} |")  # fmt: skip
+    best = []
+    for tier, mine in controllers.items():
+        probes = [n for n in mine if n not in ("open_loop", result.reference)]
+        top = max(probes, key=lambda n: result.aggregates[tier][n].iqm.value)
+        gap = difference(result.matrix(tier, top), result.matrix(tier, result.reference))
+        best.append(f"on the {tier} tier, {describe(mine[top])}: {_signed(gap.value, 3)} "
+                    f"[{_signed(gap.low, 3)}, {_signed(gap.high, 3)}]")  # fmt: skip
+    lines += ["", "The best of them, IQM minus the gain-scheduled LQG's (95 % interval): " + "; ".join(best) + "."]
     return "\n".join(lines)
 
 
@@ -471,6 +532,7 @@ BLOCKS = [
     Block("test_results", "control.md", "long", test_results),
     Block("targets", "control.md", "long", targets),
     Block("learning_curves", "control.md", "long", learning_curves),
+    Block("headroom", "control.md", "long", headroom),
     Block("test_categories", "control.md", "long", test_categories),
     Block("envelope", "control.md", "long", envelope_table),
     Block("lqg_margins", "control.md", "checked", lqg_margins),

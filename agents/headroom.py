@@ -1,0 +1,73 @@
+"""Headroom probes: stronger variants of the gain-scheduled LQG, to ask how much a tier's score
+leaves to gain beyond the reference.
+
+On the realistic tier nearly all of the reference's shortfall from a perfect score is the
+recovery window (the regulation window already sits near the score's floor), and the recovery is
+limited by the actuator's authority. If using more of that authority, by a higher loop gain or by
+the full moment against the pitch rate while the motion is large, does not beat the reference,
+a learned controller that ties it is near what the tier allows (docs/control.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.controllers import Controller, GainScheduledLQG
+
+__all__ = ["AmplifiedLQG", "SwitchedLQG", "headroom_probes", "AMPLIFICATIONS", "SWITCH_PITCHES"]
+
+# Loop gains over the reference's: up to twice its command, where it saturates far more often.
+AMPLIFICATIONS = (1.5, 2.0)
+# Pitches (rad) above which the switched loop applies the full moment: about half and a quarter
+# of a near-ground LCO's amplitude (0.23 rad at V = 1.95, H = 0.5).
+SWITCH_PITCHES = (0.1, 0.05)
+
+
+class AmplifiedLQG(GainScheduledLQG):
+    """The gain-scheduled LQG with its command multiplied by ``gain`` (then clipped)."""
+
+    def __init__(self, gain: float, schedule, observations: tuple[str, ...]) -> None:
+        if not (np.isfinite(gain) and gain > 0):
+            raise ValueError(f"AmplifiedLQG: gain must be finite and > 0, got {gain!r}")
+        super().__init__(schedule, observations)
+        self.gain = gain
+        self.name = f"amplified_lqg_{gain:g}"
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        action = np.clip(self.gain * self.commands(observation), -1.0, 1.0)
+        self.applied(action)  # the filters see what is applied
+        return action.astype(np.float32)
+
+
+class SwitchedLQG(GainScheduledLQG):
+    """The full moment against the measured pitch rate while the measured |pitch| exceeds
+    ``pitch`` (rad), the gain-scheduled LQG below it: bang-bang damping of the large motion,
+    linear regulation of the small one. The filters run throughout, fed what is applied."""
+
+    def __init__(self, pitch: float, schedule, observations: tuple[str, ...]) -> None:
+        if not (np.isfinite(pitch) and pitch > 0):
+            raise ValueError(f"SwitchedLQG: pitch must be finite and > 0, got {pitch!r}")
+        super().__init__(schedule, observations)
+        self.pitch = pitch
+        self.name = f"switched_lqg_{pitch:g}"
+        self._theta, self._rate = self._channel("theta"), self._channel("theta_rate")
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        newest = self._newest(observation)
+        action = np.clip(self.commands(observation), -1.0, 1.0)
+        if abs(newest[self._theta]) > self.pitch:
+            action = np.array([-1.0 if newest[self._rate] > 0 else 1.0])
+        self.applied(action)
+        return action.astype(np.float32)
+
+
+def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
+    """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
+    ``schedule``: the tier's gain schedule (built when not given)."""
+    from agents.baselines import tier_channels, tier_schedule
+
+    observations, _ = tier_channels(tier)
+    schedule = schedule or tier_schedule(tier)
+    probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
+    probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
+    return {p.name: p for p in probes}
