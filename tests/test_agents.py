@@ -19,9 +19,10 @@ from agents.splits import Case
 from flutter_env.analysis import zero_crossing
 from flutter_env.stability import critical_speed_from_damping
 
-# A committed PPO run (an MLP policy on its own), for what any policy file must do; the released
-# policies' own performance is checked through `committed_controller`, whatever their algorithm.
-PPO_POLICY = ROOT / "docs" / "training" / "ideal-ppo-2"
+# A committed PPO run of the main job (an MLP policy on its own), for what any policy file must do;
+# the released policies' own performance is checked through `committed_controller`, whatever
+# their algorithm.
+PPO_POLICY = ROOT / "docs" / "rllib" / "ideal-ppo-2"
 
 
 pytestmark = pytest.mark.usefixtures("shared_cache")

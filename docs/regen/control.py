@@ -497,13 +497,13 @@ def rllib_throughput(run: Run) -> str:
 
 
 def rllib_learning(run: Run) -> str:
-    """The ideal tier's validation scores during training, SB3 (docs/training, the main job's runs)
-    beside RLlib (docs/rllib, ``python -m agents.rllib --task ideal``), seed by seed."""
+    """The ideal tier's validation scores during training, SB3 (the main job's runs) beside RLlib
+    (``python -m agents.rllib --task ideal``), seed by seed, both in docs/rllib."""
     from agents.learning import curves_by_run
     from agents.rllib import ALGORITHM
 
-    runs = {**curves_by_run(TRAINING), **curves_by_run(RLLIB)}
-    trainers = {("ideal", "ppo"): (TRAINING, "SB3 PPO (train.py)"), ("ideal", ALGORITHM): (RLLIB, "RLlib PPO")}
+    runs = curves_by_run(RLLIB)
+    trainers = {("ideal", "ppo"): (RLLIB, "SB3 PPO (train.py)"), ("ideal", ALGORITHM): (RLLIB, "RLlib PPO")}
     if ("ideal", ALGORITHM) not in runs:
         return "(no RLlib runs in docs/rllib yet)"
     # a validation comes at the first update past each 100,000 steps: SB3's at 100,000, RLlib's

@@ -24,7 +24,9 @@ KINDS = ("checked", "long", "measured")
 FIGURE_HEIGHTS = (None, 1.0, 0.5, 0.25)
 MORE_HEIGHTS = (2.0, 1.5, 0.75)
 TRAINING = DOCS / "training"  # the training runs behind the learned controllers: TIER-ALGORITHM-SEED/
-RLLIB = DOCS / "rllib"  # RLlib's training runs (python -m agents.rllib), beside SB3's: TIER-rllib_ppo-SEED/
+# RLlib's training runs (python -m agents.rllib), TIER-rllib_ppo-SEED/, beside the SB3 runs they are
+# compared with, the main job's (python train.py --seed S), TIER-ppo-SEED/
+RLLIB = DOCS / "rllib"
 TIER_NAMES = ("ideal", "realistic", "disturbed", "hard")
 BASELINES = ("open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg")
 MACHINE = "the 2-core development machine"
