@@ -233,8 +233,14 @@ class GainScheduledLQG(Controller):
         """The actions the plates received (what each filter is fed at the next step)."""
         self.last_action = np.asarray(actions, dtype=float).reshape(self.plates).copy()
 
+    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """``(plates,)`` commands as the one-plate loop issues them, before clipping: the LQG's
+        own here; variants of it (:mod:`agents.probes`, :mod:`agents.headroom`) change them,
+        and the filters are still fed what is applied."""
+        return commands
+
     def predict(self, observation: np.ndarray) -> np.ndarray:
-        action = np.clip(self.commands(observation), -1.0, 1.0)
+        action = np.clip(self.adjusted(self.commands(observation), observation), -1.0, 1.0)
         self.applied(action)
         return action.astype(np.float32)
 

@@ -23,20 +23,22 @@ AMPLIFICATIONS = (1.5, 2.0)
 SWITCH_PITCHES = (0.1, 0.05)
 
 
+def _positive(owner: str, name: str, value: float) -> None:
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{owner}: {name} must be finite and > 0, got {value!r}")
+
+
 class AmplifiedLQG(GainScheduledLQG):
     """The gain-scheduled LQG with its command multiplied by ``gain`` (then clipped)."""
 
     def __init__(self, gain: float, schedule, observations: tuple[str, ...]) -> None:
-        if not (np.isfinite(gain) and gain > 0):
-            raise ValueError(f"AmplifiedLQG: gain must be finite and > 0, got {gain!r}")
+        _positive("AmplifiedLQG", "gain", gain)
         super().__init__(schedule, observations)
         self.gain = gain
         self.name = f"amplified_lqg_{gain:g}"
 
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        action = np.clip(self.gain * self.commands(observation), -1.0, 1.0)
-        self.applied(action)  # the filters see what is applied
-        return action.astype(np.float32)
+    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        return self.gain * commands
 
 
 class SwitchedLQG(GainScheduledLQG):
@@ -45,20 +47,17 @@ class SwitchedLQG(GainScheduledLQG):
     linear regulation of the small one. The filters run throughout, fed what is applied."""
 
     def __init__(self, pitch: float, schedule, observations: tuple[str, ...]) -> None:
-        if not (np.isfinite(pitch) and pitch > 0):
-            raise ValueError(f"SwitchedLQG: pitch must be finite and > 0, got {pitch!r}")
+        _positive("SwitchedLQG", "pitch", pitch)
         super().__init__(schedule, observations)
         self.pitch = pitch
         self.name = f"switched_lqg_{pitch:g}"
         self._theta, self._rate = self._channel("theta"), self._channel("theta_rate")
 
-    def predict(self, observation: np.ndarray) -> np.ndarray:
+    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
         newest = self._newest(observation)
-        action = np.clip(self.commands(observation), -1.0, 1.0)
         if abs(newest[self._theta]) > self.pitch:
-            action = np.array([-1.0 if newest[self._rate] > 0 else 1.0])
-        self.applied(action)
-        return action.astype(np.float32)
+            return np.array([-1.0 if newest[self._rate] > 0 else 1.0])
+        return commands
 
 
 def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:

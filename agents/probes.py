@@ -61,10 +61,8 @@ class BiasedLQG(GainScheduledLQG):
     name = "biased_lqg"
     bias = 0.1
 
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        action = np.clip(self.commands(observation) + self.bias, -1.0, 1.0)
-        self.applied(action)  # the filter sees what is applied
-        return action.astype(np.float32)
+    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        return commands + self.bias
 
 
 def probes(tier: str, schedule=None) -> dict[str, Controller]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from agents.baselines import label, policy_directory, seeded_names
 from agents.policy_file import METADATA, WEIGHTS
 
-__all__ = ["runs_of", "select", "release", "run_name", "CARD"]
+__all__ = ["runs_of", "kept_validation", "select", "release", "run_name", "CARD"]
 
 CARD = "README.md"
 
@@ -27,7 +27,8 @@ def runs_of(folder: Path, tier: str) -> list[Path]:
     return sorted(p for p in Path(folder).glob(f"{tier}-*-*") if (p / METADATA).exists())
 
 
-def _validation(run: Path) -> dict:
+def kept_validation(run: Path) -> dict:
+    """The validation result of a run's kept policy (empty where it has none)."""
     return json.loads((run / METADATA).read_text())["training"].get("validation") or {}
 
 
@@ -36,7 +37,8 @@ def select(folder: Path, tier: str) -> Path:
     runs = runs_of(folder, tier)
     if not runs:
         raise FileNotFoundError(f"no training run of the {tier} tier in {folder}")
-    return max(runs, key=lambda r: (_validation(r).get("successes", -1), _validation(r).get("mean_score", -1e9)))
+    kept = {r: kept_validation(r) for r in runs}
+    return max(runs, key=lambda r: (kept[r].get("successes", -1), kept[r].get("mean_score", -1e9)))
 
 
 def run_name(run: Path) -> str:

@@ -249,7 +249,7 @@ def envelope_table(run: Run) -> str:
 def learning_curves(run: Run) -> str:
     """The learning-curve figure and a table of the runs behind it."""
     from agents.learning import curves_by_run, learning_figure
-    from agents.release import runs_of
+    from agents.release import kept_validation, runs_of
 
     runs = curves_by_run(TRAINING)
     references = {tier: _mean(s.normalised for s in run.evaluation.episodes(tier, "gain_scheduled_lqg"))
@@ -262,7 +262,7 @@ def learning_curves(run: Run) -> str:
         kept = []
         for seed in sorted(curves):
             folder = next(r for r in runs_of(TRAINING, tier) if r.name == f"{tier}-{algorithm}-{seed}")
-            validation = json.loads((folder / "policy.json").read_text())["training"]["validation"]
+            validation = kept_validation(folder)
             kept.append(f"{validation['mean_score']:.3f} ({validation['successes']}/{validation['episodes']})")
         steps = max(v.steps for curve in curves.values() for v in curve)
         lines.append(f"| {tier} | {_name(algorithm)} | {len(curves)} | {steps:,} | {', '.join(kept)} | "
@@ -295,7 +295,7 @@ def targets(run: Run) -> str:
     gain-scheduled LQG. The algorithm is chosen on the validation split (the mean of its runs' kept
     policies' validation scores), never on the test split it is reported on."""
     from agents.aggregates import difference
-    from agents.release import runs_of
+    from agents.release import kept_validation, runs_of
 
     result = run.test_evaluation
     lines = ["| tier | best learned (all seeds), chosen on validation | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | "
@@ -307,9 +307,8 @@ def targets(run: Run) -> str:
             continue
         validation: dict[str, list[float]] = {}
         for folder in runs_of(TRAINING, tier):
-            metadata = json.loads((folder / "policy.json").read_text())
-            kept = metadata["training"]["validation"]["mean_score"]
-            validation.setdefault(f"{metadata['algorithm']} (seeds)", []).append(kept)
+            algorithm = json.loads((folder / "policy.json").read_text())["algorithm"]
+            validation.setdefault(f"{algorithm} (seeds)", []).append(kept_validation(folder)["mean_score"])
         best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         cases = [c for c in result.cases if c.tier == tier and c.fluttering]
