@@ -43,15 +43,18 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
 
 
 def controller_factory(config: TrainConfig):
-    """How an actor being trained becomes a benchmark controller: alone, or on its LQG."""
+    """How an actor being trained becomes a benchmark controller (alone, or on its LQG), and the
+    tier's LQG schedule where the algorithm uses one."""
     from agents.controllers import GainScheduledLQG, PolicyController
 
-    if config.algo != "residual_ppo":
+    if config.algo == "ppo":
         return PolicyController.from_actor, None
     from agents.baselines import tier_schedule
     from agents.residual import ResidualController
 
-    schedule = tier_schedule(config.task, n_jobs=2)
+    schedule = tier_schedule(config.task, n_jobs=2)  # the residual's base, or the expert cloned
+    if config.algo == "bc_ppo":
+        return PolicyController.from_actor, schedule
 
     def make(actor):
         return ResidualController(GainScheduledLQG(schedule, config.observed), actor, config.residual_bound)
@@ -80,7 +83,7 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
     else:
         env_fns = [make_env(config, i, config.episode_steps) for i in range(config.n_envs)]
         venv = SubprocVecEnv(env_fns) if config.n_envs > 1 else DummyVecEnv(env_fns)
-    if schedule is not None:
+    if config.algo == "residual_ppo":
         from agents.controllers import GainScheduledLQG
         from agents.residual import ResidualVecEnv
 
@@ -139,6 +142,9 @@ def train(
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
         validation,
     ]
+    began = time.perf_counter()
+    if config.algo == "bc_ppo":
+        callbacks.append(clone_expert(model, config, schedule, validation.validator, log))
     target = None
     if stop == "target":
         target = TargetCallback(config.target_every, spec, stop=True, log=log)
@@ -146,12 +152,14 @@ def train(
     if progress:
         until = {"validation": "until the validation split passes, at most", "target": "until the target, at most"}
         desc = f"training ({until[stop]} {config.total_timesteps:,} steps)" if stop in until else "training"
-        callbacks.append(ProgressCallback(config.total_timesteps, log_file=out / "train.log", desc=desc,
-                                          at_most=stop in until))  # fmt: skip
-    began = time.perf_counter()
+        callbacks.append(ProgressCallback(config.total_timesteps - model.num_timesteps, log_file=out / "train.log",
+                                          desc=desc, at_most=stop in until))  # fmt: skip
     interrupted = False
-    try:
-        model.learn(total_timesteps=config.total_timesteps, callback=callbacks)
+    done = stop == "validation" and validation.validator.passed_at is not None  # a clone that passes already
+    try:  # from the steps already played (an expert's demonstrations) to the budget
+        if not done:
+            model.learn(total_timesteps=config.total_timesteps - model.num_timesteps, callback=callbacks,
+                        reset_num_timesteps=False)  # fmt: skip
     except KeyboardInterrupt:
         interrupted = True
     seconds = time.perf_counter() - began
@@ -174,6 +182,31 @@ def train(
         "target_at": None if target is None else (target.met_at, target.met_steps),
         "files": files,
     }
+
+
+def clone_expert(model, config: TrainConfig, schedule, validator, log):
+    """bc_ppo: clone the tier's gain-scheduled LQG into ``model``'s actor on the training env
+    (:mod:`agents.imitation`), validate the clone, and return the callback that keeps its actor
+    fixed while the critic learns. The demonstrations' steps are counted as the model's."""
+    import math
+
+    from agents.controllers import GainScheduledLQG
+    from agents.imitation import FrozenActorCallback, clone, demonstrate
+    from agents.policy_file import actor_from_sb3
+
+    expert = GainScheduledLQG(schedule, config.observed, plates=config.n_envs)
+    noise = math.exp(config.log_std_init)  # the policy's own exploration at the start of fine-tuning
+    log(f"[cloning] the gain-scheduled LQG plays {config.demonstration_steps:,} steps (exploration noise "
+        f"{noise:.2f} of full command)")  # fmt: skip
+    shown = demonstrate(model.get_env(), expert, config.demonstration_steps, noise, config.seed)
+    report = clone(model.policy, shown, config.cloning_epochs, config.batch_size, config.learning_rate, config.seed)
+    log(f"[cloning] {report.env_steps:,} steps, {config.cloning_epochs} passes: RMS action error "
+        f"{report.rms_error_before:.3f} -> {report.rms_error_after:.3f} (the expert's RMS command "
+        f"{report.rms_command:.3f}); the actor is then fixed for {config.critic_steps:,} steps while the critic "
+        "learns")  # fmt: skip
+    model.num_timesteps = report.env_steps
+    validator.check(actor_from_sb3(model.policy, config.policy_file()), model.num_timesteps)
+    return FrozenActorCallback(report.env_steps + config.critic_steps)
 
 
 def export(model, venv, config: TrainConfig, out: Path, weights=None, **training) -> list[Path]:
@@ -203,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="the tier to train on (default: ideal, PlateFlutterGround-v0)")  # fmt: skip
     parser.add_argument("--algo", choices=ALGORITHMS, default="ppo",
                         help="ppo: the policy acts alone (default); residual_ppo: it corrects the tier's "
-                        "gain-scheduled LQG")  # fmt: skip
+                        "gain-scheduled LQG; bc_ppo: PPO from a clone of that LQG")  # fmt: skip
     known, _ = parser.parse_known_args(argv)
     defaults = TrainConfig.for_task(known.task, known.algo)
     parser.add_argument(

@@ -71,6 +71,7 @@ NAMES = {
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
+    "bc_ppo": "expert-guided PPO",
     "rllib_ppo": "PPO (RLlib)",
 }
 

@@ -11,7 +11,7 @@ from typing import Any
 from agents.policy_file import PolicyFile
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
-ALGORITHMS = ("ppo", "residual_ppo")
+ALGORITHMS = ("ppo", "residual_ppo", "bc_ppo")
 
 __all__ = ["TrainConfig", "ALGORITHMS"]
 
@@ -29,9 +29,17 @@ class TrainConfig:
 
     task: str = "ideal"
     # "ppo": the policy acts alone; "residual_ppo": it corrects the tier's gain-scheduled LQG
-    # (agents.residual), by at most residual_bound of full command
+    # (agents.residual), by at most residual_bound of full command; "bc_ppo": it acts alone,
+    # cloned from that LQG before PPO fine-tunes it (agents.imitation)
     algo: str = "ppo"
     residual_bound: float = 0.5
+    # bc_ppo: the expert's play cloned (2,048 steps a plate: two episodes, recovery and regulation
+    # twice), the passes over it, and the steps during which PPO then trains only the critic (the
+    # 9 updates before they are played: enough for the value loss to settle from a random
+    # critic); both count in total_timesteps
+    demonstration_steps: int = 32_768
+    cloning_epochs: int = 30
+    critic_steps: int = 20_480
     # the env reward's form (flutter_env.envs.plate_flutter_ground.RewardWeights): "exp", exp(-c),
     # or "log", the benchmark's log scale of the same cost
     reward_form: str = "exp"
@@ -69,7 +77,8 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         names = ("total_timesteps", "n_envs", "num_threads", "episode_steps", "n_steps", "batch_size", "n_epochs",
-                 "eval_every", "target_every", "validate_every")  # fmt: skip
+                 "eval_every", "target_every", "validate_every", "demonstration_steps", "cloning_epochs",
+                 "critic_steps")  # fmt: skip
         from flutter_env.envs.tiers import TIERS
 
         if self.task not in TIERS:
@@ -94,6 +103,11 @@ class TrainConfig:
         for name in names:
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.algo == "bc_ppo" and self.demonstration_steps + self.critic_steps >= self.total_timesteps:
+            raise ValueError(
+                f"TrainConfig: bc_ppo's demonstrations ({self.demonstration_steps:,} steps) and critic warm-up "
+                f"({self.critic_steps:,}) leave nothing of total_timesteps {self.total_timesteps:,} to fine-tune"
+            )
         if not 0 < self.gamma <= 1:
             raise ValueError(f"TrainConfig.gamma must lie in (0, 1], got {self.gamma!r}")
 
@@ -102,10 +116,13 @@ class TrainConfig:
         """The defaults of a task and algorithm. The harder tiers measure no plunge rate, with
         noise and delays: 8 stacked frames (0.8 semichords) let the policy form rates and see its
         delayed moment act; they get 2M steps. A residual policy starts from the LQG's loop, so
-        its exploration starts small (log-std -2: a correction of 0.07 of full command)."""
+        its exploration starts small (log-std -2: a correction of 0.07 of full command); so does a
+        policy cloned from the LQG."""
         base: dict[str, Any] = {"task": task, "algo": algo}
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
+        if algo == "bc_ppo":
+            base.update(log_std_init=-2.0)
         if algo == "residual_ppo":
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(log_std_init=-2.0, residual_bound=1.0 if task == "hard" else 0.5)

@@ -29,7 +29,7 @@ __all__ = ["evaluation_figures", "LOOP_POINT", "HISTORY_CONTROLLERS", "PROFILE_T
 
 # The design point of the schedule whose loop is drawn: near the ground, above the flutter speed.
 LOOP_POINT = (2.0, 0.5)
-HISTORY_CONTROLLERS = ("open_loop", "velocity_feedback", "gain_scheduled_lqg", "ppo", "residual_ppo")
+HISTORY_CONTROLLERS = ("open_loop", "velocity_feedback", "gain_scheduled_lqg", "ppo", "residual_ppo", "bc_ppo")
 PROFILE_THRESHOLDS = np.linspace(0.0, 1.0, 51)
 # one colour and marker per controller in every figure
 COLOURS = {
@@ -40,9 +40,11 @@ COLOURS = {
     "gain_scheduled_lqg_told": "C9",
     "ppo": "C3",
     "residual_ppo": "C5",
+    "bc_ppo": "C6",
 }
 MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
-           "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P"}  # fmt: skip
+           "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
+           "bc_ppo": "X"}  # fmt: skip
 
 
 def _style(name: str) -> dict:

@@ -20,6 +20,20 @@ def shared_cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("FLUTTER_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "lco-cache"))
 
 
+@pytest.fixture(scope="session")
+def small_schedule():
+    """The realistic tier's gain schedule on a small grid (V 2.0-2.2, free air and H = 0.5), with
+    the benchmark's weights and identification length: a few designs, quick to build."""
+    from agents.baselines import SCHEDULE_LENGTH, SCHEDULE_WEIGHTS
+    from agents.lqg import build_schedule
+    from flutter_env.envs.tiers import TIERS
+
+    realistic = TIERS["realistic"].settings
+    return build_schedule(realistic["actuator"], realistic["sensors"], ("h", "theta", "theta_rate"),
+                          speeds=(2.0, 2.1, 2.2), heights=(None, 0.5), weights=SCHEDULE_WEIGHTS,
+                          length=SCHEDULE_LENGTH)  # fmt: skip
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

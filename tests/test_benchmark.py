@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import flutter_env  # noqa: F401  (registers the ids)
-from agents.baselines import DESIGN_POINT, SCHEDULE_LENGTH, SCHEDULE_WEIGHTS, build_controllers, tier_schedule
+from agents.baselines import DESIGN_POINT, build_controllers, tier_schedule
 from agents.benchmark import REFERENCE, envelope_searches, evaluate_case
 from agents.controllers import GainScheduledLQG, OpenLoop, VelocityFeedback
 from agents.episodes import SEARCH, closed_loop_flutter_speed, recovers, recovery_envelope, run_episode
 from agents.linear_model import LinearModel, identify
-from agents.lqg import GainSchedule, augmented_plant, build_schedule, design_lqg, loop_margins
+from agents.lqg import GainSchedule, augmented_plant, design_lqg, loop_margins
 from agents.probes import probes
 from agents.scores import SUPPRESSED_PITCH, score_episode
 from agents.splits import split_cases
@@ -160,14 +160,6 @@ def test_single_point_lqg_on_its_model_is_stable_with_margins():
     # above its flutter speed the plant is open-loop unstable: a lower gain margin, none above
     assert 0 < margins.gain_lower < 1 and margins.gain_upper == math.inf
     assert margins.phase > 30 and margins.delay > 0.5  # degrees, semichords
-
-
-@pytest.fixture(scope="module")
-def small_schedule():
-    realistic = TIERS["realistic"].settings
-    return build_schedule(realistic["actuator"], realistic["sensors"], ("h", "theta", "theta_rate"),
-                          speeds=(2.0, 2.1, 2.2), heights=(None, 0.5), weights=SCHEDULE_WEIGHTS,
-                          length=SCHEDULE_LENGTH)  # fmt: skip
 
 
 def test_schedule_models_bracket_the_uvlm_flutter_speeds(small_schedule):

@@ -6,19 +6,10 @@ import pytest
 
 from agents.baselines import tier_channels
 from agents.controllers import GainScheduledLQG
-from agents.lqg import build_schedule
 from agents.policy_file import MLPActor, PolicyFile
 from agents.residual import ResidualController
-from flutter_env.envs.tiers import TIERS
 
 OBSERVATIONS = tier_channels("realistic")[0]
-
-
-@pytest.fixture(scope="module")
-def schedule():
-    realistic = TIERS["realistic"].settings
-    return build_schedule(realistic["actuator"], realistic["sensors"], ("h", "theta", "theta_rate"),
-                          speeds=(2.0, 2.1, 2.2), heights=(None, 0.5), length=400)  # fmt: skip
 
 
 def _observations(rng, plates: int) -> np.ndarray:
@@ -28,10 +19,10 @@ def _observations(rng, plates: int) -> np.ndarray:
     return obs.astype(np.float32)  # as the env observes
 
 
-def test_batched_loops_are_the_single_loops(schedule, rng):
+def test_batched_loops_are_the_single_loops(small_schedule, rng):
     plates = 4
-    batch = GainScheduledLQG(schedule, OBSERVATIONS, plates=plates)
-    singles = [GainScheduledLQG(schedule, OBSERVATIONS) for _ in range(plates)]
+    batch = GainScheduledLQG(small_schedule, OBSERVATIONS, plates=plates)
+    singles = [GainScheduledLQG(small_schedule, OBSERVATIONS) for _ in range(plates)]
     for step in range(30):
         obs = _observations(rng, plates)
         if step == 12:  # plate 2's episode ends: only its loop starts afresh
@@ -56,13 +47,13 @@ def _actor(hidden: int = 4, scale: float = 0.0) -> MLPActor:
     return MLPActor(spec, weights)
 
 
-def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(schedule, rng):
-    residual = ResidualController(GainScheduledLQG(schedule, OBSERVATIONS), _actor(), 0.5)
-    lqg = GainScheduledLQG(schedule, OBSERVATIONS)
+def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(small_schedule, rng):
+    residual = ResidualController(GainScheduledLQG(small_schedule, OBSERVATIONS), _actor(), 0.5)
+    lqg = GainScheduledLQG(small_schedule, OBSERVATIONS)
     for obs in _observations(rng, 40):
         assert residual.predict(obs)[0] == lqg.predict(obs)[0]
-    loud = ResidualController(GainScheduledLQG(schedule, OBSERVATIONS), _actor(scale=100.0), 0.5)
-    plain = GainScheduledLQG(schedule, OBSERVATIONS)
+    loud = ResidualController(GainScheduledLQG(small_schedule, OBSERVATIONS), _actor(scale=100.0), 0.5)
+    plain = GainScheduledLQG(small_schedule, OBSERVATIONS)
     for obs in _observations(rng, 40):
         base = float(np.clip(plain.commands(obs)[0], -1, 1))
         action = loud.predict(obs)[0]
@@ -71,7 +62,7 @@ def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(schedule, rng):
         assert abs(action - base) <= 0.5 + 1e-6 or abs(action) == 1.0
 
 
-def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(schedule):
+def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(small_schedule):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import flutter_env  # noqa: F401
@@ -81,11 +72,11 @@ def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(schedule):
     def env():
         return make_tier("realistic", observations=OBSERVATIONS, start="disturbance")
 
-    venv = ResidualVecEnv(DummyVecEnv([env, env]), GainScheduledLQG(schedule, OBSERVATIONS, plates=2), 0.5)
+    venv = ResidualVecEnv(DummyVecEnv([env, env]), GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2), 0.5)
     venv.seed(0)
     obs = venv.reset()
     assert obs.shape == (2, len(OBSERVATIONS) + 1)  # the LQG's command is read too
-    single = GainScheduledLQG(schedule, OBSERVATIONS)
+    single = GainScheduledLQG(small_schedule, OBSERVATIONS)
     commanded = []
     for _ in range(20):
         command = single.commands(obs[0, :-1])[0]
@@ -96,10 +87,10 @@ def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(schedule):
         commanded.append((infos[0]["commanded_moment"], float(np.float32(expected)) * 0.1))
     np.testing.assert_allclose(*zip(*commanded), rtol=1e-12)
     with pytest.raises(ValueError, match="plates"):
-        ResidualVecEnv(DummyVecEnv([env]), GainScheduledLQG(schedule, OBSERVATIONS, plates=2))
+        ResidualVecEnv(DummyVecEnv([env]), GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2))
 
 
-def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, schedule):
+def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, small_schedule):
     from agents.baselines import learned_controller
     from agents.policy_file import save_policy
 
@@ -108,6 +99,6 @@ def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, schedule):
         f"{n}.{p}": a for n, layer in zip(["pi.0", "action"], actor.layers) for p, a in zip(("weight", "bias"), layer)
     }
     save_policy(tmp_path, actor.spec, weights)
-    controller = learned_controller(tmp_path, "realistic", schedule)
+    controller = learned_controller(tmp_path, "realistic", small_schedule)
     assert isinstance(controller, ResidualController) and controller.bound == 0.5
     assert controller.env_arguments["observations"] == OBSERVATIONS
