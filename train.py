@@ -205,7 +205,7 @@ def clone_expert(model, config: TrainConfig, schedule, validator, log):
         f"{report.rms_command:.3f}); the actor is then fixed for {config.critic_steps:,} steps while the critic "
         "learns")  # fmt: skip
     model.num_timesteps = report.env_steps
-    validator.check(actor_from_sb3(model.policy, config.policy_file()), model.num_timesteps)
+    validator.check(actor_from_sb3(model.policy, validator.spec), model.num_timesteps)
     return FrozenActorCallback(report.env_steps + config.critic_steps)
 
 

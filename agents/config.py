@@ -121,11 +121,11 @@ class TrainConfig:
         base: dict[str, Any] = {"task": task, "algo": algo}
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
-        if algo == "bc_ppo":
+        if algo in ("residual_ppo", "bc_ppo"):
             base.update(log_std_init=-2.0)
         if algo == "residual_ppo":
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
-            base.update(log_std_init=-2.0, residual_bound=1.0 if task == "hard" else 0.5)
+            base.update(residual_bound=1.0 if task == "hard" else 0.5)
         return cls(**{**base, **changes})
 
     @property

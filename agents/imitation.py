@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from agents.controllers import GainScheduledLQG
 
-__all__ = ["Demonstrations", "CloningReport", "demonstrate", "clone", "FrozenActorCallback"]
+__all__ = ["Demonstrations", "CloningReport", "demonstrate", "clone", "actor_parameters", "FrozenActorCallback"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,12 @@ def demonstrate(venv: VecEnv, expert: GainScheduledLQG, steps: int, noise: float
     return Demonstrations(np.concatenate(seen), np.concatenate(labels), rounds * venv.num_envs)
 
 
+def actor_parameters(policy) -> list:
+    """The actor's parameters of an SB3 ``ActorCriticPolicy`` with separate networks: its hidden
+    layers, its action layer and its log-std (the critic's are the rest)."""
+    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+
 def clone(policy, demonstrations: Demonstrations, epochs: int, batch_size: int, learning_rate: float,
           seed: int) -> CloningReport:  # fmt: skip
     """Fit the mean action of ``policy`` (an SB3 ``ActorCriticPolicy``) to the expert's commands
@@ -85,13 +91,12 @@ def clone(policy, demonstrations: Demonstrations, epochs: int, batch_size: int, 
         raise ValueError(f"clone: epochs and batch_size must be positive integers, got {epochs!r}, {batch_size!r}")
     observations = th.as_tensor(demonstrations.observations)
     labels = th.as_tensor(demonstrations.commands)[:, None]
-    actor = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
-    optimiser = th.optim.Adam([p for p in actor if p.requires_grad], lr=learning_rate)
+    # the mean does not depend on the log-std: it gets no gradient, and Adam leaves it as it is
+    optimiser = th.optim.Adam([p for p in actor_parameters(policy) if p.requires_grad], lr=learning_rate)
     generator = th.Generator().manual_seed(seed)
 
     def mean_action(x):
-        features = policy.extract_features(x, policy.pi_features_extractor)
-        return policy.action_net(policy.mlp_extractor.forward_actor(features))
+        return policy.get_distribution(x).mode()
 
     def rms_error() -> float:
         with th.no_grad():
@@ -123,9 +128,7 @@ class FrozenActorCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         if self.num_timesteps < self.until:
-            policy = self.model.policy
-            actor = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
-            self._frozen = [p for p in actor if p.requires_grad]
+            self._frozen = [p for p in actor_parameters(self.model.policy) if p.requires_grad]
             for p in self._frozen:
                 p.requires_grad_(False)  # the optimiser skips a parameter without a gradient
 
