@@ -47,7 +47,7 @@ def controller_factory(config: TrainConfig):
     tier's LQG schedule where the algorithm uses one."""
     from agents.controllers import GainScheduledLQG, PolicyController
 
-    if config.algo == "ppo":
+    if config.algo in ("ppo", "sac", "recurrent_ppo"):
         return PolicyController.from_actor, None
     from agents.baselines import tier_schedule
     from agents.residual import ResidualController
@@ -63,10 +63,11 @@ def controller_factory(config: TrainConfig):
 
 
 def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = None):
-    """PPO (SB3) on ``config``'s training env: the batched vector env (or a process per plate),
-    around the gain-scheduled LQG of ``schedule`` for a residual policy, monitored and normalised
-    as ``config`` says; SB3's logger writes nothing unless ``tensorboard`` names a folder."""
-    from stable_baselines3 import PPO
+    """PPO (SB3's; or its SAC, or sb3-contrib's RecurrentPPO) on ``config``'s training env: the
+    batched vector env (or a process per plate), around the gain-scheduled LQG of ``schedule``
+    for a residual policy, monitored and normalised as ``config`` says; SB3's logger writes
+    nothing unless ``tensorboard`` names a folder."""
+    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     if config.vec == "batched":  # every plate's physics in one process, on config.num_threads threads
@@ -91,12 +92,17 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
                               config.residual_bound)  # fmt: skip
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
-    model = PPO(
+    algorithm, arguments = (SAC, config.sac_arguments()) if config.algo == "sac" else (PPO, config.ppo_arguments())
+    if config.algo == "recurrent_ppo":
+        from sb3_contrib import RecurrentPPO
+
+        algorithm = RecurrentPPO
+    model = algorithm(
         env=venv,
         seed=config.seed,
         verbose=0,
         tensorboard_log=None if tensorboard is None else str(tensorboard),
-        **config.ppo_arguments(),
+        **arguments,
     )
     if tensorboard is None:  # SB3's own default logger would leave an empty folder in the temp dir at every run
         from stable_baselines3.common.logger import Logger
@@ -236,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the tier to train on (default: ideal, PlateFlutterGround-v0)")  # fmt: skip
     parser.add_argument("--algo", choices=ALGORITHMS, default="ppo",
                         help="ppo: the policy acts alone (default); residual_ppo: it corrects the tier's "
-                        "gain-scheduled LQG; bc_ppo: PPO from a clone of that LQG")  # fmt: skip
+                        "gain-scheduled LQG; bc_ppo: PPO from a clone of that LQG; sac: soft actor-critic "
+                        "(off-policy); recurrent_ppo: PPO with an LSTM policy")  # fmt: skip
     known, _ = parser.parse_known_args(argv)
     defaults = TrainConfig.for_task(known.task, known.algo)
     parser.add_argument(

@@ -72,6 +72,8 @@ NAMES = {
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
     "bc_ppo": "expert-guided PPO",
+    "sac": "SAC",
+    "recurrent_ppo": "recurrent PPO",
     "rllib_ppo": "PPO (RLlib)",
 }
 

@@ -1,4 +1,5 @@
-"""The PPO configuration: every hyperparameter of the main job in one place."""
+"""The training configuration: every hyperparameter of the main job (PPO) and of the other
+algorithms in one place."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 from agents.policy_file import PolicyFile
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
-ALGORITHMS = ("ppo", "residual_ppo", "bc_ppo")
+ALGORITHMS = ("ppo", "residual_ppo", "bc_ppo", "sac", "recurrent_ppo")
 
 __all__ = ["TrainConfig", "ALGORITHMS"]
 
@@ -30,7 +31,9 @@ class TrainConfig:
     task: str = "ideal"
     # "ppo": the policy acts alone; "residual_ppo": it corrects the tier's gain-scheduled LQG
     # (agents.residual), by at most residual_bound of full command; "bc_ppo": it acts alone,
-    # cloned from that LQG before PPO fine-tunes it (agents.imitation)
+    # cloned from that LQG before PPO fine-tunes it (agents.imitation); "sac": Stable-Baselines3's
+    # soft actor-critic (off-policy, a replay buffer), the policy acting alone; "recurrent_ppo":
+    # sb3-contrib's RecurrentPPO, an LSTM policy (its memory in place of stacked frames)
     algo: str = "ppo"
     residual_bound: float = 0.5
     # bc_ppo: the expert's play cloned (2,048 steps a plate: two episodes, recovery and regulation
@@ -63,9 +66,21 @@ class TrainConfig:
     ent_coef: float = 0.0
     log_std_init: float = -1.0
     net_arch: tuple[int, ...] = (64, 64)
+    lstm_hidden_size: int = 64  # recurrent_ppo: the LSTM's cells (actor and critic each), as wide as the MLP
     # "resting": agents.policies.RestingPolicy (no moment at rest by construction); "mlp": SB3's MlpPolicy
     policy: str = "resting"
     normalize_observations: bool = False  # the resting policy needs the rest observation at 0
+    # SAC (Stable-Baselines3 names; learning_rate, batch_size, gamma, net_arch, log_std_init and
+    # policy are shared with PPO, and for_task gives SAC its own learning rate and batch): the
+    # replay buffer holds the whole budget of the runs in docs/training, so nothing is forgotten;
+    # one gradient step per step of the batched env (one per n_envs transitions): an update of
+    # the actor and twin critics costs more than a step of the 16 plates, and more updates a step
+    # would make SAC's runs many times longer than PPO's at the same env-step budget
+    buffer_size: int = 1_000_000
+    learning_starts: int = 10_000  # uniform-random actions first: ten episodes' worth of plates
+    tau: float = 0.005
+    gradient_steps: int = 1
+    entropy_coefficient_init: float = 0.1  # SAC's automatic entropy tuning starts here ("auto_0.1")
     eval_every: int = 50_000
     target_every: int = 20_000  # steps between target checks (agents.target), which stop training when met
     # steps between runs of the tier's validation split (agents.selection): the best policy on it is
@@ -78,7 +93,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         names = ("total_timesteps", "n_envs", "num_threads", "episode_steps", "n_steps", "batch_size", "n_epochs",
                  "eval_every", "target_every", "validate_every", "demonstration_steps", "cloning_epochs",
-                 "critic_steps")  # fmt: skip
+                 "critic_steps", "buffer_size", "learning_starts", "gradient_steps", "lstm_hidden_size")  # fmt: skip
         from flutter_env.envs.tiers import TIERS
 
         if self.task not in TIERS:
@@ -94,6 +109,9 @@ class TrainConfig:
             )
         if self.algo not in ALGORITHMS:
             raise ValueError(f"TrainConfig.algo must be one of {list(ALGORITHMS)}, got {self.algo!r}")
+        if self.algo == "recurrent_ppo" and self.policy == "resting":
+            raise ValueError("TrainConfig: recurrent_ppo has no resting LSTM policy; set policy='mlp' "
+                             "(TrainConfig.for_task does)")  # fmt: skip
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
         if not 0 < self.residual_bound <= 2:
@@ -107,6 +125,12 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig: bc_ppo's demonstrations ({self.demonstration_steps:,} steps) and critic warm-up "
                 f"({self.critic_steps:,}) leave nothing of total_timesteps {self.total_timesteps:,} to fine-tune"
+            )
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"TrainConfig.tau must lie in (0, 1], got {self.tau!r}")
+        if not self.entropy_coefficient_init > 0:
+            raise ValueError(
+                f"TrainConfig.entropy_coefficient_init must be positive, got {self.entropy_coefficient_init!r}"
             )
         if not 0 < self.gamma <= 1:
             raise ValueError(f"TrainConfig.gamma must lie in (0, 1], got {self.gamma!r}")
@@ -123,6 +147,10 @@ class TrainConfig:
             base.update(history_length=8, total_timesteps=2_000_000)
         if algo in ("residual_ppo", "bc_ppo"):
             base.update(log_std_init=-2.0)
+        if algo == "recurrent_ppo":  # the LSTM is the memory: one frame, sb3-contrib's own policy
+            base.update(history_length=1, policy="mlp")
+        if algo == "sac":  # SB3's (and the SAC paper's) learning rate and batch
+            base.update(learning_rate=3e-4, batch_size=256)
         if algo == "residual_ppo":
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(residual_bound=1.0 if task == "hard" else 0.5)
@@ -161,8 +189,9 @@ class TrainConfig:
         """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""
         from agents.policies import RestingPolicy
 
+        recurrent = {"lstm_hidden_size": self.lstm_hidden_size} if self.algo == "recurrent_ppo" else {}
         return {
-            "policy": RestingPolicy if self.policy == "resting" else "MlpPolicy",
+            "policy": RestingPolicy if self.policy == "resting" else "MlpLstmPolicy" if recurrent else "MlpPolicy",
             "learning_rate": self.learning_rate,
             "n_steps": self.n_steps,
             "batch_size": self.batch_size,
@@ -177,6 +206,35 @@ class TrainConfig:
                 # Adam's update of all parameters in one kernel: the same update, a fifth less
                 # update time for this small network than a loop over its 13 tensors
                 "optimizer_kwargs": {"fused": True},
+                **({"rest_mask": self.rest_mask()} if self.policy == "resting" else {}),
+                **recurrent,
+            },
+            "device": "cpu",
+        }
+
+    def sac_arguments(self) -> dict:
+        """Keyword arguments of Stable-Baselines3's ``SAC`` (all but the env, seed and logging): the
+        actor and both critics are tanh MLPs of ``net_arch``, the actor a resting one
+        (:class:`~agents.policies.RestingSACPolicy`) unless ``policy="mlp"``."""
+        import torch
+
+        from agents.policies import RestingSACPolicy
+
+        return {
+            "policy": RestingSACPolicy if self.policy == "resting" else "MlpPolicy",
+            "learning_rate": self.learning_rate,
+            "buffer_size": self.buffer_size,
+            "learning_starts": self.learning_starts,
+            "batch_size": self.batch_size,
+            "tau": self.tau,
+            "gamma": self.gamma,
+            "train_freq": 1,
+            "gradient_steps": self.gradient_steps,
+            "ent_coef": f"auto_{self.entropy_coefficient_init}",
+            "policy_kwargs": {
+                "net_arch": list(self.net_arch),
+                "activation_fn": torch.nn.Tanh,  # the policy file's MLP (agents.policy_file.MLPActor)
+                "log_std_init": self.log_std_init,
                 **({"rest_mask": self.rest_mask()} if self.policy == "resting" else {}),
             },
             "device": "cpu",
@@ -194,6 +252,8 @@ class TrainConfig:
             resting=self.policy == "resting",
             layers=len(self.net_arch),
             residual=residual,
+            squash="tanh" if self.algo == "sac" else "clip",
+            lstm_hidden=self.lstm_hidden_size if self.algo == "recurrent_ppo" else None,
             training={**self.to_dict(), **training},
         )
 

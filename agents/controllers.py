@@ -247,7 +247,8 @@ class GainScheduledLQG(Controller):
 
 class PolicyController(Controller):
     """A trained policy, loaded from the project's safe files (:mod:`agents.policy_file`):
-    deterministic, in NumPy, with the observations and frame stack it was trained on.
+    deterministic, in NumPy, with the observations and frame stack it was trained on (and, for a
+    recurrent policy, its LSTM's cells, forgotten at each reset).
 
     ``tier``: the tier it is about to be run on; a policy trained for another tier is refused
     with :class:`~agents.policy_file.PolicyMismatch` naming the one it was trained for.
@@ -288,6 +289,9 @@ class PolicyController(Controller):
     @property
     def env_arguments(self) -> dict:
         return self.actor.spec.env_arguments()
+
+    def reset(self, info: dict | None = None) -> None:
+        self.actor.reset()  # a recurrent policy forgets its cells
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         return self.actor(np.asarray(observation, dtype=np.float32).reshape(-1))

@@ -41,15 +41,17 @@ COLOURS = {
     "ppo": "C3",
     "residual_ppo": "C5",
     "bc_ppo": "C6",
+    "sac": "C2",
+    "recurrent_ppo": "C8",
 }
 MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
            "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
-           "bc_ppo": "X"}  # fmt: skip
+           "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h"}  # fmt: skip
 
 
 def _style(name: str) -> dict:
     base = name.split("@")[0].split(" (")[0]  # a seed or a group of seeds: its algorithm's style
-    return {"color": COLOURS.get(base, "C2"), "marker": MARKERS.get(base, "P")}
+    return {"color": COLOURS.get(base, "C7"), "marker": MARKERS.get(base, "p")}
 
 
 def _height_label(h: float | None) -> str:

@@ -65,15 +65,15 @@ def mean_curve(curves: dict[int, list[Validation]]) -> tuple[np.ndarray, np.ndar
 def learning_figure(runs: dict, references: dict[str, float], path: Path) -> Path:
     """Per tier, every algorithm's :func:`mean_curve` and the reference's validation score."""
     from agents.baselines import label
+    from agents.figures import COLOURS
     from flutter_env.plots import PAGE_WIDTH, figure, save
 
     tiers = list(dict.fromkeys(tier for tier, _ in runs))
-    algorithms = sorted({algorithm for _, algorithm in runs})  # one colour per algorithm in every panel
     fig, axes = figure(PAGE_WIDTH, 2.6, 1, len(tiers), sharey=True)
     for ax, tier in zip(axes[0], tiers):
         for (_, algorithm), curves in ((key, c) for key, c in runs.items() if key[0] == tier):
             steps, mean, half = mean_curve(curves)
-            colour = f"C{algorithms.index(algorithm)}"
+            colour = COLOURS.get(algorithm, "C7")  # each algorithm's colour of every other figure
             ax.plot(steps / 1e6, mean, color=colour, lw=1.0, marker="o", ms=2.5, label=label(algorithm))
             ax.fill_between(steps / 1e6, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
         if tier in references:

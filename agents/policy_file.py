@@ -12,7 +12,11 @@ The actor is SB3's MLP: ``mean(o) = W_n tanh(... tanh(W_1 o + b_1) ...) + b_n`` 
 normalised) observation, and for the resting policy (:class:`agents.policies.RestingPolicy`) its
 value at the observation of the plate at rest is subtracted: the same observation with every
 channel but the operating point's (:data:`~flutter_env.envs.plate_flutter_ground.OPERATING_POINT`)
-set to zero. The action is the mean, clipped to [-1, 1] (SB3's deterministic action).
+set to zero. The action is the mean clipped to [-1, 1] (SB3's deterministic action of PPO), or
+squashed by ``tanh`` for SAC (``"squash": "tanh"``: the deterministic action of its squashed
+Gaussian). A recurrent policy (sb3-contrib's RecurrentPPO, ``"lstm_hidden": n``) runs an LSTM of
+``n`` cells on the observation and the MLP on its output (:class:`RecurrentActor`): it keeps its
+cells between steps and forgets them at :meth:`RecurrentActor.reset`.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ from flutter_env.envs.observer import OBSERVATION_SCALES, OPERATING_POINT
 __all__ = [
     "PolicyFile",
     "MLPActor",
+    "RecurrentActor",
+    "make_actor",
     "UnsafePolicyFile",
     "PolicyMismatch",
     "load_policy",
@@ -43,6 +49,9 @@ __all__ = [
 FORMAT = 1  # bump when the layout of policy.json or the weights' names change
 WEIGHTS = "policy.safetensors"
 METADATA = "policy.json"
+# how an actor's mean becomes its action in [-1, 1]: PPO's deterministic action clips its Gaussian's
+# mean, SAC's squashes it
+SQUASHES = ("clip", "tanh")
 
 
 class UnsafePolicyFile(ValueError):
@@ -62,7 +71,9 @@ class PolicyFile:
     ``{"mean", "var", "epsilon", "clip"}`` of SB3's ``VecNormalize`` (``None``: the env's scaled
     observations are used as they are); ``residual``: ``{"base": "gain_scheduled_lqg", "bound": b}``
     for a correction to the tier's gain-scheduled LQG (:mod:`agents.residual`), ``None`` for a
-    policy that acts alone; ``training``: how it was trained (free-form JSON).
+    policy that acts alone; ``squash``: how the mean becomes an action in [-1, 1], ``"clip"``
+    (PPO) or ``"tanh"`` (SAC); ``lstm_hidden``: the cells of a recurrent policy's LSTM (``None``:
+    a feed-forward policy); ``training``: how it was trained (free-form JSON).
     """
 
     tier: str
@@ -74,6 +85,8 @@ class PolicyFile:
     activation: str = "tanh"
     normalisation: dict | None = None
     residual: dict | None = None
+    squash: str = "clip"
+    lstm_hidden: int | None = None
     training: dict = field(default_factory=dict)
     format: int = FORMAT
 
@@ -85,6 +98,13 @@ class PolicyFile:
             raise ValueError(f"{METADATA}: history_length must be a positive integer, got {self.history_length!r}")
         if self.activation != "tanh":
             raise ValueError(f"{METADATA}: only tanh MLPs are supported, got activation {self.activation!r}")
+        if self.squash not in SQUASHES:
+            raise ValueError(f"{METADATA}: squash must be one of {list(SQUASHES)}, got {self.squash!r}")
+        if self.lstm_hidden is not None:
+            if not (isinstance(self.lstm_hidden, int) and self.lstm_hidden >= 1):
+                raise ValueError(f"{METADATA}: lstm_hidden must be a positive integer, got {self.lstm_hidden!r}")
+            if self.resting or self.residual is not None:
+                raise ValueError(f"{METADATA}: a recurrent policy cannot be resting or residual (not built)")
         if self.residual is not None and (
             self.residual.get("base") != "gain_scheduled_lqg" or not 0 < self.residual.get("bound", 0) <= 2
         ):
@@ -101,6 +121,11 @@ class PolicyFile:
         """What the actor reads: the observation, and for a residual policy its base's command
         (clipped to [-1, 1]) after it."""
         return self.observation_size + (1 if self.residual is not None else 0)
+
+    @property
+    def head_input_size(self) -> int:
+        """What the MLP reads: the LSTM's output for a recurrent policy, else :attr:`input_size`."""
+        return self.input_size if self.lstm_hidden is None else self.lstm_hidden
 
     def env_arguments(self) -> dict:
         """The env arguments that give the policy the observation it was trained on."""
@@ -135,7 +160,10 @@ class MLPActor:
         self.layers = [(np.asarray(weights[f"{n}.weight"], np.float32), np.asarray(weights[f"{n}.bias"], np.float32))
                        for n in names]  # fmt: skip
         inputs = self.layers[0][0].shape[1]
-        if inputs != spec.input_size:
+        if spec.lstm_hidden is not None and inputs != spec.lstm_hidden:
+            raise ValueError(f"{WEIGHTS}: the first layer takes {inputs} inputs, not the LSTM's {spec.lstm_hidden} "
+                             "cells")  # fmt: skip
+        if inputs != spec.head_input_size:
             extra = " + the base's command" if spec.residual is not None else ""
             raise ValueError(
                 f"{WEIGHTS}: the first layer takes {inputs} inputs, but {METADATA} describes "
@@ -153,12 +181,24 @@ class MLPActor:
             return obs
         return np.clip((obs - self._mean) / self._scale, -self._clip, self._clip).astype(np.float32)
 
-    def _mean_action(self, obs: np.ndarray) -> np.ndarray:
-        x = obs
+    def reset(self) -> None:
+        """Start an episode: nothing to forget (a recurrent actor forgets its cells)."""
+
+    def mean(self, inputs: np.ndarray) -> np.ndarray:
+        """``(n, 1)`` means of the MLP on ``(n, head_input_size)`` inputs (the observation, or a
+        recurrent actor's LSTM output)."""
+        x = inputs
         for weight, bias in self.layers[:-1]:
             x = np.tanh(x @ weight.T + bias)
         weight, bias = self.layers[-1]
         return x @ weight.T + bias
+
+    def _features(self, obs: np.ndarray) -> np.ndarray:
+        """What the MLP reads of a (normalised) observation: the observation itself here."""
+        return obs
+
+    def _mean_action(self, obs: np.ndarray) -> np.ndarray:
+        return self.mean(self._features(self._normalise(obs)))
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """``(n, inputs)`` or ``(inputs,)`` inputs (:attr:`PolicyFile.input_size`) -> ``(n, 1)``
@@ -166,11 +206,75 @@ class MLPActor:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
         obs = np.atleast_2d(obs)
-        mean = self._mean_action(self._normalise(obs))
+        mean = self._mean_action(obs)
         if self.spec.resting:
-            mean = mean - self._mean_action(self._normalise(obs * self._mask))
-        action = np.clip(mean, -1.0, 1.0).astype(np.float32)
+            mean = mean - self._mean_action(obs * self._mask)
+        action = (np.tanh(mean) if self.spec.squash == "tanh" else np.clip(mean, -1.0, 1.0)).astype(np.float32)
         return action[0] if single else action
+
+
+class RecurrentActor(MLPActor):
+    """The deterministic action of sb3-contrib's LSTM actor (RecurrentPPO's ``lstm_actor``, one
+    layer), in NumPy: ``h, c`` updated by PyTorch's LSTM cell on each (normalised) observation,
+    then the MLP of :class:`MLPActor` on ``h``.
+
+    Parameters
+    ----------
+    spec
+        The policy's description, with ``lstm_hidden`` cells.
+    weights
+        Those of :class:`MLPActor` (its first layer reading ``lstm_hidden`` inputs), and
+        ``lstm.weight_ih`` ``(4 lstm_hidden, inputs)``, ``lstm.weight_hh``
+        ``(4 lstm_hidden, lstm_hidden)``, ``lstm.bias_ih``, ``lstm.bias_hh`` ``(4 lstm_hidden,)``
+        (PyTorch's gate order: input, forget, cell, output).
+
+    Each call is one step of every plate in the batch (``(n, inputs)``: n plates, each with its
+    own cells); :meth:`reset` starts every plate afresh, as an episode start does in sb3-contrib.
+    """
+
+    def __init__(self, spec: PolicyFile, weights: dict[str, np.ndarray]) -> None:
+        if spec.lstm_hidden is None:
+            raise ValueError(f"{METADATA}: a recurrent actor needs lstm_hidden")
+        missing = [n for n in LSTM_TENSORS if n not in weights]
+        if missing:
+            raise ValueError(f"{WEIGHTS}: missing tensors {missing}")
+        super().__init__(spec, weights)
+        self._hidden: int = spec.lstm_hidden
+        self._lstm = [np.asarray(weights[n], np.float32) for n in LSTM_TENSORS]
+        cells = 4 * spec.lstm_hidden
+        shapes = [(cells, spec.input_size), (cells, spec.lstm_hidden), (cells,), (cells,)]
+        wrong = [f"{n} {w.shape} (expected {e})" for n, w, e in zip(LSTM_TENSORS, self._lstm, shapes) if w.shape != e]
+        if wrong:
+            raise ValueError(f"{WEIGHTS}: {', '.join(wrong)} for {METADATA}'s {spec.input_size} inputs")
+        self.reset()
+
+    def reset(self) -> None:
+        self._cells: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _features(self, obs: np.ndarray) -> np.ndarray:
+        """One LSTM step of every plate: its new ``h``, ``(n, lstm_hidden)``."""
+        w_ih, w_hh, b_ih, b_hh = self._lstm
+        if self._cells is None or self._cells[0].shape[0] != obs.shape[0]:
+            zeros = np.zeros((obs.shape[0], self._hidden), np.float32)
+            self._cells = (zeros, zeros.copy())
+        h, c = self._cells
+        i, f, g, o = np.split(obs @ w_ih.T + b_ih + h @ w_hh.T + b_hh, 4, axis=1)
+        c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(g)
+        h = _sigmoid(o) * np.tanh(c)
+        self._cells = (h, c)
+        return h
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * x))  # the logistic function, without exp's overflow
+
+
+LSTM_TENSORS = ("lstm.weight_ih", "lstm.weight_hh", "lstm.bias_ih", "lstm.bias_hh")
+
+
+def make_actor(spec: PolicyFile, weights: dict[str, np.ndarray]) -> MLPActor:
+    """The actor that ``spec`` describes (recurrent or not), with ``weights``."""
+    return (MLPActor if spec.lstm_hidden is None else RecurrentActor)(spec, weights)
 
 
 def save_policy(directory: str | Path, spec: PolicyFile, weights: dict[str, np.ndarray]) -> Path:
@@ -179,7 +283,7 @@ def save_policy(directory: str | Path, spec: PolicyFile, weights: dict[str, np.n
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    MLPActor(spec, weights)  # refuse weights that do not fit the description before writing
+    make_actor(spec, weights)  # refuse weights that do not fit the description before writing
     save_file({k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}, str(directory / WEIGHTS))
     (directory / METADATA).write_text(json.dumps(asdict(spec), indent=2) + "\n")
     return directory
@@ -215,22 +319,31 @@ def load_policy(directory: str | Path) -> MLPActor:
         tensors = load_file(str(weights))
     except Exception as err:  # safetensors raises its own error types for damaged files
         raise ValueError(f"{weights} is not a valid safetensors file ({err})") from None
-    return MLPActor(spec, tensors)
+    return make_actor(spec, tensors)
 
 
 def actor_from_sb3(policy, spec: PolicyFile) -> dict[str, np.ndarray]:
-    """The actor's weights of an SB3 ``ActorCriticPolicy`` with an MLP extractor, named as
-    :class:`MLPActor` reads them (a copy: the model may go on training)."""
+    """The actor's weights of an SB3 ``ActorCriticPolicy`` with an MLP extractor (PPO; with
+    sb3-contrib's ``lstm_actor`` before it for RecurrentPPO) or of a ``SACPolicy`` (its actor's
+    ``latent_pi`` and ``mu``), named as :class:`MLPActor` and :class:`RecurrentActor` read them
+    (a copy: the model may go on training)."""
     state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in policy.state_dict().items()}
-    linear = sorted({int(k.split(".")[2]) for k in state if k.startswith("mlp_extractor.policy_net.")})
+    hidden, action = ("actor.latent_pi.", "actor.mu") if "actor.mu.weight" in state else \
+        ("mlp_extractor.policy_net.", "action_net")  # fmt: skip
+    linear = sorted({int(k[len(hidden) :].split(".")[0]) for k in state if k.startswith(hidden)})
     if len(linear) != spec.layers:
         raise ValueError(f"the SB3 policy has {len(linear)} hidden layers, the description says {spec.layers}")
     weights = {}
     for k, index in enumerate(linear):
         for part in ("weight", "bias"):
-            weights[f"pi.{k}.{part}"] = state[f"mlp_extractor.policy_net.{index}.{part}"].copy()
+            weights[f"pi.{k}.{part}"] = state[f"{hidden}{index}.{part}"].copy()
     for part in ("weight", "bias"):
-        weights[f"action.{part}"] = state[f"action_net.{part}"].copy()
+        weights[f"action.{part}"] = state[f"{action}.{part}"].copy()
+    if (spec.lstm_hidden is not None) != ("lstm_actor.weight_ih_l0" in state):
+        raise ValueError(f"the SB3 policy {'has no' if spec.lstm_hidden else 'has an'} LSTM actor, the description "
+                         f"says lstm_hidden={spec.lstm_hidden}")  # fmt: skip
+    for name in LSTM_TENSORS if spec.lstm_hidden is not None else ():
+        weights[name] = state[f"lstm_actor.{name.split('.')[1]}_l0"].copy()
     return weights
 
 

@@ -82,6 +82,7 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
         f"- **Algorithm**: {label(spec['algorithm'])}{_lineage(spec)} (training seed {training['seed']}).",
         f"- **Observations**: {', '.join(spec['observations'])}; {spec['history_length']} stacked frames"
         + ("; and its LQG's command" if spec.get("residual") else "")
+        + (f"; an LSTM of {spec['lstm_hidden']} cells carries its memory" if spec.get("lstm_hidden") else "")
         + ".",
         f"- **Training distribution**: the {tier} tier's envelope (`flutter_env.envs.tiers`, the benchmark's train "
         f"split), reward `{training.get('reward_form', 'exp')}`; {training.get('env_steps', 0):,} environment steps "
@@ -102,11 +103,15 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
 
 
 def _lineage(spec: dict) -> str:
-    """What a policy is built on: its base loop (residual) or the expert it was cloned from."""
+    """What a policy is built on: its base loop (residual), the expert it was cloned from, or SAC."""
     if spec.get("residual"):
         bound = spec["residual"]["bound"]
         return f", a correction of at most {bound:g} of full command to the tier's gain-scheduled LQG"
     if spec["algorithm"] == "bc_ppo":
         return (f", cloned from the tier's gain-scheduled LQG ({spec['training']['demonstration_steps']:,} steps of "
                 "its play, counted in the steps below), then fine-tuned by PPO")  # fmt: skip
+    if spec["algorithm"] == "sac":
+        return (
+            ", off-policy (Stable-Baselines3's soft actor-critic; its actor commands nothing at rest by construction)"
+        )
     return ""

@@ -18,7 +18,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.controllers import Controller, OpenLoop
-from agents.policy_file import MLPActor, PolicyFile, actor_from_sb3
+from agents.policy_file import MLPActor, PolicyFile, actor_from_sb3, make_actor
 
 __all__ = ["ValidationCallback", "Validation", "Validator", "validate"]
 
@@ -107,7 +107,7 @@ class Validator:
     def check(self, weights: dict[str, np.ndarray], env_steps: int) -> Validation:
         """Validate the actor of ``weights`` after ``env_steps`` of training; keep it if best."""
         self._references = self._references or self._open_loop()
-        controller = self.make_controller(MLPActor(self.spec, weights))
+        controller = self.make_controller(make_actor(self.spec, weights))
         found = Validation(env_steps, *validate(controller, self.tier, self._references, self.steps))
         self.history.append(found)
         best = found.better_than(self.best)

@@ -16,7 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.baselines import DESIGN_POINT
 from agents.controllers import Controller, OpenLoop, PolicyController
 from agents.episodes import run_episode
-from agents.policy_file import MLPActor, PolicyFile, actor_from_sb3
+from agents.policy_file import PolicyFile, actor_from_sb3, make_actor
 from agents.scores import cycles_below
 
 __all__ = ["TargetResult", "meets_target", "TargetCallback", "REST_PITCH", "TARGET_REDUCTION", "TARGET_CYCLES"]
@@ -94,7 +94,7 @@ class TargetCallback(BaseCallback):
             return True
         self._next += self.every
         self._reference = self._reference or _Reference(0)
-        actor = MLPActor(self.spec, actor_from_sb3(self.model.policy, self.spec))
+        actor = make_actor(self.spec, actor_from_sb3(self.model.policy, self.spec))
         result = meets_target(PolicyController.from_actor(actor), reference=self._reference)
         elapsed = time.perf_counter() - self._start
         cycles = "-" if result.cycles_to_suppress is None else f"{result.cycles_to_suppress:.1f}"

@@ -176,7 +176,7 @@ def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
         (["--n-envs", "two"], "--n-envs"),
         (["--n-envs", "1000000"], "at most"),
         (["--seed", "-1"], "--seed"),
-        (["--algo", "sac"], "--algo"),
+        (["--algo", "td3"], "--algo"),
         (["--quick", "--task", "realistic"], "--quick"),
         (["--reward", "square"], "--reward"),
     ],
@@ -247,24 +247,27 @@ def test_agents_is_importable_from_any_directory(tmp_path):
 
 
 @pytest.mark.slow
-def test_training_with_one_seed_gives_the_same_model_bits(tmp_path, monkeypatch):
+@pytest.mark.parametrize("algo", ["ppo", "sac", "recurrent_ppo"])
+def test_training_with_one_seed_gives_the_same_model_bits(algo, tmp_path, monkeypatch):
     import dataclasses
 
     import torch
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3 import PPO, SAC
 
     monkeypatch.syspath_prepend(str(ROOT))
     from agents.config import TrainConfig
     from train import train
 
     config = dataclasses.replace(
-        TrainConfig(), total_timesteps=1024, n_envs=4, n_steps=128, batch_size=128, n_epochs=2, target_every=10**6
-    )
+        TrainConfig.for_task("ideal", algo), total_timesteps=1024, n_envs=4, n_steps=128, batch_size=128, n_epochs=2,
+        target_every=10**6, learning_starts=256,
+    )  # fmt: skip
     weights = []
     for run in ("a", "b"):
         train(config, tmp_path / run, progress=False, stop="budget")
-        from stable_baselines3 import PPO
-
-        model = PPO.load(tmp_path / run / "model.zip", device="cpu")
+        algorithm = {"ppo": PPO, "sac": SAC, "recurrent_ppo": RecurrentPPO}[algo]
+        model = algorithm.load(tmp_path / run / "model.zip", device="cpu")
         weights.append([p.detach().clone() for p in model.policy.parameters()])
     for a, b in zip(*weights):
         assert torch.equal(a, b)

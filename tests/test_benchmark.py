@@ -391,6 +391,15 @@ def test_train_config_of_a_tier_stacks_frames_and_uses_the_tier():
         TrainConfig(task="harder")
 
 
+@pytest.mark.parametrize("setting, value", [("tau", 0.0), ("learning_starts", 0), ("gradient_steps", -1),
+                                            ("entropy_coefficient_init", 0.0), ("buffer_size", 10.5)])  # fmt: skip
+def test_impossible_sac_settings_are_refused_by_name(setting, value):
+    from agents.config import TrainConfig
+
+    with pytest.raises(ValueError, match=f"TrainConfig.{setting}"):
+        TrainConfig.for_task("disturbed", "sac", **{setting: value})
+
+
 def test_envelope_cells_are_the_draws_of_the_tier():
     from flutter_env.envs.tiers import envelope_cells
 

@@ -388,8 +388,8 @@ def training_time(run: Run) -> str:
         for folder in runs_of(TRAINING, tier):
             training = json.loads((folder / "policy.json").read_text())["training"]
             lines.append(f"{folder.name}: {training['env_steps']:,} steps in {duration(training['wall_seconds'])}")
-    text = (f"Training runs on {MACHINE}, one at a time beside other work (tests, evaluations; so slower than alone): "
-            + "; ".join(lines) + ".") if lines else ""  # fmt: skip
+    text = (f"Training runs on {MACHINE}, one or two at a time beside other work (tests, evaluations; so slower "
+            "than alone): " + "; ".join(lines) + ".") if lines else ""  # fmt: skip
     record = FIGURES / "newcomer.json"
     if record.exists():
         data = json.loads(record.read_text())
@@ -495,6 +495,22 @@ def rllib_throughput(run: Run) -> str:
             f"load average {data['load']:.1f}):\n\n" + "\n".join(rows))  # fmt: skip
 
 
+def algorithm_throughput(run: Run) -> str:
+    """Each algorithm's training rate, as ``benchmarks/bench_algorithms.py`` measured it."""
+    from agents.baselines import label
+
+    record = FIGURES / "algorithm_throughput.json"
+    if not record.exists():
+        return ("(not measured yet: run `python benchmarks/bench_algorithms.py --out "
+                "docs/figures/algorithm_throughput.json`)")  # fmt: skip
+    data = json.loads(record.read_text())
+    rates = data["steps_per_second"]
+    rows = ["| algorithm (`--algo`) | env steps per second, training end to end | relative to PPO |", "|---|---|---|"]
+    rows += [f"| {label(algo)} (`{algo}`) | {rate:,.0f} | {rate / rates['ppo']:.2f} |" for algo, rate in rates.items()]
+    return (f"The {data['task']} tier, 16 plates on 2 threads, medians of {data['repeats']} rounds ({data['date']}, "
+            f"{data['cores']} cores, load average {data['load']:.1f} before):\n\n" + "\n".join(rows))  # fmt: skip
+
+
 def rllib_learning(run: Run) -> str:
     """The ideal tier's validation scores during training, SB3 (the main job's runs) beside RLlib
     (``python -m agents.rllib --task ideal``), seed by seed, both in docs/rllib."""
@@ -539,6 +555,7 @@ BLOCKS = [
     Block("evaluate_time", "control.md", "measured", evaluate_time),
     Block("training_time", "control.md", "measured", training_time),
     Block("test_time", "control.md", "measured", test_time),
+    Block("algorithm_throughput", "control.md", "measured", algorithm_throughput),
     Block("rllib_throughput", "control.md", "measured", rllib_throughput),
     Block("rllib_learning", "control.md", "measured", rllib_learning),
 ]
