@@ -260,6 +260,11 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"the env reward's form: exp(-cost), or the benchmark's log scale of the cost "
                         f"(default {defaults.reward_form})")  # fmt: skip
     parser.add_argument(
+        "--randomise-hardware", action="store_true",
+        help="draw each training episode's actuator and sensors (domain randomisation, up to the test split's "
+        "degraded hardware: flutter_env.envs.actuation.TRAINING_HARDWARE)",
+    )  # fmt: skip
+    parser.add_argument(
         "--validate-every", type=cli.positive_int, default=defaults.validate_every, metavar="N",
         help=f"environment steps between validations (default {defaults.validate_every:,})",
     )  # fmt: skip
@@ -306,6 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         num_threads=args.threads,
         validate_every=args.validate_every,
         reward_form=args.reward,
+        randomise_hardware=args.randomise_hardware,
         n_steps=max(defaults.n_steps * defaults.n_envs // n_envs, 16),  # the same 2048 samples per update
     )
     stop = "target" if args.quick else "budget" if args.total_timesteps is not None else "validation"

@@ -47,6 +47,10 @@ class TrainConfig:
     # or "log", the benchmark's log scale of the same cost
     reward_form: str = "exp"
     history_length: int = 1  # observation frames stacked by the env (memory against partial observability)
+    # domain randomisation: each training episode draws its hardware from
+    # flutter_env.envs.actuation.TRAINING_HARDWARE (up to the test split's degraded actuator and
+    # sensors), so that the degraded test cases lie inside what training sees
+    randomise_hardware: bool = False
     observations: tuple[str, ...] | None = None  # None: the tier's channels and OPERATING_POINT
 
     total_timesteps: int = 1_000_000
@@ -112,6 +116,8 @@ class TrainConfig:
         if self.algo == "recurrent_ppo" and self.policy == "resting":
             raise ValueError("TrainConfig: recurrent_ppo has no resting LSTM policy; set policy='mlp' "
                              "(TrainConfig.for_task does)")  # fmt: skip
+        if not isinstance(self.randomise_hardware, bool):
+            raise TypeError(f"TrainConfig.randomise_hardware must be a bool, got {self.randomise_hardware!r}")
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
         if not 0 < self.residual_bound <= 2:
@@ -168,6 +174,7 @@ class TrainConfig:
 
     def env_arguments(self) -> dict:
         """Keyword arguments of PlateFlutterGroundEnv for training: the tier's envelope."""
+        from flutter_env.envs.actuation import TRAINING_HARDWARE
         from flutter_env.envs.reward import RewardWeights
         from flutter_env.envs.tiers import TIERS
 
@@ -175,6 +182,7 @@ class TrainConfig:
             history_length=self.history_length,
             observations=self.observed,
             reward_weights=RewardWeights(form=self.reward_form),
+            **({"hardware_range": TRAINING_HARDWARE} if self.randomise_hardware else {}),
             **self.env_kwargs,
         )
 

@@ -85,7 +85,8 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
         + (f"; an LSTM of {spec['lstm_hidden']} cells carries its memory" if spec.get("lstm_hidden") else "")
         + ".",
         f"- **Training distribution**: the {tier} tier's envelope (`flutter_env.envs.tiers`, the benchmark's train "
-        f"split), reward `{training.get('reward_form', 'exp')}`; {training.get('env_steps', 0):,} environment steps "
+        f"split{'; hardware randomised over TRAINING_HARDWARE' if training.get('randomise_hardware') else ''}), "
+        f"reward `{training.get('reward_form', 'exp')}`; {training.get('env_steps', 0):,} environment steps "
         f"in {training.get('wall_seconds', 0) / 60:.0f} min on {machine} (shared with other training runs).",
         f"- **Selection**: the best of its run on the validation split ({validation.get('successes')}/"
         f"{validation.get('episodes')} episodes succeed, mean score {validation.get('mean_score', 0):.3f}), and the "

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from flutter_env import Plate
-from flutter_env.envs.actuation import Actuator, Sensors
+from flutter_env.envs.actuation import Actuator, Hardware, Sensors
 from flutter_env.envs.tiers import TIERS, envelope_cells
 from flutter_env.params import Turbulence
 
@@ -33,37 +33,6 @@ __all__ = ["Hardware", "Case", "SPLITS", "VALIDATION", "TEST", "split_cases", "c
 
 # What a case varies from the training distribution, for the reports.
 CATEGORIES = ("envelope", "outside", "plate", "hardware", "turbulence", "no_flutter")
-
-
-@dataclass(frozen=True)
-class Hardware:
-    """Degraded hardware: factors on the tier's rate limit, actuator time constant and sensor
-    noise, and steps of actuator delay added (1, 1, 1 and 0: as built)."""
-
-    rate_limit_factor: float = 1.0
-    time_constant_factor: float = 1.0
-    extra_delay: int = 0
-    noise_factor: float = 1.0
-
-    @property
-    def nominal(self) -> bool:
-        return self == Hardware()
-
-    def apply(self, actuator: Actuator, sensors: Sensors) -> tuple[Actuator, Sensors]:
-        """The tier's actuator and sensors, degraded."""
-        rate = None if actuator.rate_limit is None else actuator.rate_limit * self.rate_limit_factor
-        degraded = Actuator(actuator.time_constant * self.time_constant_factor, rate, actuator.delay + self.extra_delay)
-        noise = {name: sigma * self.noise_factor for name, sigma in sensors.noise.items()}
-        return degraded, Sensors(noise=noise, delay=sensors.delay)
-
-    def describe(self) -> str:
-        parts = [
-            f"{self.rate_limit_factor:g} x rate limit" if self.rate_limit_factor != 1 else "",
-            f"{self.time_constant_factor:g} x time constant" if self.time_constant_factor != 1 else "",
-            f"+{self.extra_delay} steps of delay" if self.extra_delay else "",
-            f"{self.noise_factor:g} x sensor noise" if self.noise_factor != 1 else "",
-        ]
-        return ", ".join(p for p in parts if p) or "as built"
 
 
 @dataclass(frozen=True)

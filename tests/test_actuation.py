@@ -8,7 +8,7 @@ import pytest
 
 from flutter_env import InitialState
 from flutter_env.envs import PlateFlutterGroundEnv
-from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors
+from flutter_env.envs.actuation import TRAINING_HARDWARE, Actuator, ActuatorState, Hardware, HardwareRange, Sensors
 
 STEP = 0.1  # semichords per step at N_el = 20
 
@@ -139,9 +139,59 @@ def test_the_batched_vector_env_matches_single_envs_with_actuator_and_sensors():
     envs.close()
 
 
+# a lagged, rate-limited, delayed actuator and noisy sensors: every factor of a Hardware acts
+_BUILT = dict(actuator=Actuator(0.5, 0.05, 1), sensors=Sensors({"theta": 0.002, "theta_rate": 0.001}))
+
+
+def _moments(env: PlateFlutterGroundEnv, seed: int) -> tuple[object, list[float]]:
+    """The hardware a reset draws and the moments it delivers for a fixed command sequence."""
+    _, info = env.reset(seed=seed)
+    commands = np.sin(0.3 * np.arange(40))
+    return info.get("hardware"), [env.step(np.array([c], np.float32))[-1]["control_moment"] for c in commands]
+
+
+def test_a_randomised_reset_runs_the_hardware_it_draws_and_the_seed_fixes_the_draw():
+    env = PlateFlutterGroundEnv(start="disturbance", hardware_range=TRAINING_HARDWARE, **_BUILT)
+    draws = [_moments(env, seed) for seed in range(6)]
+    hardware = [h for h, _ in draws]
+    assert len(set(hardware)) == 6 and all(isinstance(h, Hardware) for h in hardware)
+    for h, moments in draws[:3]:  # the same moments as an env built with that hardware
+        actuator, sensors = h.apply(_BUILT["actuator"], _BUILT["sensors"])
+        assert _moments(PlateFlutterGroundEnv(start="disturbance", actuator=actuator, sensors=sensors), 0)[1] == moments
+    again = PlateFlutterGroundEnv(start="disturbance", hardware_range=TRAINING_HARDWARE, **_BUILT)
+    assert [_moments(again, seed) for seed in range(6)] == draws  # same seed, same hardware and moments
+
+
+def test_the_training_hardware_range_spans_the_test_splits_degraded_hardware():
+    from agents.splits import SPLITS
+
+    degraded = {case.hardware for cases in SPLITS["test"].values() for case in cases if not case.hardware.nominal}
+    assert degraded  # the test split degrades hardware, so the range has something to span
+    for h in degraded:
+        for name in ("rate_limit_factor", "time_constant_factor", "extra_delay", "noise_factor"):
+            low, high = getattr(TRAINING_HARDWARE, name)
+            assert low <= getattr(h, name) <= high, f"{h.describe()}: {name} outside {low, high}"
+
+
+def test_the_batched_vector_env_draws_each_plates_hardware_as_a_single_env_does():
+    kwargs = dict(start="disturbance", hardware_range=TRAINING_HARDWARE, **_BUILT)
+    envs = gym.make_vec("PlateFlutterGround-v0", num_envs=3, max_episode_steps=30, **kwargs)
+    _, infos = envs.reset(seed=3)
+    single = [PlateFlutterGroundEnv(**kwargs).reset(seed=3 + i)[1]["hardware"] for i in range(3)]
+    assert list(infos["hardware"]) == single
+    envs.close()
+
+
 @pytest.mark.parametrize(
     "make, message",
     [
+        (lambda: HardwareRange(noise_factor=(3.0, 1.0)), "noise_factor must be a .low, high. pair"),
+        (lambda: HardwareRange(rate_limit_factor=(0.0, 1.0)), "rate_limit_factor must be positive"),
+        (lambda: HardwareRange(extra_delay=(0, 2.5)), "extra_delay must be an integer"),
+        (
+            lambda: PlateFlutterGroundEnv(hardware_range={"noise_factor": (1, 3)}),
+            "hardware_range must be a HardwareRange",
+        ),
         (lambda: Actuator(time_constant=-1.0), "time_constant"),
         (lambda: Actuator(rate_limit=0.0), "rate_limit"),
         (lambda: Actuator(delay=True), "delay"),

@@ -195,8 +195,9 @@ def test_train_help_lists_every_option(capsys, monkeypatch):
     with pytest.raises(SystemExit):
         main(["--help"])
     text = capsys.readouterr().out
-    options = ("--task", "--algo", "--total-timesteps", "--quick", "--seed", "--reward", "--validate-every", "--vec",
-               "--n-envs", "--threads", "--out", "--tensorboard", "--no-progress", "--no-evaluate")  # fmt: skip
+    options = ("--task", "--algo", "--total-timesteps", "--quick", "--seed", "--reward", "--randomise-hardware",
+               "--validate-every", "--vec", "--n-envs", "--threads", "--out", "--tensorboard", "--no-progress",
+               "--no-evaluate")  # fmt: skip
     for option in options:
         assert option in text, option
 

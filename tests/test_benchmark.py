@@ -391,6 +391,19 @@ def test_train_config_of_a_tier_stacks_frames_and_uses_the_tier():
         TrainConfig(task="harder")
 
 
+def test_hardware_randomised_training_draws_each_episodes_hardware_and_a_non_bool_is_refused():
+    from agents.config import TrainConfig
+    from flutter_env.envs import PlateFlutterGroundEnv
+
+    arguments = TrainConfig.for_task("realistic", randomise_hardware=True).env_arguments()
+    env = PlateFlutterGroundEnv(**{**arguments, "start": "disturbance"})  # a fast start: no LCO to develop
+    drawn = [env.reset(seed=seed)[1]["hardware"] for seed in range(4)]
+    assert len(set(drawn)) == 4 and not any(h.nominal for h in drawn)
+    assert "hardware_range" not in TrainConfig.for_task("realistic").env_arguments()  # as built by default
+    with pytest.raises(TypeError, match="randomise_hardware"):
+        TrainConfig(randomise_hardware="yes")
+
+
 @pytest.mark.parametrize("setting, value", [("tau", 0.0), ("learning_starts", 0), ("gradient_steps", -1),
                                             ("entropy_coefficient_init", 0.0), ("buffer_size", 10.5)])  # fmt: skip
 def test_impossible_sac_settings_are_refused_by_name(setting, value):

@@ -14,7 +14,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Actuator", "Sensors", "ActuatorState", "SensorState", "action_value"]
+__all__ = [
+    "Actuator",
+    "Sensors",
+    "Hardware",
+    "HardwareRange",
+    "TRAINING_HARDWARE",
+    "ActuatorState",
+    "SensorState",
+    "action_value",
+]
 
 
 @dataclass(frozen=True)
@@ -83,6 +92,79 @@ class Sensors:
     @property
     def ideal(self) -> bool:
         return self.delay == 0 and not any(self.noise.values())
+
+
+@dataclass(frozen=True)
+class Hardware:
+    """Hardware other than as built: factors on an actuator's rate limit and time constant and
+    on its sensors' noise, and steps of actuator delay added (1, 1, 0 and 1: as built)."""
+
+    rate_limit_factor: float = 1.0
+    time_constant_factor: float = 1.0
+    extra_delay: int = 0
+    noise_factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("rate_limit_factor", "time_constant_factor", "noise_factor"):
+            value = getattr(self, name)
+            if not (_real(value) and math.isfinite(value) and value > 0):
+                raise ValueError(f"Hardware.{name} must be positive and finite, got {value!r}")
+        delay = self.extra_delay
+        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 1000:
+            raise ValueError(f"Hardware.extra_delay must be an integer number of steps from 0 to 1000, got {delay!r}")
+
+    @property
+    def nominal(self) -> bool:
+        return self == Hardware()
+
+    def apply(self, actuator: Actuator, sensors: Sensors) -> tuple[Actuator, Sensors]:
+        """``actuator`` and ``sensors`` as this hardware changes them."""
+        rate = None if actuator.rate_limit is None else actuator.rate_limit * self.rate_limit_factor
+        changed = Actuator(actuator.time_constant * self.time_constant_factor, rate, actuator.delay + self.extra_delay)
+        noise = {name: sigma * self.noise_factor for name, sigma in sensors.noise.items()}
+        return changed, Sensors(noise=noise, delay=sensors.delay)
+
+    def describe(self) -> str:
+        parts = [
+            f"{self.rate_limit_factor:g} x rate limit" if self.rate_limit_factor != 1 else "",
+            f"{self.time_constant_factor:g} x time constant" if self.time_constant_factor != 1 else "",
+            f"+{self.extra_delay} steps of delay" if self.extra_delay else "",
+            f"{self.noise_factor:g} x sensor noise" if self.noise_factor != 1 else "",
+        ]
+        return ", ".join(p for p in parts if p) or "as built"
+
+
+@dataclass(frozen=True)
+class HardwareRange:
+    """Domain randomisation of the hardware: each reset draws a :class:`Hardware` with every
+    factor uniform in its ``(low, high)`` range and the extra delay an integer uniform in its
+    range, both ends included; ``(1, 1)`` and ``(0, 0)`` leave a part as built.
+
+    :data:`TRAINING_HARDWARE` is the range the benchmark's training may use: it spans the test
+    split's degraded hardware (``agents.splits``), so that those cases lie inside what training
+    sees, though none of them is drawn exactly.
+    """
+
+    rate_limit_factor: tuple[float, float] = (1.0, 1.0)
+    time_constant_factor: tuple[float, float] = (1.0, 1.0)
+    extra_delay: tuple[int, int] = (0, 0)
+    noise_factor: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for name in ("rate_limit_factor", "time_constant_factor", "extra_delay", "noise_factor"):
+            value = getattr(self, name)
+            if not (isinstance(value, tuple) and len(value) == 2 and value[0] <= value[1]):
+                raise ValueError(f"HardwareRange.{name} must be a (low, high) pair with low <= high, got {value!r}")
+            for end in value:  # each end must be a valid hardware
+                Hardware(**{name: end})
+
+    def draw(self, rng: np.random.Generator) -> Hardware:
+        """One hardware of the range, from ``rng`` (four draws, always, so that the stream after
+        it does not depend on which ranges are degenerate)."""
+        rate, tau, noise = (float(rng.uniform(*r)) for r in (self.rate_limit_factor, self.time_constant_factor,
+                                                              self.noise_factor))  # fmt: skip
+        delay = int(rng.integers(self.extra_delay[0], self.extra_delay[1], endpoint=True))
+        return Hardware(rate, tau, delay, noise)
 
 
 class ActuatorState:
@@ -198,3 +280,11 @@ def _check_delay(owner: str, delay: object) -> None:
 
 def _real(value: object) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+# The test split's degraded hardware (agents.splits: 0.7 x rate limit, twice the time constant,
+# 3 more steps of delay, three times the sensor noise) at the ends of each range, as built at the
+# other end: randomised training sees all of it, each part apart and together.
+TRAINING_HARDWARE = HardwareRange(
+    rate_limit_factor=(0.7, 1.0), time_constant_factor=(1.0, 2.0), extra_delay=(0, 3), noise_factor=(1.0, 3.0)
+)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flutter_env.envs.actuation import Actuator, Sensors
+from flutter_env.envs.actuation import Actuator, HardwareRange, Sensors
 from flutter_env.envs.lco_cache import START_PITCH
 from flutter_env.envs.observer import OBSERVATION_SCALES
 from flutter_env.envs.reward import RewardWeights
@@ -73,6 +73,7 @@ class EnvConfig:
     random_gust: bool = False
     actuator: Actuator = field(default_factory=Actuator)
     sensors: Sensors = field(default_factory=Sensors)
+    hardware_range: HardwareRange | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -109,6 +110,8 @@ class EnvConfig:
         set_(self, "draw_grid", _check_steps("draw_grid", self.draw_grid))
         if not isinstance(self.start, str) or self.start not in STARTS:
             raise ValueError(f"start must be one of {list(STARTS)}, got {self.start!r}")
+        if self.hardware_range is not None and not isinstance(self.hardware_range, HardwareRange):
+            raise TypeError(f"hardware_range must be a HardwareRange or None, got {type(self.hardware_range).__name__}")
         check_gust(self.gust)
         if not isinstance(self.random_gust, (bool, np.bool_)):
             raise TypeError(f"random_gust must be a bool, got {self.random_gust!r}")

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from flutter_env.envs.actuation import ActuatorState, action_value
+from flutter_env.envs.actuation import ActuatorState, Hardware, action_value
 from flutter_env.envs.config import EnvConfig
 from flutter_env.envs.observer import ALTIMETER_RANGE, OBSERVATION_BOUND, OBSERVATION_SCALES, OPERATING_POINT, Observer
 from flutter_env.envs.reward import LOG_CEILING, LOG_FLOOR, RewardWeights
@@ -89,8 +89,11 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ``draw_grid``) and ``free_air_probability`` draw the operating point at each reset; ``gust``
     adds a frozen vertical gust or turbulence (:mod:`flutter_env.aero.gusts`; near the ground the
     field respects it), drawn anew per reset with ``random_gust``. ``info`` names the ``start``,
-    its ``cycle_steps``, the ``reduced_speed`` and ``height``. Reset options: ``reduced_speed``,
-    ``height``, ``gust``, ``initial_state`` (a disturbance start) and ``start``.
+    its ``cycle_steps``, the ``reduced_speed`` and ``height``. ``hardware_range``
+    (:class:`~flutter_env.envs.actuation.HardwareRange`) draws the actuator and sensors at each
+    reset, as factors on ``actuator`` and ``sensors`` (:attr:`hardware`; the reset's ``info``
+    holds it as ``"hardware"``). Reset options: ``reduced_speed``, ``height``, ``gust``,
+    ``initial_state`` (a disturbance start) and ``start``.
 
     ## Episode End
 
@@ -125,6 +128,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `start`                | `"lco"`              | see Starting State                           |
     | `gust`, `random_gust`  | `None`, `False`      | a gust or turbulence; drawn per reset        |
     | `actuator`, `sensors`  | ideal                | actuator and sensor models                   |
+    | `hardware_range`       | `None`               | hardware drawn at each reset                 |
 
     Every argument is checked at construction (:class:`~flutter_env.envs.config.EnvConfig`): a
     wrong one raises ``TypeError`` or ``ValueError`` naming it; ``env.config`` holds them.
@@ -157,8 +161,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         for f in dataclasses.fields(config):  # the validated arguments, as attributes
             setattr(self, f.name, getattr(config, f.name))
-        self._actuator_state = ActuatorState(config.actuator, config.step)
-        self._observer = Observer(config.observations, config.history_length, config.sensors)
+        self._use_hardware(Hardware())
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         bound = np.full(self._observer.size, OBSERVATION_BOUND, dtype=np.float32)
         self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
@@ -168,8 +171,18 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._start: Start | None = None  # the start the last reset chose
         self._applied = self._commanded = 0.0
 
+    def _use_hardware(self, hardware: Hardware) -> None:
+        """Build the actuator and sensors of ``hardware`` (factors on the configured ones)."""
+        config = self.config
+        actuator, sensors = hardware.apply(config.actuator, config.sensors)
+        self.hardware = hardware  # the hardware of the present episode (as built unless hardware_range)
+        self._actuator_state = ActuatorState(actuator, config.step)
+        self._observer = Observer(config.observations, config.history_length, sensors)
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        if self.config.hardware_range is not None:  # drawn first: the start's draws follow it in the stream
+            self._use_hardware(self.config.hardware_range.draw(self.np_random))
         self._start = start = draw_start(self.config, self.np_random, options)
         self.sim = start_simulation(self.config, start)
         self._termination = None
@@ -179,7 +192,10 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         self._observer.push(self.np_random, reset=True)
         if self.render_mode == "human":
             self.render()
-        return self._observer.observation(), self._info(None)
+        info = self._info(None)
+        if self.config.hardware_range is not None:
+            info["hardware"] = self.hardware
+        return self._observer.observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         value = self.begin_step(action_value(action))
