@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PolicyController, VelocityFeedback
 from agents.linear_model import OUTPUTS, identify
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
+from agents.policy_file import RANDOMISED
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
 
@@ -83,7 +84,10 @@ def label(name: str) -> str:
     if name.endswith(" (seeds)"):  # the group of an algorithm's training seeds
         return f"{label(name[: -len(' (seeds)')])}, all seeds"
     base, _, seed = name.partition("@")
-    text = NAMES.get(base, base.replace("_", " "))
+    if base.endswith(RANDOMISED):  # trained on randomised hardware (PolicyFile.controller_name)
+        text = f"{label(base[: -len(RANDOMISED)])}, randomised hardware"
+    else:
+        text = NAMES.get(base, base.replace("_", " "))
     return f"{text}, seed {seed}" if seed else text
 
 

@@ -275,7 +275,7 @@ class PolicyController(Controller):
             )
         self.actor = actor
         self.observations = spec.observations
-        self.name = spec.algorithm
+        self.name = spec.controller_name
 
     @classmethod
     def from_actor(cls, actor: MLPActor) -> PolicyController:

@@ -23,7 +23,7 @@ from agents.controllers import Controller
 from agents.episodes import RECOVERY, SEARCH, run_case
 from agents.lqg import loop_frequency_response, loop_margins
 from agents.splits import split_cases
-from flutter_env.plots import PAGE_WIDTH, figure, save, styled
+from flutter_env.plots import PAGE_WIDTH, figure, figure_legend, panel_handles, save, styled
 
 __all__ = ["evaluation_figures", "LOOP_POINT", "HISTORY_CONTROLLERS", "PROFILE_THRESHOLDS"]
 
@@ -43,10 +43,13 @@ COLOURS = {
     "bc_ppo": "C6",
     "sac": "C2",
     "recurrent_ppo": "C8",
+    "ppo_dr": "indigo",
+    "residual_ppo_dr": "goldenrod",
 }
 MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
            "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
-           "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h"}  # fmt: skip
+           "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h", "ppo_dr": "<",
+           "residual_ppo_dr": ">"}  # fmt: skip
 
 
 def _style(name: str) -> dict:
@@ -89,8 +92,7 @@ def _profiles(result: BenchmarkResult, path: Path) -> None:
             ax.fill_between(PROFILE_THRESHOLDS, low, high, color=style["color"], alpha=0.15, lw=0)
         ax.set(title=f"{tier} tier", xlabel="normalised score $\\tau$", xlim=(0, 1), ylim=(0, 1.02))
     axes[0, 0].set_ylabel(r"share of runs with score $> \tau$")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 4))
+    figure_legend(fig, *panel_handles(axes))  # each tier's panel shows its own learned algorithms
     save(fig, path)
 
 
@@ -122,8 +124,8 @@ def _histories(result: BenchmarkResult, controllers: dict, path: Path) -> None:
         axes[0, column].set_ylabel(r"pitch $\theta$ (rad)")
         axes[1, column].set_ylabel("plunge $h$ (chords)")
         axes[2, column].set_ylabel("delivered moment $C_m$")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper center", ncols=len(labels))
+    handles, labels = panel_handles(axes[0])  # each tier's column shows its own learned policies
+    figure_legend(fig, handles, labels, most=len(labels))
     save(fig, path)
 
 
@@ -159,7 +161,7 @@ def _flutter_map(result: BenchmarkResult, path: Path) -> None:
     (dotted,) = axes[0, 0].plot([], [], color="gray", lw=0.7, ls=":", marker="o", mfc="none", ms=3.5)
     handles += [solid, dotted]
     labels += ["recovery speed (0.2 rad, 10 periods)", f"flutter speed (0.02 rad; {SEARCH.stop:g}: none below)"]
-    fig.legend(handles, labels, loc="outside upper center", ncols=3)
+    figure_legend(fig, handles, labels, most=3)
     save(fig, path)
 
 

@@ -66,7 +66,7 @@ def learning_figure(runs: dict, references: dict[str, float], path: Path) -> Pat
     """Per tier, every algorithm's :func:`mean_curve` and the reference's validation score."""
     from agents.baselines import label
     from agents.figures import COLOURS
-    from flutter_env.plots import PAGE_WIDTH, figure, save
+    from flutter_env.plots import PAGE_WIDTH, figure, figure_legend, panel_handles, save
 
     tiers = list(dict.fromkeys(tier for tier, _ in runs))
     fig, axes = figure(PAGE_WIDTH, 2.6, 1, len(tiers), sharey=True)
@@ -81,10 +81,6 @@ def learning_figure(runs: dict, references: dict[str, float], path: Path) -> Pat
         ax.set(title=f"{tier} tier", ylim=SCORE_VIEW)
     fig.supxlabel("environment steps (millions)", fontsize=8)  # once: four panels' labels would not fit
     axes[0, 0].set_ylabel("mean validation score\n(band: 95 % over training seeds)")
-    handles: dict[str, object] = {}  # one entry per label over all panels
-    for ax in axes[0]:
-        for handle, text in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(text, handle)
-    fig.legend(list(handles.values()), list(handles), loc="outside upper center", ncols=min(len(handles), 4))
+    figure_legend(fig, *panel_handles(axes))
     save(fig, path)
     return path

@@ -32,6 +32,8 @@ from flutter_env.envs.observer import OBSERVATION_SCALES, OPERATING_POINT
 
 __all__ = [
     "PolicyFile",
+    "RANDOMISED",
+    "read_policy_file",
     "MLPActor",
     "RecurrentActor",
     "make_actor",
@@ -52,6 +54,9 @@ METADATA = "policy.json"
 # how an actor's mean becomes its action in [-1, 1]: PPO's deterministic action clips its Gaussian's
 # mean, SAC's squashes it
 SQUASHES = ("clip", "tanh")
+# the suffix of the name of a policy trained on randomised hardware (PolicyFile.controller_name),
+# "dr" for domain randomisation as the field calls it
+RANDOMISED = "_dr"
 
 
 class UnsafePolicyFile(ValueError):
@@ -115,6 +120,13 @@ class PolicyFile:
     @property
     def observation_size(self) -> int:
         return len(self.observations) * self.history_length
+
+    @property
+    def controller_name(self) -> str:
+        """The benchmark's name of the policy: its algorithm, ``_dr`` after it where it was trained
+        on randomised hardware (``train.py --randomise-hardware``), so that the two kinds of run
+        are aggregated apart."""
+        return self.algorithm + (RANDOMISED if self.training.get("randomise_hardware") else "")
 
     @property
     def input_size(self) -> int:
@@ -289,21 +301,23 @@ def save_policy(directory: str | Path, spec: PolicyFile, weights: dict[str, np.n
     return directory
 
 
-def load_policy(directory: str | Path) -> MLPActor:
-    """The actor saved in ``directory`` (no pickle is read). A folder holding only SB3's
-    ``model.zip`` is refused with :class:`UnsafePolicyFile`, which says how to convert it."""
-    from safetensors.numpy import load_file
+def _missing(directory: Path) -> Exception:
+    """The error for a folder without a complete policy: SB3's pickles are refused, not read."""
+    if (directory / "model.zip").exists():
+        return UnsafePolicyFile(
+            f"{directory} holds a Stable-Baselines3 model.zip but no {WEIGHTS} and {METADATA}: SB3's zip and "
+            "vecnormalize.pkl are pickles, which can run code while they load. If you made that file yourself, "
+            f"convert it once with agents.policy_file.convert_sb3({str(directory)!r}, tier=..., trust=True)"
+        )
+    return FileNotFoundError(f"no policy in {directory} (no {WEIGHTS} and {METADATA}); train one with train.py")
 
+
+def read_policy_file(directory: str | Path) -> PolicyFile:
+    """What ``directory``'s ``policy.json`` says of its policy, validated (its weights unread)."""
     directory = Path(directory)
-    metadata, weights = directory / METADATA, directory / WEIGHTS
-    if not metadata.exists() or not weights.exists():
-        if (directory / "model.zip").exists():
-            raise UnsafePolicyFile(
-                f"{directory} holds a Stable-Baselines3 model.zip but no {WEIGHTS} and {METADATA}: SB3's zip and "
-                "vecnormalize.pkl are pickles, which can run code while they load. If you made that file yourself, "
-                f"convert it once with agents.policy_file.convert_sb3({str(directory)!r}, tier=..., trust=True)"
-            )
-        raise FileNotFoundError(f"no policy in {directory} (no {WEIGHTS} and {METADATA}); train one with train.py")
+    metadata = directory / METADATA
+    if not metadata.exists():
+        raise _missing(directory)
     try:
         data = json.loads(metadata.read_text())
     except json.JSONDecodeError as err:
@@ -312,9 +326,21 @@ def load_policy(directory: str | Path) -> MLPActor:
     if found != FORMAT:
         raise ValueError(f"{metadata}: format {found!r}, expected {FORMAT} (not a policy file of this version)")
     try:
-        spec = PolicyFile(**data)
+        return PolicyFile(**data)
     except TypeError as err:
         raise ValueError(f"{metadata}: {err}") from None
+
+
+def load_policy(directory: str | Path) -> MLPActor:
+    """The actor saved in ``directory`` (no pickle is read). A folder holding only SB3's
+    ``model.zip`` is refused with :class:`UnsafePolicyFile`, which says how to convert it."""
+    from safetensors.numpy import load_file
+
+    directory = Path(directory)
+    weights = directory / WEIGHTS
+    if not weights.exists():
+        raise _missing(directory)
+    spec = read_policy_file(directory)
     try:
         tensors = load_file(str(weights))
     except Exception as err:  # safetensors raises its own error types for damaged files

@@ -89,7 +89,7 @@ class ResidualController(Controller):
             raise ValueError("ResidualController runs one plate's loop")
         self.lqg, self.actor, self.bound = lqg, actor, float(bound)
         self.observations = actor.spec.observations
-        self.name = actor.spec.algorithm
+        self.name = actor.spec.controller_name
 
     @property
     def env_arguments(self) -> dict:

@@ -25,6 +25,8 @@ __all__ = [
     "boundary_map_figure",
     "figure",
     "save",
+    "figure_legend",
+    "panel_handles",
     "styled",
     "missing_labels",
     "layout_problems",
@@ -94,6 +96,30 @@ def styled(function):
             return function(*args, **kwargs)
 
     return wrapper
+
+
+def panel_handles(axes) -> tuple[list, list[str]]:
+    """The legend handles and labels of every panel in ``axes`` (any shape), one per label, in the
+    order they first appear: a figure legend for panels that each show some of the lines."""
+    handles: dict[str, object] = {}
+    for ax in np.ravel(axes):
+        for handle, text in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(text, handle)
+    return list(handles.values()), list(handles)
+
+
+def figure_legend(fig, handles: list, labels: list[str], loc: str = "outside upper center", most: int = 4):
+    """One legend for the whole ``fig``, in as many columns (up to ``most``) as its width holds:
+    long labels (``"residual PPO, randomised hardware"``) take fewer columns, more rows."""
+    with matplotlib.rc_context(STYLE):
+        for ncols in range(min(len(labels), most), 1, -1):
+            legend = fig.legend(handles, labels, loc=loc, ncols=ncols)
+            fig.canvas.draw()
+            box = legend.get_window_extent(fig.canvas.get_renderer())
+            if box.x0 >= fig.bbox.x0 - 1 and box.x1 <= fig.bbox.x1 + 1:
+                return legend
+            legend.remove()
+        return fig.legend(handles, labels, loc=loc, ncols=1)
 
 
 def missing_labels(fig) -> list[str]:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flutter_env.plots import COLUMN_WIDTH, figure, missing_labels, save
+from flutter_env.plots import COLUMN_WIDTH, figure, figure_legend, missing_labels, save
 
 
 def test_an_unlabelled_axis_is_refused_by_name(tmp_path):
@@ -63,3 +63,21 @@ def test_mixed_angle_units_and_text_off_the_canvas_are_refused(tmp_path):
     axes[0, 0].set(xlabel="s (semichords)", ylabel="theta (rad)", title="a title far too long " * 8)
     with pytest.raises(ValueError, match="runs off the canvas"):
         save(fig, tmp_path / "clipped.png")
+
+
+def test_a_figure_legend_of_long_labels_takes_fewer_columns_and_stays_on_the_canvas(tmp_path):
+    labels = [f"controller {i}, trained on randomised hardware" for i in range(6)]
+
+    def lines():
+        fig, axes = figure(COLUMN_WIDTH, 3.0)
+        drawn = [axes[0, 0].plot([0, 1], [i, i + 1])[0] for i in range(len(labels))]
+        axes[0, 0].set(xlabel="s (semichords)", ylabel="theta (rad)")
+        return fig, drawn
+
+    fig, drawn = lines()
+    fig.legend(drawn, labels, loc="outside upper center", ncols=6)  # six long labels side by side
+    with pytest.raises(ValueError, match="legend runs off the canvas"):
+        save(fig, tmp_path / "wide.png")
+    fig, drawn = lines()
+    figure_legend(fig, drawn, labels, most=6)
+    save(fig, tmp_path / "fits.png")

@@ -1,17 +1,22 @@
 """Released models: the run the validation split selects, and its name in the benchmark."""
 
+import dataclasses
 import json
 
 import pytest
 
+from agents.baselines import label
+from agents.policy_file import PolicyFile
 from agents.release import run_name, runs_of, select
 
 
-def _run(folder, name, tier, algorithm, seed, successes, mean_score):
+def _run(folder, name, tier, algorithm, seed, successes, mean_score, **training):
     run = folder / name
     run.mkdir()
-    training = {"seed": seed, "validation": {"successes": successes, "episodes": 14, "mean_score": mean_score}}
-    (run / "policy.json").write_text(json.dumps({"tier": tier, "algorithm": algorithm, "training": training}))
+    validation = {"successes": successes, "episodes": 14, "mean_score": mean_score}
+    spec = PolicyFile(tier=tier, algorithm=algorithm, observations=("h", "theta"), history_length=1, resting=False,
+                      layers=2, training={"seed": seed, "validation": validation, **training})  # fmt: skip
+    (run / "policy.json").write_text(json.dumps(dataclasses.asdict(spec)))
     return run
 
 
@@ -27,6 +32,16 @@ def test_selection_prefers_successes_then_the_mean_score_and_names_runs_as_the_b
     assert run_name(best) == "residual_ppo"
     assert run_name(tmp_path / "realistic-ppo-1") == "ppo@1"
     assert run_name(tmp_path / "hard-ppo-0") == "ppo"
+
+
+def test_a_run_on_randomised_hardware_is_named_apart_from_its_algorithms_nominal_runs(tmp_path):
+    _run(tmp_path, "realistic-ppo-0", "realistic", "ppo", 0, 14, 0.57)
+    _run(tmp_path, "realistic-ppo-1", "realistic", "ppo", 1, 14, 0.55)
+    randomised = _run(tmp_path, "realistic-ppo_dr-0", "realistic", "ppo", 0, 14, 0.5, randomise_hardware=True)
+    assert run_name(randomised) == "ppo_dr"
+    assert run_name(tmp_path / "realistic-ppo-0") == "ppo@0"  # the seeds of the nominal runs only
+    assert label("ppo_dr") == "PPO, randomised hardware"
+    assert label("residual_ppo_dr@2") == "residual PPO, randomised hardware, seed 2"
 
 
 def test_a_tier_without_runs_is_named(tmp_path):

@@ -295,6 +295,7 @@ def targets(run: Run) -> str:
     gain-scheduled LQG. The algorithm is chosen on the validation split (the mean of its runs' kept
     policies' validation scores), never on the test split it is reported on."""
     from agents.aggregates import difference
+    from agents.policy_file import read_policy_file
     from agents.release import kept_validation, runs_of
 
     result = run.test_evaluation
@@ -307,8 +308,8 @@ def targets(run: Run) -> str:
             continue
         validation: dict[str, list[float]] = {}
         for folder in runs_of(TRAINING, tier):
-            algorithm = json.loads((folder / "policy.json").read_text())["algorithm"]
-            validation.setdefault(f"{algorithm} (seeds)", []).append(kept_validation(folder)["mean_score"])
+            name = read_policy_file(folder).controller_name
+            validation.setdefault(f"{name} (seeds)", []).append(kept_validation(folder)["mean_score"])
         best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         cases = [c for c in result.cases if c.tier == tier and c.fluttering]
