@@ -172,15 +172,12 @@ class MLPActor:
         self.layers = [(np.asarray(weights[f"{n}.weight"], np.float32), np.asarray(weights[f"{n}.bias"], np.float32))
                        for n in names]  # fmt: skip
         inputs = self.layers[0][0].shape[1]
-        if spec.lstm_hidden is not None and inputs != spec.lstm_hidden:
-            raise ValueError(f"{WEIGHTS}: the first layer takes {inputs} inputs, not the LSTM's {spec.lstm_hidden} "
-                             "cells")  # fmt: skip
         if inputs != spec.head_input_size:
             extra = " + the base's command" if spec.residual is not None else ""
-            raise ValueError(
-                f"{WEIGHTS}: the first layer takes {inputs} inputs, but {METADATA} describes "
-                f"{len(spec.observations)} channels x {spec.history_length} frames{extra} = {spec.input_size}"
-            )
+            described = f"{len(spec.observations)} channels x {spec.history_length} frames{extra} = {spec.input_size}"
+            if spec.lstm_hidden is not None:  # the MLP reads the LSTM's cells, not the observation
+                described = f"an LSTM of {spec.lstm_hidden} cells"
+            raise ValueError(f"{WEIGHTS}: the first layer takes {inputs} inputs, but {METADATA} describes {described}")
         self._mask = spec.rest_mask()
         norm = spec.normalisation
         if norm is not None:

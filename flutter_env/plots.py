@@ -116,7 +116,7 @@ def figure_legend(fig, handles: list, labels: list[str], loc: str = "outside upp
             legend = fig.legend(handles, labels, loc=loc, ncols=ncols)
             fig.canvas.draw()
             box = legend.get_window_extent(fig.canvas.get_renderer())
-            if box.x0 >= fig.bbox.x0 - 1 and box.x1 <= fig.bbox.x1 + 1:
+            if not _off_canvas(box, fig.bbox):  # what save() accepts
                 return legend
             legend.remove()
         return fig.legend(handles, labels, loc=loc, ncols=1)
@@ -147,6 +147,11 @@ def missing_labels(fig) -> list[str]:
     return missing
 
 
+def _off_canvas(box, canvas) -> bool:
+    """Whether the window extent ``box`` reaches past ``canvas`` by more than a pixel's rounding."""
+    return box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1
+
+
 def layout_problems(fig) -> list[str]:
     """What would spoil ``fig`` in print, where code can tell: a legend over the data (a share
     of a line's points under its box), text outside the canvas, or the same quantity in two unit
@@ -162,11 +167,11 @@ def layout_problems(fig) -> list[str]:
         if not text.get_text() or not text.get_visible():
             continue
         box = text.get_window_extent(renderer)
-        if box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1:
+        if _off_canvas(box, canvas):
             problems.append(f"text {text.get_text()[:40]!r} runs off the canvas")
     for legend in fig.legends:
         box = legend.get_window_extent(renderer)
-        if box.x0 < canvas.x0 - 1 or box.x1 > canvas.x1 + 1 or box.y0 < canvas.y0 - 1 or box.y1 > canvas.y1 + 1:
+        if _off_canvas(box, canvas):
             problems.append("a figure legend runs off the canvas (fewer columns)")
     for index, ax in enumerate(fig.axes):
         legend = ax.get_legend()
