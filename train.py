@@ -265,6 +265,11 @@ def main(argv: list[str] | None = None) -> int:
         "degraded hardware: flutter_env.envs.actuation.TRAINING_HARDWARE)",
     )  # fmt: skip
     parser.add_argument(
+        "--randomise-plate", action="store_true",
+        help="draw each training episode's plate (mass ratio, frequency ratio, radius of gyration, centre of "
+        "mass) about the test split's other plates: flutter_env.envs.plate_range.TRAINING_PLATES",
+    )  # fmt: skip
+    parser.add_argument(
         "--validate-every", type=cli.positive_int, default=defaults.validate_every, metavar="N",
         help=f"environment steps between validations (default {defaults.validate_every:,})",
     )  # fmt: skip
@@ -312,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
         validate_every=args.validate_every,
         reward_form=args.reward,
         randomise_hardware=args.randomise_hardware,
+        randomise_plate=args.randomise_plate,
         n_steps=max(defaults.n_steps * defaults.n_envs // n_envs, 16),  # the same 2048 samples per update
     )
     stop = "target" if args.quick else "budget" if args.total_timesteps is not None else "validation"

@@ -10,11 +10,14 @@ also with its interval; performance profiles give the share of runs above each s
 Bootstrap replications are drawn from fixed seeds: the same scores give the same intervals
 (rliable's stratified bootstraps draw their indices from NumPy's global generator, whatever
 ``random_state`` they are given, so each call seeds that generator and restores it afterwards).
+Each controller's seed comes from its name, so that its interval does not move when other
+controllers are evaluated beside it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import zlib
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 
@@ -78,10 +81,11 @@ class Aggregate:
 
 
 @contextlib.contextmanager
-def _seeded(offset: int = 0) -> Iterator[None]:
-    """NumPy's global generator seeded for one bootstrap, then restored as it was."""
+def _seeded(offset: int = 0, name: str = "") -> Iterator[None]:
+    """NumPy's global generator seeded for one bootstrap (of the controller ``name``), then
+    restored as it was."""
     saved = np.random.get_state()
-    np.random.seed(SEED + offset)
+    np.random.seed((SEED + offset + zlib.crc32(name.encode())) % 2**32)
     try:
         yield
     finally:
@@ -102,9 +106,9 @@ def aggregate(scores: dict[str, np.ndarray], reference: str | None = None, reps:
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_median(x)])
 
     found = {}
-    for k, (name, matrix) in enumerate(scores.items()):
+    for name, matrix in scores.items():
         _check(name, matrix)
-        with _seeded(k):
+        with _seeded(name=name):
             points, intervals = library.get_interval_estimates(
                 {name: matrix}, estimators, reps=reps, confidence_interval_size=CONFIDENCE
             )
@@ -162,11 +166,14 @@ def performance_profile(
     and its interval's low and high rows."""
     from rliable import library
 
-    with _seeded(3000):
-        profiles, intervals = library.create_performance_profile(
-            scores, thresholds, reps=reps, confidence_interval_size=CONFIDENCE
-        )
-    return {name: np.vstack([profiles[name], intervals[name]]) for name in scores}
+    found = {}
+    for name, matrix in scores.items():
+        with _seeded(3000, name):
+            profiles, intervals = library.create_performance_profile(
+                {name: matrix}, thresholds, reps=reps, confidence_interval_size=CONFIDENCE
+            )
+        found[name] = np.vstack([profiles[name], intervals[name]])
+    return found
 
 
 def _check(name: str, matrix: np.ndarray) -> None:

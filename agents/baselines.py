@@ -84,8 +84,9 @@ def label(name: str) -> str:
     if name.endswith(" (seeds)"):  # the group of an algorithm's training seeds
         return f"{label(name[: -len(' (seeds)')])}, all seeds"
     base, _, seed = name.partition("@")
-    if base.endswith(RANDOMISED):  # trained on randomised hardware (PolicyFile.controller_name)
-        text = f"{label(base[: -len(RANDOMISED)])}, randomised hardware"
+    randomised = next((suffix for suffix in RANDOMISED if base.endswith(suffix)), None)
+    if randomised is not None:  # trained with domain randomisation (PolicyFile.controller_name)
+        text = f"{label(base[: -len(randomised)])}, {RANDOMISED[randomised]}"
     else:
         text = NAMES.get(base, base.replace("_", " "))
     return f"{text}, seed {seed}" if seed else text

@@ -140,6 +140,12 @@ class BenchmarkResult:
         cases = [c for c in self.cases if c.tier == tier and (category is None or c.category == category)]
         return np.vstack([score_matrix(cases, member) for member in members])
 
+    def reaggregated(self) -> BenchmarkResult:
+        """The result with its aggregates computed afresh from its episodes (a saved result
+        summarised by the present code)."""
+        aggregates, harm = _aggregates(self.cases, {tier: self.controllers(tier) for tier in self.tiers})
+        return replace(self, aggregates=aggregates, do_no_harm=harm)
+
     def summary_names(self, tier: str) -> list[str]:
         """The controllers to show side by side: each one, a group in place of its seeds."""
         return [name for name in self.aggregates[tier] if "@" not in name]
@@ -318,8 +324,15 @@ def run_benchmark(
     found = run_all(jobs, n_jobs, f"benchmark ({split} split)", unit="job", log_file=log_file)
     cases = found[:n_cases]
     searches = [EnvelopeResult(*key, *value) for key, value in zip(searched, found[n_cases:])]
+    aggregates, harm = _aggregates(cases, {tier: list(mine) for tier, mine in controllers.items()})
+    return BenchmarkResult(split, steps, tuple(controllers), REFERENCE, cases, aggregates, harm, searches)
+
+
+def _aggregates(cases: list[CaseResult], names: dict[str, list[str]]) -> tuple[dict, dict]:
+    """Per tier, the aggregates and do-no-harm summaries of its ``names`` (each controller, and
+    each algorithm's training seeds as one group) over the tier's ``cases``."""
     aggregates, harm = {}, {}
-    for tier, mine in controllers.items():
+    for tier, mine in names.items():
         mine_cases = [c for c in cases if c.tier == tier]
         matrices = {name: score_matrix(mine_cases, name) for name in mine}
         for group, members in _seed_groups(mine).items():  # training seeds as more runs of the same cases
@@ -327,7 +340,7 @@ def run_benchmark(
         aggregates[tier] = aggregate(matrices, REFERENCE if REFERENCE in mine else None)
         groups = _seed_groups(mine)
         harm[tier] = {name: _do_no_harm(mine_cases, groups.get(name, [name])) for name in aggregates[tier]}
-    return BenchmarkResult(split, steps, tuple(controllers), REFERENCE, cases, aggregates, harm, searches)
+    return aggregates, harm
 
 
 def _seed_groups(names) -> dict[str, list[str]]:

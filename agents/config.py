@@ -51,6 +51,9 @@ class TrainConfig:
     # flutter_env.envs.actuation.TRAINING_HARDWARE (up to the test split's degraded actuator and
     # sensors), so that the degraded test cases lie inside what training sees
     randomise_hardware: bool = False
+    # and its plate from flutter_env.envs.plate_range.TRAINING_PLATES (about the test split's other
+    # plates), so that those cases too lie inside what training sees
+    randomise_plate: bool = False
     observations: tuple[str, ...] | None = None  # None: the tier's channels and OPERATING_POINT
 
     total_timesteps: int = 1_000_000
@@ -116,8 +119,9 @@ class TrainConfig:
         if self.algo == "recurrent_ppo" and self.policy == "resting":
             raise ValueError("TrainConfig: recurrent_ppo has no resting LSTM policy; set policy='mlp' "
                              "(TrainConfig.for_task does)")  # fmt: skip
-        if not isinstance(self.randomise_hardware, bool):
-            raise TypeError(f"TrainConfig.randomise_hardware must be a bool, got {self.randomise_hardware!r}")
+        for name in ("randomise_hardware", "randomise_plate"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"TrainConfig.{name} must be a bool, got {getattr(self, name)!r}")
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
         if not 0 < self.residual_bound <= 2:
@@ -175,6 +179,7 @@ class TrainConfig:
     def env_arguments(self) -> dict:
         """Keyword arguments of PlateFlutterGroundEnv for training: the tier's envelope."""
         from flutter_env.envs.actuation import TRAINING_HARDWARE
+        from flutter_env.envs.plate_range import TRAINING_PLATES
         from flutter_env.envs.reward import RewardWeights
         from flutter_env.envs.tiers import TIERS
 
@@ -183,6 +188,7 @@ class TrainConfig:
             observations=self.observed,
             reward_weights=RewardWeights(form=self.reward_form),
             **({"hardware_range": TRAINING_HARDWARE} if self.randomise_hardware else {}),
+            **({"plate_range": TRAINING_PLATES} if self.randomise_plate else {}),
             **self.env_kwargs,
         )
 

@@ -54,9 +54,10 @@ METADATA = "policy.json"
 # how an actor's mean becomes its action in [-1, 1]: PPO's deterministic action clips its Gaussian's
 # mean, SAC's squashes it
 SQUASHES = ("clip", "tanh")
-# the suffix of the name of a policy trained on randomised hardware (PolicyFile.controller_name),
-# "dr" for domain randomisation as the field calls it
-RANDOMISED = "_dr"
+# the suffixes of the names of policies trained with domain randomisation ("dr", as the field
+# calls it; PolicyFile.controller_name) and what each says, the longest first (each ends in "_dr")
+RANDOMISED = {"_full_dr": "randomised plate and hardware", "_plate_dr": "randomised plate",
+              "_dr": "randomised hardware"}  # fmt: skip
 
 
 class UnsafePolicyFile(ValueError):
@@ -123,10 +124,13 @@ class PolicyFile:
 
     @property
     def controller_name(self) -> str:
-        """The benchmark's name of the policy: its algorithm, ``_dr`` after it where it was trained
-        on randomised hardware (``train.py --randomise-hardware``), so that the two kinds of run
-        are aggregated apart."""
-        return self.algorithm + (RANDOMISED if self.training.get("randomise_hardware") else "")
+        """The benchmark's name of the policy: its algorithm, and after it ``_dr`` where it was
+        trained on randomised hardware (``train.py --randomise-hardware``), ``_plate_dr`` on
+        randomised plates (``--randomise-plate``), ``_full_dr`` on both, so that each kind of run
+        is aggregated apart (:data:`RANDOMISED`)."""
+        plate, hardware = (bool(self.training.get(f"randomise_{part}")) for part in ("plate", "hardware"))
+        suffix = "_full_dr" if plate and hardware else "_plate_dr" if plate else "_dr" if hardware else ""
+        return self.algorithm + suffix
 
     @property
     def input_size(self) -> int:

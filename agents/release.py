@@ -62,6 +62,12 @@ def release(run: Path, tier: str, card: str) -> Path:
     return out
 
 
+def _randomised(training: dict) -> str:
+    """What a run's training randomised (domain randomisation), as the card says it."""
+    ranges = {"hardware": ("randomise_hardware", "TRAINING_HARDWARE"), "plate": ("randomise_plate", "TRAINING_PLATES")}
+    return "".join(f"; {part} randomised over {name}" for part, (key, name) in ranges.items() if training.get(key))
+
+
 def model_card(run: Path, tier: str, result, machine: str) -> str:
     """The model card of a released run: what it is, what it was trained on, how it scores."""
     spec = read_policy_file(run)
@@ -84,7 +90,7 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
         + (f"; an LSTM of {spec.lstm_hidden} cells carries its memory" if spec.lstm_hidden else "")
         + ".",
         f"- **Training distribution**: the {tier} tier's envelope (`flutter_env.envs.tiers`, the benchmark's train "
-        f"split{'; hardware randomised over TRAINING_HARDWARE' if training.get('randomise_hardware') else ''}), "
+        f"split{_randomised(training)}), "
         f"reward `{training.get('reward_form', 'exp')}`; {training.get('env_steps', 0):,} environment steps "
         f"in {training.get('wall_seconds', 0) / 60:.0f} min on {machine} (shared with other training runs).",
         f"- **Selection**: the best of its run on the validation split ({validation.get('successes')}/"

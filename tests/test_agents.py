@@ -196,6 +196,7 @@ def test_train_help_lists_every_option(capsys, monkeypatch):
         main(["--help"])
     text = capsys.readouterr().out
     options = ("--task", "--algo", "--total-timesteps", "--quick", "--seed", "--reward", "--randomise-hardware",
+               "--randomise-plate",
                "--validate-every", "--vec", "--n-envs", "--threads", "--out", "--tensorboard", "--no-progress",
                "--no-evaluate")  # fmt: skip
     for option in options:

@@ -45,6 +45,16 @@ def test_aggregates_rank_and_bound_and_repeat(scores):
     assert (found["worse"].runs, found["worse"].cases) == (6, 12)
 
 
+def test_a_controllers_intervals_do_not_move_when_others_are_evaluated_beside_it(scores):
+    alone = aggregate({"better": scores["better"]}, reps=REPS)["better"]
+    beside = aggregate({"worse": scores["worse"], "reference": scores["reference"], "better": scores["better"]},
+                       reps=REPS)["better"]  # fmt: skip
+    assert (alone.iqm, alone.mean, alone.median) == (beside.iqm, beside.mean, beside.median)
+    thresholds = np.linspace(0.0, 1.0, 11)
+    profile = performance_profile({"better": scores["better"]}, thresholds, REPS)["better"]
+    np.testing.assert_array_equal(profile, performance_profile(scores, thresholds, REPS)["better"])
+
+
 def test_the_iqm_leaves_out_the_outer_quarters():
     matrix = np.array([[0.0, 1.0, 1.0, 100.0]])  # one outlier each way
     assert aggregate({"x": matrix}, reps=REPS)["x"].iqm.value == pytest.approx(1.0)

@@ -351,6 +351,7 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     episode = data["cases"][0]["scores"][learned][0]
     assert {"recovery", "regulation", "effort", "normalised", "success"} <= set(episode)
     assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
+    assert BenchmarkResult.from_json(text).reaggregated().to_dict() == data  # summarised again from its episodes
     assert len(data["margins"]) == 24
 
 
@@ -402,6 +403,21 @@ def test_hardware_randomised_training_draws_each_episodes_hardware_and_a_non_boo
     assert "hardware_range" not in TrainConfig.for_task("realistic").env_arguments()  # as built by default
     with pytest.raises(TypeError, match="randomise_hardware"):
         TrainConfig(randomise_hardware="yes")
+
+
+def test_plate_randomised_training_draws_each_episodes_plate_about_the_test_plates():
+    from agents.config import TrainConfig
+    from flutter_env import Plate
+    from flutter_env.envs import PlateFlutterGroundEnv
+
+    arguments = TrainConfig.for_task("realistic", randomise_plate=True).env_arguments()
+    env = PlateFlutterGroundEnv(**{**arguments, "start": "disturbance"})
+    drawn = [env.reset(seed=seed)[1]["plate"] for seed in range(4)]
+    assert len(set(drawn)) == 4 and Plate() not in drawn
+    assert "hardware" not in env.reset(seed=0)[1]  # the plate alone: the hardware as the tier builds it
+    assert "plate_range" not in TrainConfig.for_task("realistic").env_arguments()
+    with pytest.raises(TypeError, match="randomise_plate"):
+        TrainConfig(randomise_plate=1)
 
 
 @pytest.mark.parametrize("setting, value", [("tau", 0.0), ("learning_starts", 0), ("gradient_steps", -1),

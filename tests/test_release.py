@@ -34,7 +34,7 @@ def test_selection_prefers_successes_then_the_mean_score_and_names_runs_as_the_b
     assert run_name(tmp_path / "hard-ppo-0") == "ppo"
 
 
-def test_a_run_on_randomised_hardware_is_named_apart_from_its_algorithms_nominal_runs(tmp_path):
+def test_a_run_with_domain_randomisation_is_named_apart_from_its_algorithms_nominal_runs(tmp_path):
     _run(tmp_path, "realistic-ppo-0", "realistic", "ppo", 0, 14, 0.57)
     _run(tmp_path, "realistic-ppo-1", "realistic", "ppo", 1, 14, 0.55)
     randomised = _run(tmp_path, "realistic-ppo_dr-0", "realistic", "ppo", 0, 14, 0.5, randomise_hardware=True)
@@ -42,6 +42,12 @@ def test_a_run_on_randomised_hardware_is_named_apart_from_its_algorithms_nominal
     assert run_name(tmp_path / "realistic-ppo-0") == "ppo@0"  # the seeds of the nominal runs only
     assert label("ppo_dr") == "PPO, randomised hardware"
     assert label("residual_ppo_dr@2") == "residual PPO, randomised hardware, seed 2"
+    both = _run(tmp_path, "realistic-ppo_full_dr-0", "realistic", "ppo", 0, 14, 0.5, randomise_hardware=True,
+                randomise_plate=True)  # fmt: skip
+    plate = _run(tmp_path, "realistic-ppo_plate_dr-0", "realistic", "ppo", 0, 14, 0.5, randomise_plate=True)
+    assert (run_name(both), run_name(plate)) == ("ppo_full_dr", "ppo_plate_dr")
+    assert label("residual_ppo_full_dr") == "residual PPO, randomised plate and hardware"
+    assert label("ppo_plate_dr@1") == "PPO, randomised plate, seed 1"
 
 
 def test_a_tier_without_runs_is_named(tmp_path):

@@ -91,7 +91,7 @@ class Run:
             from agents.evaluate import tier_controllers
             from agents.figures import evaluation_figures
 
-            result = BenchmarkResult.load(self.out / "evaluation.json")
+            result = BenchmarkResult.load(self.out / "evaluation.json").reaggregated()  # by the present code
             policies = {tier: runs_of(TRAINING, tier) for tier in result.tiers}
             if self.figures:
                 evaluation_figures(result, tier_controllers(list(result.tiers), policies), self.out)

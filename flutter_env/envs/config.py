@@ -17,6 +17,7 @@ import numpy as np
 from flutter_env.envs.actuation import Actuator, HardwareRange, Sensors
 from flutter_env.envs.lco_cache import START_PITCH
 from flutter_env.envs.observer import OBSERVATION_SCALES
+from flutter_env.envs.plate_range import PlateRange
 from flutter_env.envs.reward import RewardWeights
 from flutter_env.params import GUST_TYPES, Flow, Gust, Plate, SolverSettings, WakeSettings, clearance
 from flutter_env.simulation import resolve_contact_clearance
@@ -74,6 +75,7 @@ class EnvConfig:
     actuator: Actuator = field(default_factory=Actuator)
     sensors: Sensors = field(default_factory=Sensors)
     hardware_range: HardwareRange | None = None
+    plate_range: PlateRange | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -112,6 +114,10 @@ class EnvConfig:
             raise ValueError(f"start must be one of {list(STARTS)}, got {self.start!r}")
         if self.hardware_range is not None and not isinstance(self.hardware_range, HardwareRange):
             raise TypeError(f"hardware_range must be a HardwareRange or None, got {type(self.hardware_range).__name__}")
+        if self.plate_range is not None:
+            if not isinstance(self.plate_range, PlateRange):
+                raise TypeError(f"plate_range must be a PlateRange or None, got {type(self.plate_range).__name__}")
+            self.plate_range.check(self.plate)
         check_gust(self.gust)
         if not isinstance(self.random_gust, (bool, np.bool_)):
             raise TypeError(f"random_gust must be a bool, got {self.random_gust!r}")

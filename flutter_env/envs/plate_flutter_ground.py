@@ -92,7 +92,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     its ``cycle_steps``, the ``reduced_speed`` and ``height``. ``hardware_range``
     (:class:`~flutter_env.envs.actuation.HardwareRange`) draws the actuator and sensors at each
     reset, as factors on ``actuator`` and ``sensors`` (:attr:`hardware`; the reset's ``info``
-    holds it as ``"hardware"``). Reset options: ``reduced_speed``, ``height``, ``gust``,
+    holds it as ``"hardware"``). ``plate_range`` (:class:`~flutter_env.envs.plate_range.PlateRange`)
+    draws the plate's structural data at each reset (:attr:`plate`, the reset's ``info["plate"]``);
+    the episode starts from that plate's own developed motion. Reset options: ``reduced_speed``, ``height``, ``gust``,
     ``initial_state`` (a disturbance start) and ``start``.
 
     ## Episode End
@@ -129,6 +131,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     | `gust`, `random_gust`  | `None`, `False`      | a gust or turbulence; drawn per reset        |
     | `actuator`, `sensors`  | ideal                | actuator and sensor models                   |
     | `hardware_range`       | `None`               | hardware drawn at each reset                 |
+    | `plate_range`          | `None`               | plate drawn at each reset                    |
 
     Every argument is checked at construction (:class:`~flutter_env.envs.config.EnvConfig`): a
     wrong one raises ``TypeError`` or ``ValueError`` naming it; ``env.config`` holds them.
@@ -136,8 +139,9 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: later releases added checks, gusts, actuator and sensor models, starts, the operating
-      point's channels, the log reward, ``PHYSICS_VERSION`` 2 and 3; benchmark v2 draws every
-      channel's noise at every step (new noise per seed in the noisy tiers). See ``CHANGELOG.md``.
+      point's channels, the log reward, hardware and plate ranges, ``PHYSICS_VERSION`` 2 and 3;
+      benchmark v2 draws every channel's noise at every step (new noise per seed in the noisy
+      tiers). See ``CHANGELOG.md``.
 
     ## Example
 
@@ -181,10 +185,14 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        if self.config.hardware_range is not None:  # drawn first: the start's draws follow it in the stream
-            self._use_hardware(self.config.hardware_range.draw(self.np_random))
-        self._start = start = draw_start(self.config, self.np_random, options)
-        self.sim = start_simulation(self.config, start)
+        config = self.config
+        if config.hardware_range is not None:  # drawn first: the plate's and the start's draws follow it
+            self._use_hardware(config.hardware_range.draw(self.np_random))
+        if config.plate_range is not None:
+            self.plate = config.plate_range.draw(self.np_random, config.plate)
+            config = dataclasses.replace(config, plate=self.plate)  # the episode's: its starts are that plate's
+        self._start = start = draw_start(config, self.np_random, options)
+        self.sim = start_simulation(config, start)
         self._termination = None
         self._applied = self._commanded = 0.0
         self._actuator_state.reset()
@@ -195,6 +203,8 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         info = self._info(None)
         if self.config.hardware_range is not None:
             info["hardware"] = self.hardware
+        if self.config.plate_range is not None:
+            info["plate"] = self.plate
         return self._observer.observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:

@@ -8,7 +8,7 @@ the gust's realisation), so that one seed gives one episode bit for bit. The sta
 * ``"switch_on"``: the developed growing oscillation one period before it passes 0.2 rad (or
   reaches the ground), advanced likewise (:mod:`flutter_env.envs.lco_cache`);
 * ``"auto"``: the LCO where one exists within ``max_pitch``, else the switch-on state, else (the
-  open loop decays) a disturbance;
+  open loop decays, or settles on no cycle it could be switched on in) a disturbance;
 * ``"disturbance"``: rest but for a random pitch and plunge, with a fresh wake (the paper's).
 """
 
@@ -140,7 +140,10 @@ def _developed(config: EnvConfig, kind: str, flow: Flow) -> tuple[DevelopedLCO |
     except NoLimitCycle as missing:
         if missing.reason == "decays":
             return None, "disturbance"
-    return switch_on_state(*args, contact_clearance=clearance), "switch_on"
+    try:
+        return switch_on_state(*args, contact_clearance=clearance), "switch_on"
+    except NoLimitCycle:  # neither a cycle nor a growth to switch on in (a drawn plate may have none)
+        return None, "disturbance"
 
 
 def _episode_gust(config: EnvConfig, rng: np.random.Generator, gust: Gust | None, offset: float) -> Gust | None:

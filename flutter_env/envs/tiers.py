@@ -202,7 +202,8 @@ def envelope_cells(arguments: dict[str, Any]) -> list[tuple[float, float | None]
 def warm_starts(arguments: dict[str, Any], n_jobs: int = -1, log_file=None) -> int:
     """Compute and cache the start of every cell an env made with ``arguments`` can draw
     (:func:`envelope_cells`), in parallel, so that training does not wait for them one reset at
-    a time; returns the number of cells."""
+    a time; returns the number of cells. These are the starts of the env's ``plate``: the plates
+    of a ``plate_range`` are drawn from a continuum, and their starts computed at their resets."""
     from joblib import delayed
 
     from flutter_env.clusters import run_all
@@ -216,7 +217,7 @@ def warm_starts(arguments: dict[str, Any], n_jobs: int = -1, log_file=None) -> i
 def _start(arguments: dict[str, Any], reduced_speed: float, height: float | None) -> str:
     from flutter_env.envs.lco_cache import NoLimitCycle
 
-    env = PlateFlutterGroundEnv(**{**arguments, "gust": None, "random_gust": False})
+    env = PlateFlutterGroundEnv(**{**arguments, "gust": None, "random_gust": False, "plate_range": None})
     try:
         return env.reset(seed=0, options={"reduced_speed": reduced_speed, "height": height})[1]["start"]
     except NoLimitCycle as missing:  # an LCO start where there is none: the reset will say so
