@@ -27,8 +27,8 @@ RANDOMISED_PARAMETERS = ("mu", "sigma", "r2", "x0")
 
 @dataclass(frozen=True)
 class PlateRange:
-    """Each reset draws every parameter named here uniformly in its ``(low, high)`` range (ends
-    included); ``None`` leaves it as the env's ``plate`` has it.
+    """Each reset draws every parameter named here uniformly in its ``(low, high)`` range
+    (``(v, v)``: always ``v``); ``None`` leaves it as the env's ``plate`` has it.
 
     The draws are independent, so every corner of the box must be a valid :class:`Plate` of the
     env's plate (checked at the env's construction: ``r2 > x0**2``). :data:`TRAINING_PLATES` is
