@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from flutter_env.envs.checks import is_real
+
 __all__ = [
     "Actuator",
     "Sensors",
@@ -50,10 +52,10 @@ class Actuator:
     delay: int = 0
 
     def __post_init__(self) -> None:
-        if not (_real(self.time_constant) and math.isfinite(self.time_constant) and self.time_constant >= 0):
+        if not (is_real(self.time_constant) and math.isfinite(self.time_constant) and self.time_constant >= 0):
             raise ValueError(f"Actuator.time_constant must be >= 0 semichords, got {self.time_constant!r}")
         if self.rate_limit is not None and not (
-            _real(self.rate_limit) and math.isfinite(self.rate_limit) and self.rate_limit > 0
+            is_real(self.rate_limit) and math.isfinite(self.rate_limit) and self.rate_limit > 0
         ):
             raise ValueError(f"Actuator.rate_limit must be positive (or None), got {self.rate_limit!r}")
         _check_delay("Actuator", self.delay)
@@ -84,7 +86,7 @@ class Sensors:
         if not isinstance(self.noise, Mapping):
             raise TypeError(f"Sensors.noise must map names to standard deviations, got {self.noise!r}")
         for name, sigma in self.noise.items():
-            if not (_real(sigma) and math.isfinite(sigma) and sigma >= 0):
+            if not (is_real(sigma) and math.isfinite(sigma) and sigma >= 0):
                 raise ValueError(f"Sensors.noise[{name!r}] must be a standard deviation >= 0, got {sigma!r}")
         object.__setattr__(self, "noise", dict(self.noise))
         _check_delay("Sensors", self.delay)
@@ -107,7 +109,7 @@ class Hardware:
     def __post_init__(self) -> None:
         for name in ("rate_limit_factor", "time_constant_factor", "noise_factor"):
             value = getattr(self, name)
-            if not (_real(value) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"Hardware.{name} must be positive and finite, got {value!r}")
         delay = self.extra_delay
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 1000:
@@ -276,10 +278,6 @@ def action_value(action: np.ndarray) -> float:
 def _check_delay(owner: str, delay: object) -> None:
     if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 1000:
         raise ValueError(f"{owner}.delay must be an integer number of steps from 0 to 1000, got {delay!r}")
-
-
-def _real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 # The test split's degraded hardware (agents.splits: 0.7 x rate limit, twice the time constant,

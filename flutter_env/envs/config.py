@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flutter_env.envs.actuation import Actuator, HardwareRange, Sensors
+from flutter_env.envs.checks import is_real
 from flutter_env.envs.lco_cache import START_PITCH
 from flutter_env.envs.observer import OBSERVATION_SCALES
 from flutter_env.envs.plate_range import PlateRange
@@ -85,10 +86,10 @@ class EnvConfig:
         for name, kind in models:
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
-        if not (_is_real(self.max_control_moment) and math.isfinite(self.max_control_moment)
+        if not (is_real(self.max_control_moment) and math.isfinite(self.max_control_moment)
                 and self.max_control_moment > 0):  # fmt: skip
             raise ValueError(f"max_control_moment must be positive and finite, got {self.max_control_moment!r}")
-        if not (_is_real(self.max_pitch) and 0 < self.max_pitch < math.pi / 2):
+        if not (is_real(self.max_pitch) and 0 < self.max_pitch < math.pi / 2):
             raise ValueError(f"max_pitch must lie in (0, pi/2) rad, got {self.max_pitch!r}")
         if not isinstance(self.control, (bool, np.bool_)):
             raise TypeError(f"control must be a bool (False: open loop), got {self.control!r}")
@@ -106,7 +107,7 @@ class EnvConfig:
         set_(self, "contact_clearance", resolve_contact_clearance(self.contact_clearance, self.n_elements))
         set_(self, "speed_range", _check_range("speed_range", self.speed_range))
         set_(self, "height_range", _check_range("height_range", self.height_range))
-        if not (_is_real(self.free_air_probability) and 0.0 <= self.free_air_probability <= 1.0):
+        if not (is_real(self.free_air_probability) and 0.0 <= self.free_air_probability <= 1.0):
             raise ValueError(f"free_air_probability must lie in [0, 1], got {self.free_air_probability!r}")
         set_(self, "free_air_probability", float(self.free_air_probability))
         set_(self, "draw_grid", _check_steps("draw_grid", self.draw_grid))
@@ -125,7 +126,7 @@ class EnvConfig:
             raise ValueError("random_gust=True needs a gust to draw from (e.g. gust=Turbulence(0.02))")
         set_(self, "random_gust", bool(self.random_gust))
         for name in ("reduced_speed", "height"):  # the nominal operating point, now, not at the first reset
-            if getattr(self, name) is not None and not _is_real(getattr(self, name)):
+            if getattr(self, name) is not None and not is_real(getattr(self, name)):
                 raise TypeError(f"{name} must be a number, got {getattr(self, name)!r}")
         set_(self, "reduced_speed", Flow(reduced_speed=self.reduced_speed, n_elements=self.n_elements).reduced_speed)
         set_(self, "height", Flow(height=self.height).height)
@@ -162,10 +163,6 @@ def check_gust(gust: object) -> Gust | None:
     return gust
 
 
-def _is_real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
 def _check_observations(observations: object) -> tuple[str, ...]:
     if isinstance(observations, str) or not isinstance(observations, (tuple, list)):
         raise TypeError(f"observations must be a tuple of names such as ('theta', 'theta_rate'), got {observations!r}")
@@ -183,7 +180,7 @@ def _check_observations(observations: object) -> tuple[str, ...]:
 
 def _check_steps(name: str, value: object) -> tuple[float, float]:
     """Two grid steps (in V and in H), each positive and finite; their order is free."""
-    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_real(v) for v in value):
+    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(is_real(v) for v in value):
         raise ValueError(f"{name} must be a pair of grid steps (dV, dH), got {value!r}")
     steps = (float(value[0]), float(value[1]))
     if not all(math.isfinite(v) and v > 0 for v in steps):
@@ -194,7 +191,7 @@ def _check_steps(name: str, value: object) -> tuple[float, float]:
 def _check_range(name: str, value: object) -> tuple[float, float] | None:
     if value is None:
         return None
-    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(_is_real(v) for v in value):
+    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(is_real(v) for v in value):
         raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
     low, high = (float(v) for v in value)
     if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flutter_env.envs.checks import is_real
 from flutter_env.params import Plate
 
 __all__ = ["PlateRange", "TRAINING_PLATES", "RANDOMISED_PARAMETERS"]
@@ -56,7 +57,7 @@ class PlateRange:
             value = getattr(self, name)
             if value is None:
                 continue
-            if not (isinstance(value, tuple) and len(value) == 2 and all(_real(v) for v in value)
+            if not (isinstance(value, tuple) and len(value) == 2 and all(is_real(v) for v in value)
                     and np.isfinite(value).all() and value[0] <= value[1]):  # fmt: skip
                 raise ValueError(f"PlateRange.{name} must be a finite (low, high) pair with low <= high or None, "
                                  f"got {value!r}")  # fmt: skip
@@ -88,10 +89,6 @@ class PlateRange:
             if bounds is not None:
                 values[name] = float(bounds[0] + u * (bounds[1] - bounds[0]))
         return dataclasses.replace(plate, **values)
-
-
-def _real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 # The test split's other plates (agents.splits: mu = 25, x0 = 0.25, sigma = 0.5, r2 = 0.3, each

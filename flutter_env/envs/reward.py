@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
+from flutter_env.envs.checks import is_real
 
 __all__ = ["RewardWeights", "LOG_FLOOR", "LOG_CEILING", "MIN_REFERENCE"]
 
@@ -33,7 +33,7 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for name in ("theta_ref", "h_ref", "plunge", "effort"):
             value = getattr(self, name)
-            if not _is_real(value):
+            if not is_real(value):
                 raise TypeError(f"RewardWeights.{name} must be a number, got {value!r}")
         for name in ("theta_ref", "h_ref"):
             # below a micro-unit the squared ratio of an ordinary motion overflows a float
@@ -65,7 +65,3 @@ MIN_REFERENCE = 1e-6
 # agents.scores.COST_FLOOR) and of a plate at the 0.5 rad pitch limit (its failure cost).
 LOG_FLOOR = 1e-4
 LOG_CEILING = 25.0
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
