@@ -54,10 +54,14 @@ METADATA = "policy.json"
 # how an actor's mean becomes its action in [-1, 1]: PPO's deterministic action clips its Gaussian's
 # mean, SAC's squashes it
 SQUASHES = ("clip", "tanh")
-# the suffixes of the names of policies trained with domain randomisation ("dr", as the field
-# calls it; PolicyFile.controller_name) and what each says, the longest first (each ends in "_dr")
-RANDOMISED = {"_full_dr": "randomised plate and hardware", "_plate_dr": "randomised plate",
-              "_dr": "randomised hardware"}  # fmt: skip
+# what a policy trained with domain randomisation ("dr", as the field calls it) was drawn over,
+# (plate, hardware), and the suffix of its name (PolicyFile.controller_name) with what it says
+_RANDOMISATIONS = {(True, True): ("_full_dr", "randomised plate and hardware"),
+                   (True, False): ("_plate_dr", "randomised plate"),
+                   (False, True): ("_dr", "randomised hardware")}  # fmt: skip
+# each suffix and its words, the longest first: a name's end is matched against them in order,
+# and every suffix ends in "_dr"
+RANDOMISED = dict(_RANDOMISATIONS.values())
 
 
 class UnsafePolicyFile(ValueError):
@@ -129,7 +133,7 @@ class PolicyFile:
         randomised plates (``--randomise-plate``), ``_full_dr`` on both, so that each kind of run
         is aggregated apart (:data:`RANDOMISED`)."""
         plate, hardware = (bool(self.training.get(f"randomise_{part}")) for part in ("plate", "hardware"))
-        suffix = "_full_dr" if plate and hardware else "_plate_dr" if plate else "_dr" if hardware else ""
+        suffix, _ = _RANDOMISATIONS.get((plate, hardware), ("", ""))
         return self.algorithm + suffix
 
     @property

@@ -145,6 +145,9 @@ def test_bad_arguments_and_options_raise():
         PlateFlutterGroundEnv(height=-0.5)
     with pytest.raises(ValueError, match="reduced_speed"):
         PlateFlutterGroundEnv(reduced_speed=0.0)
+    # a clearance the default height cannot leave is named as the argument to change
+    with pytest.raises(ValueError, match="smaller contact_clearance"):
+        PlateFlutterGroundEnv(contact_clearance=1.0)
     with pytest.raises(ValueError, match="observations"):
         PlateFlutterGroundEnv(observations=("theta", "lift"))
     with pytest.raises(ValueError, match="start"):

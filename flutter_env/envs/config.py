@@ -151,8 +151,8 @@ class EnvConfig:
             need = lowest - worst + gap
             raise ValueError(
                 f"{name}: at H = {lowest:g} c a plate starting {DISTURBANCE_PLUNGE:g} c down and {pitch:g} rad "
-                f"off level is within the contact clearance ({self.contact_clearance:.4g} c) of the ground; the "
-                f"lowest height this plate and lattice accept is above {need:.4g} c"
+                f"off level is within contact_clearance ({gap:.4g} c) of the ground; the lowest height this plate "
+                f"and lattice accept is above {need:.4g} c, or choose a smaller contact_clearance"
             )
 
 
