@@ -159,7 +159,8 @@ class Simulation:
         if self.flow.initial_clearance(self.plate) <= self.contact_clearance:
             raise ValueError(
                 f"Flow.height = {self.flow.height!r}: the plate starts within the contact clearance "
-                f"({self.contact_clearance:.4g} c) of the ground; raise the height or reduce the initial disturbance"
+                f"({self.contact_clearance:.4g} c) of the ground; raise the height, reduce the initial disturbance "
+                f"or choose a smaller contact_clearance"
             )
         self.motion = motion
         self.record_history = record_history

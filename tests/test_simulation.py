@@ -189,3 +189,5 @@ def test_ground_contact_is_reported_before_the_plate_goes_under():
 def test_start_inside_the_contact_clearance_is_rejected():
     with pytest.raises(ValueError, match="contact clearance"):
         Simulation(flow=Flow(height=0.02, initial=InitialState(theta=0.0)))
+    with pytest.raises(ValueError, match="smaller contact_clearance"):  # the argument to change, by name
+        Simulation(flow=Flow(height=0.5, initial=InitialState(theta=0.0)), contact_clearance=1.0)
