@@ -150,8 +150,8 @@ class TrainConfig:
         """The defaults of a task and algorithm. The harder tiers measure no plunge rate, with
         noise and delays: 8 stacked frames (0.8 semichords) let the policy form rates and see its
         delayed moment act; they get 2M steps. A residual policy starts from the LQG's loop, so
-        its exploration starts small (log-std -2: a correction of 0.07 of full command); so does a
-        policy cloned from the LQG."""
+        its exploration starts small (log-std -2: a correction of 0.07 of full command; -1 on the
+        disturbed tier, where a higher loop gain pays); so does a policy cloned from the LQG."""
         base: dict[str, Any] = {"task": task, "algo": algo}
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
@@ -164,6 +164,11 @@ class TrainConfig:
         if algo == "residual_ppo":
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(residual_bound=1.0 if task == "hard" else 0.5)
+        if algo == "residual_ppo" and task == "disturbed":
+            # in turbulence what pays is a higher loop gain (agents.headroom), a small gain in reward
+            # a step that a correction's noise of 0.07 of full command did not find in 500,000 steps;
+            # 0.18 (log-std -1, PPO's own start) finds it (docs/control.md)
+            base.update(log_std_init=-1.0)
         return cls(**{**base, **changes})
 
     @property

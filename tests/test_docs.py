@@ -51,6 +51,19 @@ def test_check_reports_a_block_that_differs_from_the_code():
     assert "theodorsen_point" in difference and "2.19" in difference
 
 
+def test_check_allows_only_a_last_digit_that_a_rounding_boundary_flips():
+    regenerate()  # puts docs.regen on the path
+    from docs.regen.engine import same_up_to_the_last_digit as same
+
+    row = "| ∞ | 40 | 4 c | 2.0974 | +0.32 % | 0.3023 | 0.0980 |"
+    assert same(row, row.replace("0.0980", "0.0981")) and same(row, row.replace("2.0974", "2.0973"))
+    for changed in ("0.0982", "0.098", "0.09800"):  # two units, or another precision
+        assert not same(row, row.replace("0.0980", changed)), changed
+    assert not same(row, row.replace("+0.32", "−0.32"))  # a sign is text
+    assert not same(row, row.replace("| 40 |", "| 41 |"))  # an integer (a count, N_el) is text
+    assert not same(row, row.replace("4 c", "8 c")) and not same(row, row + "\n| more |")
+
+
 def test_unknown_block_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as exit_:
         regenerate().main(["--only", "wagner", "nonsense"])

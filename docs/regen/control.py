@@ -319,7 +319,13 @@ def targets(run: Run) -> str:
                      for c in cases)  # fmt: skip
         reference = {c.case: np.mean([s.normalised for s in c.scores[result.reference]]) for c in cases}
         learned = {c.case: np.mean([s.normalised for m in members for s in c.scores[m]]) for c in cases}
-        close = sum(learned[c.case] >= reference[c.case] - 0.02 * abs(reference[c.case]) for c in cases)
+        below_two = [c for c in cases if learned[c.case] < reference[c.case] - 0.02 * abs(reference[c.case])]
+        close = len(cases) - len(below_two)
+        if below_two:  # where the target of 2 % is missed, and by how much
+            shown = "; ".join(f"{c.description} ({learned[c.case]:.3f} against {reference[c.case]:.3f})"
+                              for c in below_two)  # fmt: skip
+            notes.append(f"On the {tier} tier, {_name(best)} is more than 2 % below the LQG in {len(below_two)} of "
+                         f"{len(cases)} cases (its mean score against the LQG's): {shown}.")  # fmt: skip
         if tier == "ideal":  # its target: not below the LQG anywhere inside the envelope
             inside = [c.case for c in cases if c.category == "envelope"]
             below = [reference[k] - learned[k] for k in inside if learned[k] < reference[k]]
@@ -329,7 +335,7 @@ def targets(run: Run) -> str:
         lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
                      f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
                      f"{struck} of {len(cases)} | {close / len(cases):.0%} |")  # fmt: skip
-    return "\n".join(lines + ([""] + notes if notes else []))
+    return "\n".join(lines + (["", "\n\n".join(notes)] if notes else []))
 
 
 def headroom(run: Run) -> str:

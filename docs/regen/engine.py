@@ -145,13 +145,35 @@ def write_block(block: Block, content: str, docs: Path = DOCS) -> None:
     path.write_text(_pattern(block.name).sub(lambda m: m.group(1) + content + m.group(3), text, count=1))
 
 
+# A decimal number as the blocks print it (signs stay in the text around it).
+_DECIMAL = re.compile(r"(\d+\.\d+)")
+
+
+def same_up_to_the_last_digit(found: str, expected: str) -> bool:
+    """Whether two texts are the same but for decimals one unit apart in their last printed digit.
+
+    A result can differ in its last bits between machines (their maths libraries) and between
+    processes, and a value that lies on a rounding boundary then prints one unit apart in its last
+    digit; every other character, and every number's count of decimals, must match.
+    """
+    a, b = _DECIMAL.split(found), _DECIMAL.split(expected)
+    if len(a) != len(b) or a[::2] != b[::2]:  # the text between the numbers
+        return False
+    for x, y in zip(a[1::2], b[1::2]):
+        decimals = len(x.split(".")[1])
+        if len(y.split(".")[1]) != decimals or abs(float(x) - float(y)) > 1.5 * 10.0**-decimals:
+            return False
+    return True
+
+
 def check(blocks: list[Block], run: Run | None = None) -> list[str]:
-    """Recompute ``blocks`` and return a description of each that differs from its document."""
+    """Recompute ``blocks`` and return a description of each that differs from its document by
+    more than :func:`same_up_to_the_last_digit` allows."""
     run = run or Run(figures=False)
     differences = []
     for block in blocks:
         expected, found = block.make(run), read_block(block)
-        if expected != found:
+        if not same_up_to_the_last_digit(found, expected):
             lines = [
                 f"  docs: {a}\n  code: {b}" for a, b in zip(found.splitlines(), expected.splitlines()) if a != b
             ] or ["  (lines added or removed)"]
