@@ -165,9 +165,9 @@ class TrainConfig:
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(residual_bound=1.0 if task == "hard" else 0.5)
         if algo == "residual_ppo" and task == "disturbed":
-            # in turbulence what pays is a higher loop gain (agents.headroom), a small gain in reward
-            # a step that a correction's noise of 0.07 of full command did not find in 500,000 steps;
-            # 0.18 (log-std -1, PPO's own start) finds it (docs/control.md)
+            # in turbulence a higher loop gain pays (agents.headroom), by a little reward a step: a
+            # correction's noise of 0.07 of full command did not find it in 500,000 steps, PPO's own
+            # 0.18 (log-std -1) does (docs/control.md)
             base.update(log_std_init=-1.0)
         return cls(**{**base, **changes})
 
