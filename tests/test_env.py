@@ -290,6 +290,7 @@ def test_step_after_termination_warns_and_does_not_step():
         (dict(plate="table 1"), TypeError, "plate"),
         (dict(speed_range=(2.0, 1.9)), ValueError, "speed_range"),
         (dict(speed_range=1.9), ValueError, "speed_range"),
+        (dict(height_range=(0.0, 1.0)), ValueError, "height_range must be a finite .low, high. pair with 0 < low"),
         (dict(max_control_moment=True), ValueError, "max_control_moment"),
         (dict(contact_clearance=-0.1), ValueError, "contact_clearance"),
         (dict(start=None), ValueError, "start"),

@@ -88,6 +88,7 @@ def test_the_batched_vector_env_draws_each_plates_plate_as_a_single_env_does():
         (lambda: PlateRange(mu=(25.0, 20.0)), "PlateRange.mu must be a finite .low, high. pair"),
         (lambda: PlateRange(sigma=(0.5, float("nan"))), "PlateRange.sigma"),
         (lambda: PlateRange(r2=0.3), "PlateRange.r2"),
+        (lambda: PlateRange(x0=(0.1, True)), "PlateRange.x0 must be a finite .low, high. pair of numbers"),
         (lambda: PlateFlutterGroundEnv(plate_range={"mu": (18.0, 25.0)}), "plate_range must be a PlateRange"),
         (lambda: PlateFlutterGroundEnv(plate_range=PlateRange(x0=(0.1, 0.6))), r"corner \{'x0': 0.6\}"),
         (lambda: PlateFlutterGroundEnv(plate_range=PlateRange(mu=(-1.0, 20.0))), r"corner \{'mu': -1.0\}"),
@@ -96,6 +97,11 @@ def test_the_batched_vector_env_draws_each_plates_plate_as_a_single_env_does():
 def test_a_bad_plate_range_is_refused_naming_it(make, message):
     with pytest.raises((ValueError, TypeError), match=message):
         make()
+
+
+def test_a_range_given_as_a_list_is_kept_as_a_pair_of_floats():
+    drawn = PlateRange(mu=[18, 25])
+    assert drawn.mu == (18.0, 25.0) and isinstance(drawn.mu, tuple) and hash(drawn) == hash(PlateRange(mu=(18, 25)))
 
 
 def test_a_degenerate_range_draws_the_same_stream_as_any_other():

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flutter_env.envs.actuation import Actuator, HardwareRange, Sensors
-from flutter_env.envs.checks import is_real
+from flutter_env.envs.checks import is_real, real_pair
 from flutter_env.envs.lco_cache import START_PITCH
 from flutter_env.envs.observer import OBSERVATION_SCALES
 from flutter_env.envs.plate_range import PlateRange
@@ -189,14 +189,7 @@ def _check_steps(name: str, value: object) -> tuple[float, float]:
 
 
 def _check_range(name: str, value: object) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(is_real(v) for v in value):
-        raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
-    low, high = (float(v) for v in value)
-    if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):
-        raise ValueError(f"{name} must be (low, high) with 0 < low <= high, got {value!r}")
-    return low, high
+    return None if value is None else real_pair(name, value, positive=True)
 
 
 def _check_n_elements(value: object) -> int:

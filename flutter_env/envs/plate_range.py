@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flutter_env.envs.checks import is_real
+from flutter_env.envs.checks import real_pair
 from flutter_env.params import Plate
 
 __all__ = ["PlateRange", "TRAINING_PLATES", "RANDOMISED_PARAMETERS"]
@@ -55,13 +55,8 @@ class PlateRange:
     def __post_init__(self) -> None:
         for name in RANDOMISED_PARAMETERS:
             value = getattr(self, name)
-            if value is None:
-                continue
-            if not (isinstance(value, tuple) and len(value) == 2 and all(is_real(v) for v in value)
-                    and np.isfinite(value).all() and value[0] <= value[1]):  # fmt: skip
-                raise ValueError(f"PlateRange.{name} must be a finite (low, high) pair with low <= high or None, "
-                                 f"got {value!r}")  # fmt: skip
-            object.__setattr__(self, name, (float(value[0]), float(value[1])))
+            if value is not None:  # None: the plate's own value, not drawn
+                object.__setattr__(self, name, real_pair(f"PlateRange.{name}", value))
 
     @property
     def ranges(self) -> dict[str, tuple[float, float]]:
