@@ -155,7 +155,11 @@ class TrainConfig:
         base: dict[str, Any] = {"task": task, "algo": algo}
         if task != "ideal":
             base.update(history_length=8, total_timesteps=2_000_000)
-        if algo in ("residual_ppo", "bc_ppo"):
+        # a policy that starts from the LQG's loop starts exploring little, except the disturbed
+        # tier's residual: in turbulence a higher loop gain pays (agents.headroom), by a little
+        # reward a step, which a correction's noise of 0.07 of full command did not find in 500,000
+        # steps and PPO's own 0.18 (log-std -1) does (docs/control.md)
+        if algo == "bc_ppo" or (algo == "residual_ppo" and task != "disturbed"):
             base.update(log_std_init=-2.0)
         if algo == "recurrent_ppo":  # the LSTM is the memory: one frame, sb3-contrib's own policy
             base.update(history_length=1, policy="mlp")
@@ -164,11 +168,6 @@ class TrainConfig:
         if algo == "residual_ppo":
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(residual_bound=1.0 if task == "hard" else 0.5)
-        if algo == "residual_ppo" and task == "disturbed":
-            # in turbulence a higher loop gain pays (agents.headroom), by a little reward a step: a
-            # correction's noise of 0.07 of full command did not find it in 500,000 steps, PPO's own
-            # 0.18 (log-std -1) does (docs/control.md)
-            base.update(log_std_init=-1.0)
         return cls(**{**base, **changes})
 
     @property
