@@ -36,7 +36,7 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
         from flutter_env.envs.tiers import TIERS
 
         env = gym.make(TIERS[config.task].id, max_episode_steps=max_episode_steps, **config.env_arguments())
-        env.reset(seed=config.seed + rank)
+        env.reset(seed=config.env_seed + rank)
         return env
 
     return build
@@ -104,6 +104,9 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
         tensorboard_log=None if tensorboard is None else str(tensorboard),
         **arguments,
     )
+    # SB3 seeds plate i with seed + i, so that seeds s and s + 1 would share 15 of their 16 plates'
+    # draws (operating points, starts, turbulence): each training seed gets plates of its own
+    model.get_env().seed(config.env_seed)
     if tensorboard is None:  # SB3's own default logger would leave an empty folder in the temp dir at every run
         from stable_baselines3.common.logger import Logger
 

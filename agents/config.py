@@ -171,6 +171,12 @@ class TrainConfig:
         return cls(**{**base, **changes})
 
     @property
+    def env_seed(self) -> int:
+        """The seed of the training env's first plate (plate ``i`` is seeded with ``env_seed + i``):
+        ``seed * n_envs``, so that no two training seeds share a plate's draws."""
+        return self.seed * self.n_envs
+
+    @property
     def observed(self) -> tuple[str, ...]:
         """The channels the policy observes."""
         if self.observations is not None:

@@ -25,11 +25,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
 import os
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import gymnasium
 
 from agents.config import TrainConfig
 from agents.progress import Log
@@ -45,6 +48,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "build",
+    "plates",
+    "run_seed",
+    "RunnerSeeds",
     "sampled_steps",
     "actor_weights",
     "actor_spec",
@@ -69,6 +75,38 @@ def env_id(task: str) -> str:
     from flutter_env.envs.tiers import TIERS
 
     return f"flutter_env:{TIERS[task].id}"
+
+
+class RunnerSeeds(gymnasium.vector.VectorWrapper):
+    """A runner's batched env that seeds its plate ``j`` with ``seed * num_envs + j`` on ``reset(seed=seed)``.
+
+    RLlib resets the env of runner ``w`` with the run's seed + ``w``; the batched env alone seeds
+    plate ``j`` with that + ``j`` (Gymnasium's convention), so that neighbouring runners' plates
+    would share their streams of operating points, starts, turbulence and hardware (runner 1's
+    plate 1 would be runner 2's plate 0). Spread by ``num_envs``, no two runners share a plate's seed.
+    """
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if isinstance(seed, int):
+            seed = [seed * self.num_envs + j for j in range(self.num_envs)]
+        return self.env.reset(seed=seed, options=options)
+
+
+def plates(task: str, context: dict) -> gymnasium.Env | gymnasium.vector.VectorEnv:
+    """The env RLlib makes on each runner from ``context`` (its env config): with ``num_envs``, the
+    tier's batched vector env under :class:`RunnerSeeds`, else one plate."""
+    arguments = dict(context)
+    num_envs = arguments.pop("num_envs", None)
+    if num_envs is None:
+        return gymnasium.make(env_id(task), **arguments)
+    return RunnerSeeds(gymnasium.make_vec(env_id(task), num_envs, vectorization_mode="vector_entry_point", **arguments))
+
+
+def run_seed(seed: int, env_runners: int) -> int:
+    """RLlib's seed for training seed ``seed``: its runners take that + 0 (the driver) to
+    ``env_runners``, so that spaced by ``env_runners + 1`` no two training seeds share a runner's
+    seed, nor (by :class:`RunnerSeeds`) a plate's."""
+    return seed * (env_runners + 1)
 
 
 # train.py's PPO (agents.config.TrainConfig): samples per update, minibatch, epochs, step size
@@ -101,7 +139,10 @@ def build(
     :class:`agents.rllib_module.RestingPPOTorchRLModule`: no moment at rest, as train.py's.
     """
     from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.tune.registry import register_env
 
+    # registered with Ray (so known on every node) as RLlib's env creators are
+    register_env(rllib_env := f"flutter_env-rllib-{task}", functools.partial(plates, task))
     model_config = {"fcnet_hiddens": list(HIDDEN), "fcnet_activation": "tanh"}
     module: dict = {"model_config": model_config}
     if rest_mask is not None:
@@ -113,7 +154,7 @@ def build(
         module = {"rl_module_spec": RLModuleSpec(module_class=RestingPPOTorchRLModule, model_config=resting)}
     config = (
         PPOConfig()
-        .environment(env_id(task), env_config=env_config or {})
+        .environment(rllib_env, env_config=env_config or {})
         .framework("torch")
         .rl_module(**module)
         .env_runners(
@@ -136,7 +177,7 @@ def build(
             grad_clip=SB3_GRADIENT_NORM,
             grad_clip_by="global_norm",
         )
-        .debugging(seed=seed)
+        .debugging(seed=run_seed(seed, env_runners))
     )
     return config.build_algo()
 
@@ -227,7 +268,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="samples per gradient step (default %(default)s)")  # fmt: skip
     parser.add_argument("--epochs", type=cli.positive_int, default=PPO_DEFAULTS.n_epochs,
                         help="passes over each iteration's samples (default %(default)s)")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0, help="RLlib's seed (default %(default)s)")
+    parser.add_argument("--seed", type=cli.non_negative_int, default=0,
+                        help="training seed (default %(default)s; no two seeds share a plate's draws)")  # fmt: skip
     parser.add_argument("--episode-steps", type=cli.positive_int, default=1000,
                         help="time limit of each training episode, in steps (0.1 semichord each at N_el = 20; "
                         "default %(default)s)")  # fmt: skip

@@ -277,6 +277,46 @@ def test_training_with_one_seed_gives_the_same_model_bits(algo, tmp_path, monkey
     assert (tmp_path / "a" / "policy.safetensors").read_bytes() == (tmp_path / "b" / "policy.safetensors").read_bytes()
 
 
+def test_training_seeds_draw_plates_of_their_own(monkeypatch):
+    """Seeds 0 and 1 start no plate alike (SB3 alone would start seed 1's plate i as seed 0's
+    i + 1), and seed 0 keeps the plates it had: the vector env seeded with 0."""
+    import dataclasses
+
+    from flutter_env.envs.vector import PlateFlutterGroundVectorEnv
+
+    monkeypatch.syspath_prepend(str(ROOT))
+    from agents.config import TrainConfig
+    from train import make_model
+
+    base = dataclasses.replace(TrainConfig.for_task("ideal"), n_envs=4, num_threads=1)
+    first = {}
+    for seed in (0, 1):
+        venv = make_model(dataclasses.replace(base, seed=seed)).get_env()
+        first[seed] = venv.reset()
+        venv.close()
+    assert not {tuple(row) for row in first[0]} & {tuple(row) for row in first[1]}
+    plates = PlateFlutterGroundVectorEnv(num_envs=4, max_episode_steps=base.episode_steps, **base.env_arguments())
+    np.testing.assert_array_equal(first[0], plates.reset(seed=0)[0])
+
+
+def test_rllib_runners_and_training_seeds_draw_plates_of_their_own():
+    """RLlib resets runner w's env with its seed + w; the batched env alone would start runner 2's
+    plate 0 as runner 1's plate 1. Every plate of two runners, over training seeds 0 and 1, starts
+    apart from every other."""
+    from agents.config import TrainConfig
+    from agents.rllib import plates, run_seed
+
+    runners, per_runner = 2, 3
+    context = {**TrainConfig.for_task("ideal").env_arguments(), "max_episode_steps": 50, "num_envs": per_runner}
+    starts = []
+    for seed in (0, 1):
+        for runner in range(runners + 1):  # RLlib's runner 0 is the driver's
+            env = plates("ideal", context)
+            starts += [tuple(row) for row in env.reset(seed=run_seed(seed, runners) + runner)[0]]
+            env.close()
+    assert len(set(starts)) == len(starts) == 2 * (runners + 1) * per_runner
+
+
 @pytest.mark.slow
 def test_reward_threshold_separates_suppression_from_the_open_loop_and_gaming_probes(design_model):
     import gymnasium as gym
