@@ -27,6 +27,7 @@ import argparse
 import dataclasses
 import functools
 import math
+import numbers
 import os
 import time
 from pathlib import Path
@@ -87,8 +88,8 @@ class RunnerSeeds(gymnasium.vector.VectorWrapper):
     """
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        if isinstance(seed, int):
-            seed = [seed * self.num_envs + j for j in range(self.num_envs)]
+        if isinstance(seed, numbers.Integral):
+            seed = [int(seed) * self.num_envs + j for j in range(self.num_envs)]
         return self.env.reset(seed=seed, options=options)
 
 
