@@ -111,8 +111,9 @@ def schedule_speeds(tier: str) -> tuple[float, ...]:
     return tuple(round(SCHEDULE_START + k * SCHEDULE_STEP, 10) for k in range(count))
 
 
-def tier_schedule(tier: str, n_jobs: int = 1) -> GainSchedule:
-    """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope."""
+def tier_schedule(tier: str, n_jobs: int = 1, weights: LQGWeights = SCHEDULE_WEIGHTS) -> GainSchedule:
+    """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope
+    (``weights``: the benchmark's, or another design's for a probe)."""
     settings = TIERS[tier].settings
     return build_schedule(
         settings.get("actuator"),
@@ -120,7 +121,7 @@ def tier_schedule(tier: str, n_jobs: int = 1) -> GainSchedule:
         tier_channels(tier)[1],
         speeds=schedule_speeds(tier),
         heights=SCHEDULE_HEIGHTS,
-        weights=SCHEDULE_WEIGHTS,
+        weights=weights,
         length=SCHEDULE_LENGTH,
         n_jobs=n_jobs,
     )

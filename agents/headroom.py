@@ -3,18 +3,29 @@ leaves to gain beyond the reference.
 
 On the realistic tier nearly all of the reference's shortfall from a perfect score is the
 recovery window (the regulation window already sits near the score's floor), and the recovery is
-limited by the actuator's authority. If using more of that authority, by a higher loop gain or by
-the full moment against the pitch rate while the motion is large, does not beat the reference,
-a learned controller that ties it is near what the tier allows (docs/control.md).
+limited by the actuator's authority. If using more of that authority, by a higher loop gain, by
+the full moment against the pitch rate while the motion is large, or by a linear design that
+prices the moment as the score does, does not beat the reference, a learned controller that ties
+it is near what the tier allows (docs/control.md).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
 from agents.controllers import Controller, GainScheduledLQG
 
-__all__ = ["AmplifiedLQG", "SwitchedLQG", "headroom_probes", "AMPLIFICATIONS", "SWITCH_PITCHES"]
+__all__ = [
+    "AmplifiedLQG",
+    "SwitchedLQG",
+    "ScoreWeightedLQG",
+    "score_weighted_schedule",
+    "headroom_probes",
+    "AMPLIFICATIONS",
+    "SWITCH_PITCHES",
+]
 
 # Loop gains over the reference's: up to twice its command, where it saturates far more often.
 AMPLIFICATIONS = (1.5, 2.0)
@@ -60,13 +71,32 @@ class SwitchedLQG(GainScheduledLQG):
         return commands
 
 
-def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
+class ScoreWeightedLQG(GainScheduledLQG):
+    """The gain-scheduled LQG designed with the score's own control weight
+    (:data:`agents.scores.SCORE_WEIGHTS`' effort, 0.1) instead of the reference's 1.0, which
+    keeps the lagging, rate-limited actuator unsaturated from a switch-on state
+    (:data:`agents.baselines.SCHEDULE_WEIGHTS`): the linear optimum of the cost that is scored."""
+
+    name = "score_weighted_lqg"
+
+
+def score_weighted_schedule(tier: str):
+    """The tier's gain schedule designed with the score's control weight (:class:`ScoreWeightedLQG`)."""
+    from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
+    from agents.scores import SCORE_WEIGHTS
+
+    return tier_schedule(tier, weights=replace(SCHEDULE_WEIGHTS, control_weight=SCORE_WEIGHTS.effort))
+
+
+def headroom_probes(tier: str, schedule=None, score_weighted=None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
-    ``schedule``: the tier's gain schedule (built when not given)."""
+    ``schedule``: the tier's gain schedule, ``score_weighted``: its
+    :func:`score_weighted_schedule` (each built when not given)."""
     from agents.baselines import tier_channels, tier_schedule
 
     observations, _ = tier_channels(tier)
     schedule = schedule or tier_schedule(tier)
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
+    probes.append(ScoreWeightedLQG(score_weighted or score_weighted_schedule(tier), observations))
     return {p.name: p for p in probes}

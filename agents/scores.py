@@ -174,13 +174,30 @@ class Recovery:
 class Regulation:
     """The regulation window (the last half): RMS pitch (rad) and plunge (chords) about zero,
     the static pitch offset (mean) and the oscillation about it (half the peak-to-peak), and the
-    window's mean cost."""
+    window's mean cost, whose terms (:data:`SCORE_WEIGHTS`) are apart in :attr:`pitch_cost`,
+    :attr:`plunge_cost` and :attr:`effort_cost`: what a controller leaves, and at what effort."""
 
     rms_pitch: float
     rms_plunge: float
     pitch_offset: float
     pitch_oscillation: float
     cost: float
+
+    @property
+    def pitch_cost(self) -> float:
+        """The pitch's term of :attr:`cost`, ``(rms_pitch / theta_ref)^2``."""
+        return (self.rms_pitch / SCORE_WEIGHTS.theta_ref) ** 2
+
+    @property
+    def plunge_cost(self) -> float:
+        """The plunge's term of :attr:`cost`, ``plunge (rms_plunge / h_ref)^2``."""
+        return SCORE_WEIGHTS.plunge * (self.rms_plunge / SCORE_WEIGHTS.h_ref) ** 2
+
+    @property
+    def effort_cost(self) -> float:
+        """The rest of :attr:`cost`: the delivered moment's term ``effort (M / M_max)^2`` in an
+        episode that ran to its end (after an early end, the failure steps' cost too)."""
+        return self.cost - self.pitch_cost - self.plunge_cost
 
 
 @dataclass(frozen=True)

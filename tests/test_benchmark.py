@@ -278,6 +278,17 @@ def test_headroom_probes_amplify_the_lqg_or_damp_large_motion_at_full_moment(sma
         SwitchedLQG(-0.1, small_schedule, observations)
 
 
+def test_the_score_weighted_probe_redesigns_the_regulator_at_the_scores_control_weight_only():
+    from agents.baselines import tier_schedule
+    from agents.headroom import score_weighted_schedule
+
+    reference, cheaper = tier_schedule("disturbed"), score_weighted_schedule("disturbed")
+    pairs = [(a, b) for row_a, row_b in zip(reference.designs, cheaper.designs) for a, b in zip(row_a, row_b)]
+    # a tenth of the control weight: a higher-gain regulator at every grid point; the same filter
+    assert all(np.linalg.norm(b.K) > 2 * np.linalg.norm(a.K) for a, b in pairs)
+    assert all(np.allclose(a.M, b.M) and np.array_equal(a.A, b.A) for a, b in pairs)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("height", [0.5, None])
 def test_flutter_speed_search_finds_the_open_loop_flutter_speed(height):

@@ -54,6 +54,21 @@ def test_recovery_regulation_and_effort_of_a_synthetic_decay():
     assert score.effort.rate_limited == pytest.approx(0.25) and score.success
 
 
+def test_the_regulation_cost_splits_into_pitch_plunge_and_effort_over_the_same_window():
+    steps = 2000
+    theta = _decay(rate=0.002)[: steps + 1]
+    moment = 0.08 * np.cos(0.3 * np.arange(steps))
+    regulation = score_episode(_run(theta, moment=moment), steps, PERIOD).regulation
+    # each term from the histories, over the window's steps (the state after each step)
+    states, moments = theta[steps // 2 + 1 :], moment[steps // 2 :]
+    pitch = np.mean((states / 0.1) ** 2)
+    plunge = 0.5 * np.mean((0.5 * states / 0.05) ** 2)  # _run's plunge is half the pitch
+    effort = 0.1 * np.mean((moments / 0.1) ** 2)
+    assert regulation.pitch_cost == pytest.approx(pitch, rel=1e-9)
+    assert regulation.plunge_cost == pytest.approx(plunge, rel=1e-9)
+    assert regulation.effort_cost == pytest.approx(effort, rel=1e-6)
+
+
 def test_a_static_offset_is_kept_apart_and_fails_success():
     score = score_episode(_run(_decay(offset=0.03)), STEPS, PERIOD)
     assert score.regulation.pitch_offset == pytest.approx(0.03, abs=5e-4) and score.regulation.pitch_oscillation < 0.01

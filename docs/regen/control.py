@@ -340,18 +340,29 @@ def targets(run: Run) -> str:
 
 def headroom(run: Run) -> str:
     """What more of the actuator's authority buys the gain-scheduled LQG on the validation split
-    of the tiers where learning ties it (``agents.headroom``)."""
+    of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
+    with the regulation cost's terms apart."""
     from agents.aggregates import difference
-    from agents.baselines import build_controllers, tier_schedule
+    from agents.baselines import (
+        SCHEDULE_WEIGHTS,
+        build_controllers,
+        committed_policies,
+        learned_controller,
+        tier_schedule,
+    )
     from agents.benchmark import run_benchmark
-    from agents.headroom import AmplifiedLQG, SwitchedLQG, headroom_probes
+    from agents.headroom import AmplifiedLQG, ScoreWeightedLQG, SwitchedLQG, headroom_probes
+    from agents.scores import SCORE_WEIGHTS
 
-    controllers = {}
+    controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
         schedule = tier_schedule(tier)
         baselines = build_controllers(tier, [], schedule)
         controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg")}
         controllers[tier].update(headroom_probes(tier, schedule))
+        policies = [learned_controller(directory, tier, schedule) for directory in committed_policies(tier)]
+        released[tier] = [policy.name for policy in policies]
+        controllers[tier].update({policy.name: policy for policy in policies})
     result = run_benchmark(controllers, "validation", 2000)
 
     def describe(controller) -> str:
@@ -359,10 +370,15 @@ def headroom(run: Run) -> str:
             return f"gain-scheduled LQG, command × {controller.gain:g}"
         if isinstance(controller, SwitchedLQG):
             return f"full moment against the pitch rate while \\|θ\\| > {controller.pitch:g} rad, then the LQG"
-        return _name(controller.name)
+        if isinstance(controller, ScoreWeightedLQG):
+            weights = f"{SCORE_WEIGHTS.effort:g}, not the reference's {SCHEDULE_WEIGHTS.control_weight:g}"
+            return f"gain-scheduled LQG designed with the score's control weight ({weights})"
+        mine = any(controller.name in names for names in released.values())
+        return _name(controller.name) + (", the released policy" if mine else "")
 
-    lines = ["| tier | controller | IQM [95 % CI] | P(> GS-LQG) | recovery cost | regulation cost | saturated |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| tier | controller | IQM [95 % CI] | P(> GS-LQG) | recovery cost | regulation cost: pitch | plunge "
+             "| effort | saturated |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for tier, mine in controllers.items():
         for name, controller in mine.items():
             if name == "open_loop":
@@ -370,18 +386,25 @@ def headroom(run: Run) -> str:
             episodes = list(result.episodes(tier, name))
             agg = result.aggregates[tier][name]
             improvement = "reference" if name == result.reference else str(agg.probability_of_improvement)
+            terms = [_mean(getattr(s.regulation, term) for s in episodes)
+                     for term in ("pitch_cost", "plunge_cost", "effort_cost")]  # fmt: skip
             lines.append(f"| {tier} | {describe(controller)} | {agg.iqm} | {improvement} | "
                          f"{_mean(s.recovery.cost for s in episodes):.3f} | "
-                         f"{_mean(s.regulation.cost for s in episodes):.1e} | "
+                         + " | ".join(f"{t:.1e}" for t in terms) + " | "
                          f"{share(_mean(s.effort.saturation for s in episodes), 0)} |")  # fmt: skip
+
+    def gap(tier: str, name: str) -> str:
+        value = difference(result.matrix(tier, name), result.matrix(tier, result.reference))
+        interval = f"[{_signed(value.low, 3)}, {_signed(value.high, 3)}]"
+        return f"{describe(controllers[tier][name])}: {_signed(value.value, 3)} {interval}"
+
     best = []
     for tier, mine in controllers.items():
-        probes = [n for n in mine if n not in ("open_loop", result.reference)]
+        probes = [n for n in mine if n not in ("open_loop", result.reference, *released[tier])]
         top = max(probes, key=lambda n: result.aggregates[tier][n].iqm.value)
-        gap = difference(result.matrix(tier, top), result.matrix(tier, result.reference))
-        best.append(f"on the {tier} tier, {describe(mine[top])}: {_signed(gap.value, 3)} "
-                    f"[{_signed(gap.low, 3)}, {_signed(gap.high, 3)}]")  # fmt: skip
-    lines += ["", "The best of them, IQM minus the gain-scheduled LQG's (95 % interval): " + "; ".join(best) + "."]
+        best.append(f"on the {tier} tier, " + "; ".join(gap(tier, n) for n in [top, *released[tier]]))
+    lines += ["", "The best of the probes, and the released policy, IQM minus the gain-scheduled LQG's (95 % "
+              "interval): " + "; ".join(best) + "."]  # fmt: skip
     return "\n".join(lines)
 
 
