@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from agents.controllers import Controller, GainScheduledLQG
+from agents.lqg import GainSchedule
 
 __all__ = [
     "AmplifiedLQG",
@@ -80,7 +81,7 @@ class ScoreWeightedLQG(GainScheduledLQG):
     name = "score_weighted_lqg"
 
 
-def score_weighted_schedule(tier: str):
+def score_weighted_schedule(tier: str) -> GainSchedule:
     """The tier's gain schedule designed with the score's control weight (:class:`ScoreWeightedLQG`)."""
     from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
     from agents.scores import SCORE_WEIGHTS
@@ -88,15 +89,14 @@ def score_weighted_schedule(tier: str):
     return tier_schedule(tier, weights=replace(SCHEDULE_WEIGHTS, control_weight=SCORE_WEIGHTS.effort))
 
 
-def headroom_probes(tier: str, schedule=None, score_weighted=None) -> dict[str, Controller]:
+def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
-    ``schedule``: the tier's gain schedule, ``score_weighted``: its
-    :func:`score_weighted_schedule` (each built when not given)."""
+    ``schedule``: the tier's gain schedule (built when not given; the score-weighted one always is)."""
     from agents.baselines import tier_channels, tier_schedule
 
     observations, _ = tier_channels(tier)
     schedule = schedule or tier_schedule(tier)
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
-    probes.append(ScoreWeightedLQG(score_weighted or score_weighted_schedule(tier), observations))
+    probes.append(ScoreWeightedLQG(score_weighted_schedule(tier), observations))
     return {p.name: p for p in probes}
