@@ -6,7 +6,8 @@ recovery window (the regulation window already sits near the score's floor), and
 limited by the actuator's authority. If using more of that authority, by a higher loop gain, by
 the full moment against the pitch rate while the motion is large, or by a linear design that
 prices the moment as the score does, does not beat the reference, a learned controller that ties
-it is near what the tier allows (docs/control.md).
+it is near what the tier allows (docs/control.md). In turbulence a filter that expects more model
+error is a further classical step beyond the reference, beside which a learned one is measured.
 """
 
 from __future__ import annotations
@@ -16,20 +17,22 @@ from dataclasses import replace
 import numpy as np
 
 from agents.controllers import Controller, GainScheduledLQG
-from agents.lqg import GainSchedule
 
 __all__ = [
     "AmplifiedLQG",
     "SwitchedLQG",
-    "ScoreWeightedLQG",
-    "score_weighted_schedule",
+    "RedesignedLQG",
     "headroom_probes",
     "AMPLIFICATIONS",
     "SWITCH_PITCHES",
+    "MODEL_ERROR_FACTORS",
 ]
 
 # Loop gains over the reference's: up to twice its command, where it saturates far more often.
 AMPLIFICATIONS = (1.5, 2.0)
+# Model errors the redesigned filter assumes, over the reference's: in turbulence the plate's motion
+# departs from the model's by the gusts' response, which the reference's filter does not expect.
+MODEL_ERROR_FACTORS = (10.0, 100.0)
 # Pitches (rad) above which the switched loop applies the full moment: about half and a quarter
 # of a near-ground LCO's amplitude (0.23 rad at V = 1.95, H = 0.5).
 SWITCH_PITCHES = (0.1, 0.05)
@@ -72,31 +75,33 @@ class SwitchedLQG(GainScheduledLQG):
         return commands
 
 
-class ScoreWeightedLQG(GainScheduledLQG):
-    """The gain-scheduled LQG designed with the score's own control weight
-    (:data:`agents.scores.SCORE_WEIGHTS`' effort, 0.1) instead of the reference's 1.0, which
-    keeps the lagging, rate-limited actuator unsaturated from a switch-on state
-    (:data:`agents.baselines.SCHEDULE_WEIGHTS`): the linear optimum of the cost that is scored."""
+class RedesignedLQG(GainScheduledLQG):
+    """The gain-scheduled LQG redesigned on the tier's grid with some of its LQG weights changed
+    (``changes``: fields of :class:`agents.lqg.LQGWeights` over the reference's
+    :data:`agents.baselines.SCHEDULE_WEIGHTS`). Two probes: the score's own control weight
+    (the reference prices the moment higher, so that the lagging, rate-limited actuator stays off
+    its limits from a switch-on state), and a filter that assumes more model error (the
+    reference's models the plate alone, the turbulence not at all)."""
 
-    name = "score_weighted_lqg"
+    def __init__(self, tier: str, observations: tuple[str, ...], **changes: float) -> None:
+        from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
 
-
-def score_weighted_schedule(tier: str) -> GainSchedule:
-    """The tier's gain schedule designed with the score's control weight (:class:`ScoreWeightedLQG`)."""
-    from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
-    from agents.scores import SCORE_WEIGHTS
-
-    return tier_schedule(tier, weights=replace(SCHEDULE_WEIGHTS, control_weight=SCORE_WEIGHTS.effort))
+        self.changes = dict(changes)
+        super().__init__(tier_schedule(tier, weights=replace(SCHEDULE_WEIGHTS, **changes)), observations)
+        self.name = "redesigned_lqg_" + "_".join(f"{key}_{value:g}" for key, value in changes.items())
 
 
 def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
-    ``schedule``: the tier's gain schedule (built when not given; the score-weighted one always is)."""
-    from agents.baselines import tier_channels, tier_schedule
+    ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are)."""
+    from agents.baselines import SCHEDULE_WEIGHTS, tier_channels, tier_schedule
+    from agents.scores import SCORE_WEIGHTS
 
     observations, _ = tier_channels(tier)
     schedule = schedule or tier_schedule(tier)
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
-    probes.append(ScoreWeightedLQG(score_weighted_schedule(tier), observations))
+    probes.append(RedesignedLQG(tier, observations, control_weight=SCORE_WEIGHTS.effort))
+    probes += [RedesignedLQG(tier, observations, process_noise=f * SCHEDULE_WEIGHTS.process_noise)
+               for f in MODEL_ERROR_FACTORS]  # fmt: skip
     return {p.name: p for p in probes}

@@ -278,15 +278,24 @@ def test_headroom_probes_amplify_the_lqg_or_damp_large_motion_at_full_moment(sma
         SwitchedLQG(-0.1, small_schedule, observations)
 
 
-def test_the_score_weighted_probe_redesigns_the_regulator_at_the_scores_control_weight_only():
-    from agents.baselines import tier_schedule
-    from agents.headroom import score_weighted_schedule
+def test_the_redesigned_probes_change_only_their_half_of_the_design():
+    from agents.baselines import SCHEDULE_WEIGHTS, tier_channels, tier_schedule
+    from agents.headroom import RedesignedLQG
 
-    reference, cheaper = tier_schedule("disturbed"), score_weighted_schedule("disturbed")
-    pairs = [(a, b) for row_a, row_b in zip(reference.designs, cheaper.designs) for a, b in zip(row_a, row_b)]
-    # a tenth of the control weight: a higher-gain regulator at every grid point; the same filter
-    assert all(np.linalg.norm(b.K) > 2 * np.linalg.norm(a.K) for a, b in pairs)
-    assert all(np.allclose(a.M, b.M) and np.array_equal(a.A, b.A) for a, b in pairs)
+    observations, _ = tier_channels("disturbed")
+    reference = tier_schedule("disturbed")
+    cheaper = RedesignedLQG("disturbed", observations, control_weight=0.1).schedule
+    wary = RedesignedLQG("disturbed", observations, process_noise=100 * SCHEDULE_WEIGHTS.process_noise).schedule
+
+    def designs(schedule):
+        return [d for row in schedule.designs for d in row]
+
+    # the separation principle: a cheaper moment raises the regulator's gain, the filter is the same
+    for a, b in zip(designs(reference), designs(cheaper)):
+        assert np.linalg.norm(b.K) > 2 * np.linalg.norm(a.K) and np.allclose(a.M, b.M)
+    # more model error: a filter that leans on the measurements more, the same regulator
+    for a, b in zip(designs(reference), designs(wary)):
+        assert np.allclose(a.K, b.K) and np.linalg.norm(b.M) > 1.5 * np.linalg.norm(a.M)
 
 
 @pytest.mark.slow

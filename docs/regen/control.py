@@ -351,8 +351,7 @@ def headroom(run: Run) -> str:
         tier_schedule,
     )
     from agents.benchmark import run_benchmark
-    from agents.headroom import AmplifiedLQG, ScoreWeightedLQG, SwitchedLQG, headroom_probes
-    from agents.scores import SCORE_WEIGHTS
+    from agents.headroom import AmplifiedLQG, RedesignedLQG, SwitchedLQG, headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
@@ -370,9 +369,13 @@ def headroom(run: Run) -> str:
             return f"gain-scheduled LQG, command × {controller.gain:g}"
         if isinstance(controller, SwitchedLQG):
             return f"full moment against the pitch rate while \\|θ\\| > {controller.pitch:g} rad, then the LQG"
-        if isinstance(controller, ScoreWeightedLQG):
-            weights = f"{SCORE_WEIGHTS.effort:g}, not the reference's {SCHEDULE_WEIGHTS.control_weight:g}"
-            return f"gain-scheduled LQG designed with the score's control weight ({weights})"
+        if isinstance(controller, RedesignedLQG) and "control_weight" in controller.changes:
+            weight, reference = controller.changes["control_weight"], SCHEDULE_WEIGHTS.control_weight
+            return (f"gain-scheduled LQG designed with the score's control weight ({weight:g}; the reference's "
+                    f"{reference:g})")  # fmt: skip
+        if isinstance(controller, RedesignedLQG):
+            factor = controller.changes["process_noise"] / SCHEDULE_WEIGHTS.process_noise
+            return f"gain-scheduled LQG whose filter assumes {factor:g} × the reference's model error"
         mine = any(controller.name in names for names in released.values())
         return _name(controller.name) + (", the released policy" if mine else "")
 
