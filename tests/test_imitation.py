@@ -90,7 +90,7 @@ def test_cloning_fits_an_experts_feedback_law():
     gains = np.array([0.3, -1.5, 0.8, 0.0, 0.0])[: len(OBSERVATIONS)]
     commands = np.clip(observations[:, :-2] @ gains[:-2], -1, 1).astype(np.float32)  # 0 at rest
     shown = Demonstrations(observations, commands, 2000)
-    models = [_model(_venv()) for _ in range(2)]
+    models = [_model(_venv(), batch_size=256) for _ in range(2)]  # a batch within the 2 x 128-step rollout
     reports = [clone(m.policy, shown, epochs=30, batch_size=128, learning_rate=1e-3, seed=0) for m in models]
     assert reports[0].rms_error_before > 0.8 * reports[0].rms_command  # the untrained actor commands almost nothing
     assert reports[0].rms_error_after < 0.1 * reports[0].rms_command
