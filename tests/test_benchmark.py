@@ -278,10 +278,14 @@ def test_headroom_probes_amplify_the_lqg_or_damp_large_motion_at_full_moment(sma
         SwitchedLQG(-0.1, small_schedule, observations)
 
 
-def test_the_redesigned_probes_change_only_their_half_of_the_design():
+def test_the_redesigned_probes_change_only_their_half_of_the_design(monkeypatch):
+    from agents import baselines
     from agents.baselines import SCHEDULE_WEIGHTS, tier_channels, tier_schedule
     from agents.headroom import RedesignedLQG
 
+    # the tier's grid cut to four points (the full one takes seconds per schedule)
+    monkeypatch.setattr(baselines, "schedule_speeds", lambda tier: (2.1, 2.3))
+    monkeypatch.setattr(baselines, "SCHEDULE_HEIGHTS", (None, 0.5))
     observations, _ = tier_channels("disturbed")
     reference = tier_schedule("disturbed")
     cheaper = RedesignedLQG("disturbed", observations, control_weight=0.1).schedule
