@@ -82,8 +82,9 @@ def main(argv: list[str] | None = None) -> int:
           f"of {BLOCK:,} env steps")  # fmt: skip
     load = os.getloadavg()[0]  # before the measurement, which loads the machine itself
     rates = algorithm_rates(args.task, args.repeats)
+    width = max(map(len, rates))
     for algo, rate in rates.items():
-        print(f"{algo:14s} {rate:8,.0f} env steps/s  {rate / rates['ppo']:5.2f} x PPO")
+        print(f"{algo:{width}s} {rate:8,.0f} env steps/s  {rate / rates['ppo']:5.2f} x PPO")
     if args.out is not None:
         record = {"task": args.task, "repeats": args.repeats, "cores": os.cpu_count(), "load": load,
                   "date": time.strftime("%Y-%m-%d"), "steps_per_second": rates}  # fmt: skip

@@ -205,7 +205,7 @@ def save(fig, path: Path) -> None:
     path = Path(path)
     with matplotlib.rc_context(STYLE):
         fig.savefig(path.with_suffix(path.suffix or ".png"))
-        fig.savefig(path.with_suffix(".pdf"))
+        fig.savefig(path.with_suffix(".pdf"), metadata={"CreationDate": None})  # the same figure, the same bytes
 
 
 def _label(h: float | None) -> str:

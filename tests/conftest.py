@@ -7,6 +7,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]  # the repository: train.py, benchmarks/, docs/
 
 
+@pytest.fixture(autouse=True)
+def sb3_log_folder(tmp_path_factory, monkeypatch):
+    """Stable-Baselines3 models made in tests log into the session's temporary folder: SB3's
+    default logger makes a folder of its own in the system's temp dir at every learn()."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path_factory.getbasetemp() / "sb3"))
+
+
 @pytest.fixture
 def cold_cache(tmp_path, monkeypatch):
     """An LCO cache of the test's own: it starts cold."""

@@ -27,6 +27,9 @@ def test_shared_labels_count_and_the_pdf_is_written_beside_the_png(tmp_path):
     axes[1, 0].set_ylabel("theta (rad)")
     save(fig, tmp_path / "good.png")
     assert (tmp_path / "good.png").stat().st_size > 0 and (tmp_path / "good.pdf").read_bytes()[:4] == b"%PDF"
+    # saved again, the same bytes (no creation date): regenerated figures change only with their content
+    save(fig, tmp_path / "again.png")
+    assert (tmp_path / "again.pdf").read_bytes() == (tmp_path / "good.pdf").read_bytes()
 
 
 def test_a_colour_bar_needs_its_quantity():
