@@ -45,19 +45,20 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
 def controller_factory(config: TrainConfig):
     """How an actor being trained becomes a benchmark controller (alone, or on its LQG), and the
     tier's LQG schedule where the algorithm uses one."""
-    from agents.controllers import GainScheduledLQG, PolicyController
+    from agents.controllers import PolicyController
 
     if config.algo in ("ppo", "sac", "recurrent_ppo"):
         return PolicyController.from_actor, None
-    from agents.baselines import tier_schedule
+    from agents.baselines import residual_base, tier_schedule
     from agents.residual import ResidualController
 
     schedule = tier_schedule(config.task, n_jobs=2)  # the residual's base, or the expert cloned
-    if config.algo == "bc_ppo":
+    if config.residual_base is None:  # bc_ppo
         return PolicyController.from_actor, schedule
 
     def make(actor):
-        return ResidualController(GainScheduledLQG(schedule, config.observed), actor, config.residual_bound)
+        base = residual_base(config.task, config.residual_base, config.observed, schedule)
+        return ResidualController(base, actor, config.residual_bound)
 
     return make, schedule
 
@@ -84,12 +85,12 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
     else:
         env_fns = [make_env(config, i, config.episode_steps) for i in range(config.n_envs)]
         venv = SubprocVecEnv(env_fns) if config.n_envs > 1 else DummyVecEnv(env_fns)
-    if config.algo == "residual_ppo":
-        from agents.controllers import GainScheduledLQG
+    if config.residual_base is not None:
+        from agents.baselines import residual_base
         from agents.residual import ResidualVecEnv
 
-        venv = ResidualVecEnv(venv, GainScheduledLQG(schedule, config.observed, plates=config.n_envs),
-                              config.residual_bound)  # fmt: skip
+        base = residual_base(config.task, config.residual_base, config.observed, schedule, plates=config.n_envs)
+        venv = ResidualVecEnv(venv, base, config.residual_bound)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
     algorithm, arguments = (SAC, config.sac_arguments()) if config.algo == "sac" else (PPO, config.ppo_arguments())
@@ -245,8 +246,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="the tier to train on (default: ideal, PlateFlutterGround-v0)")  # fmt: skip
     parser.add_argument("--algo", choices=ALGORITHMS, default="ppo",
                         help="ppo: the policy acts alone (default); residual_ppo: it corrects the tier's "
-                        "gain-scheduled LQG; bc_ppo: PPO from a clone of that LQG; sac: soft actor-critic "
-                        "(off-policy); recurrent_ppo: PPO with an LSTM policy")  # fmt: skip
+                        "gain-scheduled LQG; phased_residual_ppo: it corrects the phased loop (that LQG until "
+                        "the plate settles, then one of the score's control weight); bc_ppo: PPO from a clone "
+                        "of that LQG; sac: soft actor-critic (off-policy); recurrent_ppo: PPO with an LSTM "
+                        "policy")  # fmt: skip
     known, _ = parser.parse_known_args(argv)
     defaults = TrainConfig.for_task(known.task, known.algo)
     parser.add_argument(

@@ -17,15 +17,26 @@ noise for every channel whichever a controller reads, so all meet the same noise
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agents.controllers import LQG, Controller, GainScheduledLQG, OpenLoop, PolicyController, VelocityFeedback
+from agents.controllers import (
+    LQG,
+    Controller,
+    GainScheduledLQG,
+    OpenLoop,
+    PhasedLQG,
+    PolicyController,
+    VelocityFeedback,
+)
 from agents.linear_model import OUTPUTS, identify
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
-from agents.policy_file import RANDOMISED
+from agents.policy_file import RANDOMISED, RESIDUAL_BASES
+from agents.scores import SCORE_WEIGHTS
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
+from flutter_env.params import Turbulence
 
 if TYPE_CHECKING:  # agents.residual imports Stable-Baselines3, which the baselines do not need
     from agents.residual import ResidualController
@@ -39,6 +50,7 @@ __all__ = [
     "committed_policies",
     "committed_controller",
     "learned_controller",
+    "residual_base",
     "tier_channels",
     "label",
     "margins",
@@ -46,6 +58,7 @@ __all__ = [
     "DESIGN_POINT",
     "VELOCITY_GAINS",
     "SCHEDULE_WEIGHTS",
+    "PHASED_WEIGHTS",
     "SCHEDULE_LENGTH",
     "POLICIES",
 ]
@@ -56,6 +69,9 @@ VELOCITY_GAINS = (2.0, -4.0)  # pitch-rate and plunge-rate gains, tuned by tune_
 # lagging, rate-limited actuator from a switch-on state and strikes the ground at V = 2.3,
 # H = 0.25; 1.0 keeps it on the plate over the realistic envelope (docs/control.md, its design).
 SCHEDULE_WEIGHTS = LQGWeights(control_weight=1.0)
+# The phased loop's regulation design: the score's own control weight, which a settled plate's
+# small motion keeps off the actuator's limits.
+PHASED_WEIGHTS = replace(SCHEDULE_WEIGHTS, control_weight=SCORE_WEIGHTS.effort)
 # Pulse-response length of the schedule's identifications: about 2.5 flutter periods. Longer
 # records let a strongly growing mode swamp the Hankel matrix (at V = 2.1, H = 0.25 a
 # 1000-step record gives a spurious second unstable pair; 200 and 400 steps agree).
@@ -72,6 +88,7 @@ NAMES = {
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
+    "phased_residual_ppo": "residual PPO on the phased LQG",
     "bc_ppo": "expert-guided PPO",
     "sac": "SAC",
     "recurrent_ppo": "recurrent PPO",
@@ -111,10 +128,16 @@ def schedule_speeds(tier: str) -> tuple[float, ...]:
     return tuple(round(SCHEDULE_START + k * SCHEDULE_STEP, 10) for k in range(count))
 
 
-def tier_schedule(tier: str, n_jobs: int = 1, weights: LQGWeights = SCHEDULE_WEIGHTS) -> GainSchedule:
+def tier_schedule(
+    tier: str, n_jobs: int = 1, weights: LQGWeights = SCHEDULE_WEIGHTS, gust_aware: bool = False
+) -> GainSchedule:
     """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope
-    (``weights``: the benchmark's, or another design's for a probe)."""
+    (``weights``: the benchmark's, or another design's for a probe; ``gust_aware``: designs that
+    model the tier's turbulence, :func:`agents.lqg.design_lqg`)."""
     settings = TIERS[tier].settings
+    turbulence = settings.get("gust") if gust_aware else None
+    if gust_aware and not isinstance(turbulence, Turbulence):
+        raise ValueError(f"tier_schedule: the {tier} tier has no turbulence for a gust-aware design to model")
     return build_schedule(
         settings.get("actuator"),
         settings.get("sensors"),
@@ -124,6 +147,7 @@ def tier_schedule(tier: str, n_jobs: int = 1, weights: LQGWeights = SCHEDULE_WEI
         weights=weights,
         length=SCHEDULE_LENGTH,
         n_jobs=n_jobs,
+        turbulence=turbulence,
     )
 
 
@@ -167,15 +191,30 @@ def learned_controller(
     directory: Path, tier: str, schedule: GainSchedule | None = None
 ) -> PolicyController | ResidualController:
     """The controller of a policy folder for ``tier``: the policy alone, or for a residual policy
-    its correction on the tier's gain-scheduled LQG (``schedule``: built when not given)."""
+    its correction on its base loop (``schedule``: the tier's gain schedule, built when not given)."""
     from agents.residual import ResidualController
 
     policy = PolicyController(directory, tier)
     residual = policy.actor.spec.residual
     if residual is None:
         return policy
-    lqg = GainScheduledLQG(schedule or tier_schedule(tier), policy.observations)
-    return ResidualController(lqg, policy.actor, residual["bound"])
+    base = residual_base(tier, residual["base"], policy.observations, schedule)
+    return ResidualController(base, policy.actor, residual["bound"])
+
+
+def residual_base(
+    tier: str, base: str, observations: tuple[str, ...], schedule: GainSchedule | None = None, plates: int = 1
+) -> GainScheduledLQG | PhasedLQG:
+    """The loop a residual policy corrects (:data:`agents.policy_file.RESIDUAL_BASES`), on
+    ``plates`` plates: the tier's gain-scheduled LQG (``schedule``: built when not given), or its
+    phased loop, which regulates a settled plate with the design of :data:`PHASED_WEIGHTS`."""
+    if base not in RESIDUAL_BASES:
+        raise ValueError(f"residual_base: base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
+    reference = GainScheduledLQG(schedule or tier_schedule(tier), observations, plates=plates)
+    if base == "gain_scheduled_lqg":
+        return reference
+    regulation = GainScheduledLQG(tier_schedule(tier, weights=PHASED_WEIGHTS), observations, plates=plates)
+    return PhasedLQG(reference, regulation)
 
 
 def committed_controller(tier: str) -> Controller:

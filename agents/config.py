@@ -12,9 +12,11 @@ from typing import Any
 from agents.policy_file import PolicyFile
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
-ALGORITHMS = ("ppo", "residual_ppo", "bc_ppo", "sac", "recurrent_ppo")
+ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "bc_ppo", "sac", "recurrent_ppo")
+# the residual algorithms and the loop each corrects (PolicyFile.residual's "base")
+RESIDUAL_ALGORITHMS = {"residual_ppo": "gain_scheduled_lqg", "phased_residual_ppo": "phased_lqg"}
 
-__all__ = ["TrainConfig", "ALGORITHMS"]
+__all__ = ["TrainConfig", "ALGORITHMS", "RESIDUAL_ALGORITHMS"]
 
 
 @dataclass(frozen=True)
@@ -30,7 +32,9 @@ class TrainConfig:
 
     task: str = "ideal"
     # "ppo": the policy acts alone; "residual_ppo": it corrects the tier's gain-scheduled LQG
-    # (agents.residual), by at most residual_bound of full command; "bc_ppo": it acts alone,
+    # (agents.residual), by at most residual_bound of full command; "phased_residual_ppo": the same
+    # correction to the phased loop (agents.controllers.PhasedLQG: that LQG until the plate has
+    # settled, then one designed with the score's control weight); "bc_ppo": it acts alone,
     # cloned from that LQG before PPO fine-tunes it (agents.imitation); "sac": Stable-Baselines3's
     # soft actor-critic (off-policy, a replay buffer), the policy acting alone; "recurrent_ppo":
     # sb3-contrib's RecurrentPPO, an LSTM policy (its memory in place of stacked frames)
@@ -159,16 +163,21 @@ class TrainConfig:
         # tier's residual: in turbulence a higher loop gain pays (agents.headroom), by a little
         # reward a step, which a correction's noise of 0.07 of full command did not find in 500,000
         # steps and PPO's own 0.18 (log-std -1) does (docs/control.md)
-        if algo == "bc_ppo" or (algo == "residual_ppo" and task != "disturbed"):
+        if algo == "bc_ppo" or (algo in RESIDUAL_ALGORITHMS and task != "disturbed"):
             base.update(log_std_init=-2.0)
         if algo == "recurrent_ppo":  # the LSTM is the memory: one frame, sb3-contrib's own policy
             base.update(history_length=1, policy="mlp")
         if algo == "sac":  # SB3's (and the SAC paper's) learning rate and batch
             base.update(learning_rate=3e-4, batch_size=256)
-        if algo == "residual_ppo":
+        if algo in RESIDUAL_ALGORITHMS:
             # the hard tier's LQG saturates most of its commands: a correction must reach past them
             base.update(residual_bound=1.0 if task == "hard" else 0.5)
         return cls(**{**base, **changes})
+
+    @property
+    def residual_base(self) -> str | None:
+        """The loop a residual policy corrects (:data:`RESIDUAL_ALGORITHMS`), ``None`` for the others."""
+        return RESIDUAL_ALGORITHMS.get(self.algo)
 
     @property
     def env_seed(self) -> int:
@@ -207,7 +216,7 @@ class TrainConfig:
         from flutter_env.envs.observer import OPERATING_POINT
 
         mask = [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
-        return mask + ([0.0] if self.algo == "residual_ppo" else [])  # a residual policy reads its base's command
+        return mask + ([0.0] if self.residual_base else [])  # a residual policy reads its base's command
 
     def ppo_arguments(self) -> dict:
         """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""
@@ -267,7 +276,7 @@ class TrainConfig:
     def policy_file(self, **training) -> PolicyFile:
         """The description of a policy trained with this configuration (``training``: more facts
         of the run, such as the steps it took)."""
-        residual = {"base": "gain_scheduled_lqg", "bound": self.residual_bound} if self.algo == "residual_ppo" else None
+        residual = {"base": self.residual_base, "bound": self.residual_bound} if self.residual_base else None
         return PolicyFile(
             tier=self.task,
             algorithm=self.algo,

@@ -16,7 +16,7 @@ import numpy as np
 from agents.linear_model import OUTPUTS
 from agents.lqg import GainSchedule, LQGDesign
 from agents.policy_file import MLPActor, PolicyMismatch, load_policy
-from flutter_env.envs.observer import ALTIMETER_RANGE, OPERATING_POINT
+from flutter_env.envs.observer import ALTIMETER_RANGE, OBSERVATION_SCALES, OPERATING_POINT
 
 __all__ = [
     "Controller",
@@ -24,13 +24,24 @@ __all__ = [
     "VelocityFeedback",
     "LQG",
     "GainScheduledLQG",
+    "PhasedLQG",
     "PolicyController",
     "OUT_OF_RANGE_MARGIN",
+    "SETTLED_PITCH",
+    "SETTLED_STEPS",
+    "UNSETTLED_PITCH",
 ]
 
 # An altimeter reading this close to its range (chords) is out of range: free air. Ten times the
 # realistic tier's altimeter noise, and far from any height the benchmark flies at (up to 1 c).
 OUT_OF_RANGE_MARGIN = 0.1
+# The phased loop regulates once the measured pitch has stayed within the score's success
+# threshold (rad) for longer than a flutter cycle near the ground (about 170 steps), and goes back
+# to its recovery loop when the pitch passes a quarter of a near-ground LCO's amplitude (0.23 rad
+# at V = 1.95, H = 0.5): a motion growing again.
+SETTLED_PITCH = 0.01
+SETTLED_STEPS = 200
+UNSETTLED_PITCH = 0.05
 
 
 class Controller:
@@ -241,6 +252,64 @@ class GainScheduledLQG(Controller):
 
     def predict(self, observation: np.ndarray) -> np.ndarray:
         action = np.clip(self.adjusted(self.commands(observation), observation), -1.0, 1.0)
+        self.applied(action)
+        return action.astype(np.float32)
+
+
+class PhasedLQG(Controller):
+    """Two gain-scheduled LQGs in phases: ``recovery`` while the plate moves, ``regulation`` once
+    it has settled, from when the measured pitch has stayed within :data:`SETTLED_PITCH` for
+    :data:`SETTLED_STEPS` steps until it passes :data:`UNSETTLED_PITCH`. A design that would
+    saturate the lagging, rate-limited actuator from a switch-on state (a cheaper moment) may
+    still hold a settled plate closer. Both loops' filters run throughout, fed what is applied, so
+    the loop switched to has a warm estimate.
+
+    Like :class:`GainScheduledLQG` it runs ``plates`` loops at once (both loops must have that
+    many, on the same observations): :meth:`commands`, :meth:`applied`, :meth:`reset_plates`;
+    ``predict`` is the one-plate form.
+    """
+
+    name = "phased_lqg"
+
+    def __init__(self, recovery: GainScheduledLQG, regulation: GainScheduledLQG) -> None:
+        if recovery.observations != regulation.observations or recovery.plates != regulation.plates:
+            raise ValueError("PhasedLQG: both loops must run as many plates on the same observations")
+        if recovery.operating_point != regulation.operating_point:
+            raise ValueError("PhasedLQG: both loops must schedule on the same operating point")
+        self.recovery, self.regulation = recovery, regulation
+        self.observations, self.plates = recovery.observations, recovery.plates
+        self.operating_point = recovery.operating_point
+        self._theta = self._channel("theta")
+        self.settled_steps = np.zeros(self.plates, dtype=int)
+        self.regulating = np.zeros(self.plates, dtype=bool)
+
+    def reset(self, info: dict | None = None) -> None:
+        self.reset_plates(np.ones(self.plates, dtype=bool), [info] * self.plates)
+
+    def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
+        """Start the loops of the ``plates`` (a boolean mask) afresh, in the recovery phase."""
+        plates = np.asarray(plates, dtype=bool)
+        self.recovery.reset_plates(plates, infos)
+        self.regulation.reset_plates(plates, infos)
+        self.settled_steps[plates], self.regulating[plates] = 0, False
+
+    def commands(self, observations: np.ndarray) -> np.ndarray:
+        """``(plates,)`` unclipped commands of each plate's phase for ``(plates, observation)``
+        newest observations (both loops' estimates updated)."""
+        recovery, regulation = self.recovery.commands(observations), self.regulation.commands(observations)
+        newest = np.asarray(observations, dtype=float).reshape(self.plates, -1)[:, -len(self.observations) :]
+        pitch = np.abs(newest[:, self._theta]) * OBSERVATION_SCALES["theta"]  # rad
+        self.settled_steps = np.where(pitch < SETTLED_PITCH, self.settled_steps + 1, 0)
+        self.regulating = (self.regulating & (pitch <= UNSETTLED_PITCH)) | (self.settled_steps >= SETTLED_STEPS)
+        return np.where(self.regulating, regulation, recovery)
+
+    def applied(self, actions: np.ndarray) -> None:
+        """The actions the plates received (what both loops' filters are fed at the next step)."""
+        self.recovery.applied(actions)
+        self.regulation.applied(actions)
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        action = np.clip(self.commands(observation), -1.0, 1.0)
         self.applied(action)
         return action.astype(np.float32)
 

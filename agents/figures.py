@@ -47,11 +47,13 @@ COLOURS = {
     "residual_ppo_dr": "goldenrod",
     "ppo_full_dr": "darkslategray",
     "residual_ppo_full_dr": "olive",
+    "phased_residual_ppo": "maroon",
 }
 MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_scheduled_lqg": "D",
            "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
            "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h", "ppo_dr": "<",
-           "residual_ppo_dr": ">", "ppo_full_dr": "8", "residual_ppo_full_dr": "H"}  # fmt: skip
+           "residual_ppo_dr": ">", "ppo_full_dr": "8", "residual_ppo_full_dr": "H",
+           "phased_residual_ppo": "p"}  # fmt: skip
 
 
 def _style(name: str) -> dict:

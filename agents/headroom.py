@@ -6,22 +6,27 @@ recovery window (the regulation window already sits near the score's floor), and
 limited by the actuator's authority. If using more of that authority, by a higher loop gain, by
 the full moment against the pitch rate while the motion is large, or by a linear design that
 prices the moment as the score does, does not beat the reference, a learned controller that ties
-it is near what the tier allows (docs/control.md). In turbulence a filter that expects more model
-error is a further classical step beyond the reference, beside which a learned one is measured.
+it is near what the tier allows (docs/control.md). In turbulence the classical steps beyond the
+reference are a filter that expects more model error, a design that models the turbulence itself
+(its spectrum and its way to the plate's motion), and a loop that keeps the reference for the
+large motion and, once the plate has settled, regulates with a design of the score's own control
+weight; beside them a learned controller is measured.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 
 import numpy as np
 
-from agents.controllers import Controller, GainScheduledLQG
+from agents.controllers import Controller, GainScheduledLQG, PhasedLQG
 
 __all__ = [
     "AmplifiedLQG",
     "SwitchedLQG",
     "RedesignedLQG",
+    "PhasedProbe",
     "headroom_probes",
     "AMPLIFICATIONS",
     "SWITCH_PITCHES",
@@ -51,6 +56,7 @@ class AmplifiedLQG(GainScheduledLQG):
         super().__init__(schedule, observations)
         self.gain = gain
         self.name = f"amplified_lqg_{gain:g}"
+        self.description = f"gain-scheduled LQG, command × {gain:g}"
 
     def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
         return self.gain * commands
@@ -66,6 +72,7 @@ class SwitchedLQG(GainScheduledLQG):
         super().__init__(schedule, observations)
         self.pitch = pitch
         self.name = f"switched_lqg_{pitch:g}"
+        self.description = f"full moment against the pitch rate while \\|θ\\| > {pitch:g} rad, then the LQG"
         self._theta, self._rate = self._channel("theta"), self._channel("theta_rate")
 
     def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
@@ -78,30 +85,72 @@ class SwitchedLQG(GainScheduledLQG):
 class RedesignedLQG(GainScheduledLQG):
     """The gain-scheduled LQG redesigned on the tier's grid with some of its LQG weights changed
     (``changes``: fields of :class:`agents.lqg.LQGWeights` over the reference's
-    :data:`agents.baselines.SCHEDULE_WEIGHTS`). Two probes: the score's own control weight
-    (the reference prices the moment higher, so that the lagging, rate-limited actuator stays off
-    its limits from a switch-on state), and a filter that assumes more model error (the
-    reference's models the plate alone, the turbulence not at all)."""
+    :data:`agents.baselines.SCHEDULE_WEIGHTS`), or modelling the tier's turbulence
+    (``gust_aware``). The probes: the score's own control weight (the reference prices the
+    moment higher, so that the lagging, rate-limited actuator stays off its limits from a
+    switch-on state); a filter that assumes more model error (the reference's models the plate
+    alone, the turbulence not at all); a design that models the turbulence, at the reference's
+    weights and at the score's control weight."""
 
-    def __init__(self, tier: str, observations: tuple[str, ...], **changes: float) -> None:
+    def __init__(self, tier: str, observations: tuple[str, ...], *, gust_aware: bool = False, **changes: float) -> None:
         from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
 
-        self.changes = dict(changes)
-        super().__init__(tier_schedule(tier, weights=replace(SCHEDULE_WEIGHTS, **changes)), observations)
-        self.name = "redesigned_lqg_" + "_".join(f"{key}_{value:g}" for key, value in changes.items())
+        self.changes, self.gust_aware = dict(changes), gust_aware
+        weights = replace(SCHEDULE_WEIGHTS, **changes)
+        super().__init__(tier_schedule(tier, weights=weights, gust_aware=gust_aware), observations)
+        self.name = "_".join(["redesigned_lqg", *(["gust_aware"] if gust_aware else []),
+                              *(f"{key}_{value:g}" for key, value in changes.items())])  # fmt: skip
+        self.design_change = _designed(weights, gust_aware)
+        self.description = f"gain-scheduled LQG {self.design_change}"
+
+
+def _designed(weights, gust_aware: bool) -> str:
+    """How a design differs from the reference's, as the tables say it (after "gain-scheduled LQG")."""
+    from agents.baselines import SCHEDULE_WEIGHTS
+    from agents.scores import SCORE_WEIGHTS
+
+    parts = ["modelling the turbulence"] if gust_aware else []
+    if weights.control_weight != SCHEDULE_WEIGHTS.control_weight:
+        whose = "the score's" if weights.control_weight == SCORE_WEIGHTS.effort else "a"
+        parts.append(f"designed with {whose} control weight ({weights.control_weight:g}; the reference's "
+                     f"{SCHEDULE_WEIGHTS.control_weight:g})")  # fmt: skip
+    if weights.process_noise != SCHEDULE_WEIGHTS.process_noise:
+        factor = weights.process_noise / SCHEDULE_WEIGHTS.process_noise
+        parts.append(f"whose filter assumes {factor:g} × the reference's model error")
+    return ", ".join(parts)
+
+
+class PhasedProbe(PhasedLQG):
+    """The phased loop (:class:`agents.controllers.PhasedLQG`) of the reference and a redesign."""
+
+    def __init__(self, recovery: GainScheduledLQG, regulation: RedesignedLQG) -> None:
+        super().__init__(recovery, regulation)
+        self.name = f"phased_{regulation.name}"
+        self.description = f"the reference until settled, then the LQG {regulation.design_change}"
 
 
 def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
-    ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are)."""
-    from agents.baselines import SCHEDULE_WEIGHTS, tier_channels, tier_schedule
-    from agents.scores import SCORE_WEIGHTS
+    ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are).
+    The designs that model the turbulence, on the tiers that have it."""
+    from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_schedule
+    from flutter_env.envs.tiers import TIERS
+    from flutter_env.params import Turbulence
 
     observations, _ = tier_channels(tier)
     schedule = schedule or tier_schedule(tier)
+    turbulent = isinstance(TIERS[tier].settings.get("gust"), Turbulence)
+    cheap = PHASED_WEIGHTS.control_weight  # the score's
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
-    probes.append(RedesignedLQG(tier, observations, control_weight=SCORE_WEIGHTS.effort))
+    regulations = [RedesignedLQG(tier, observations, control_weight=cheap)]
+    probes.append(regulations[0])
     probes += [RedesignedLQG(tier, observations, process_noise=f * SCHEDULE_WEIGHTS.process_noise)
                for f in MODEL_ERROR_FACTORS]  # fmt: skip
+    if turbulent:
+        probes.append(RedesignedLQG(tier, observations, gust_aware=True))
+        regulations.append(RedesignedLQG(tier, observations, gust_aware=True, control_weight=cheap))
+        probes.append(regulations[-1])
+    # each phased loop regulates with a copy of its design (a loop keeps its filters' state)
+    probes += [PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(r)) for r in regulations]
     return {p.name: p for p in probes}

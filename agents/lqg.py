@@ -6,6 +6,12 @@ the rate limit is left out of the linear design (it only acts on large commands)
 plant input is the action (a fraction of ``max_control_moment``), the outputs are the scaled
 observations of :data:`~flutter_env.envs.plate_flutter_ground.OBSERVATION_SCALES`, and one sample
 is one environment step of ``2 / N_el`` semichords.
+
+A gust-aware design (``turbulence`` given) adds the gust to the plant: the model's gust channel
+(:func:`agents.linear_model.identify` with ``gust=True``) driven by a Dryden shaping filter of the
+turbulence's intensity and scale, whose states the filter estimates from the plate's motion and
+the regulator answers (feedforward on the estimated gust; its feedback on the plate is the
+design's without the gust, by the separation of an uncontrollable disturbance).
 """
 
 from __future__ import annotations
@@ -21,12 +27,14 @@ from scipy.linalg import solve_discrete_are
 from agents.linear_model import OUTPUTS, LinearModel
 from flutter_env.envs.actuation import Actuator, Sensors
 from flutter_env.envs.observer import OBSERVATION_SCALES
+from flutter_env.params import Turbulence
 
 __all__ = [
     "LQGWeights",
     "LQGDesign",
     "Margins",
     "augmented_plant",
+    "dryden_filter",
     "design_lqg",
     "loop_margins",
     "GainSchedule",
@@ -152,23 +160,52 @@ def augmented_plant(
     return a, b, c, noise, rows
 
 
+def dryden_filter(turbulence: Turbulence, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Dryden vertical spectrum's shaping filter, sampled every ``step`` semichords (U = 1):
+    ``g+ = A g + B xi``, ``w = C g`` with ``xi`` unit white noise and ``w`` the gust angle; ``A``
+    (2, 2), ``B`` (2, 1), ``C`` (1, 2). Its spectrum is ``(1 + 3 (L w)^2) / (1 + (L w)^2)^2`` in
+    shape (``L`` the turbulence's scale in semichords, ``w`` in rad per semichord), scaled so that
+    its stationary variance is the turbulence's ``intensity^2``. The Dryden form stands in for the
+    env's von Karman spectrum of the same intensity and scale, as it does in flight-control design:
+    a filter needs a rational spectrum."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    scale = 2.0 * turbulence.scale_length  # chords to semichords
+    shaping = control.c2d(control.ss(control.tf([math.sqrt(3.0) * scale, 1.0], [scale**2, 2.0 * scale, 1.0])), step)
+    a, b, c = (np.asarray(m, dtype=float) for m in (shaping.A, shaping.B, shaping.C))
+    variance = (c @ solve_discrete_lyapunov(a, b @ b.T) @ c.T).item()
+    return a, b * (turbulence.intensity / math.sqrt(variance)), c
+
+
 def design_lqg(
     model: LinearModel,
     actuator: Actuator | None = None,
     sensors: Sensors | None = None,
     measured: tuple[str, ...] = OUTPUTS,
     weights: LQGWeights | None = None,
+    turbulence: Turbulence | None = None,
 ) -> LQGDesign:
-    """LQR gain (``control.dlqr``) and steady-state Kalman filter gain on the augmented plant."""
+    """LQR gain (``control.dlqr``) and steady-state Kalman filter gain on the augmented plant;
+    with ``turbulence``, on the plant with the gust's states too (appended after the others;
+    ``model`` needs its gust channel)."""
     actuator, sensors, weights = actuator or Actuator(), sensors or Sensors(), weights or LQGWeights()
     a, b, c, noise, rows = augmented_plant(model, actuator, sensors, measured)
     n = model.A.shape[0]
+    process = np.zeros_like(a)
+    process[:n, :n] = weights.process_noise * np.eye(n)
+    if turbulence is not None:
+        if model.gust_input is None:
+            raise ValueError("design_lqg: a gust-aware design needs the model's gust channel: identify(..., gust=True)")
+        a_g, b_g, c_g = dryden_filter(turbulence, 2.0 / model.n_elements)
+        size, states = a.shape[0], a.shape[0] + a_g.shape[0]
+        a = np.block([[a, np.zeros((size, a_g.shape[0]))], [np.zeros((a_g.shape[0], size)), a_g]])
+        a[:n, size:] = model.gust_input @ c_g
+        b, c = np.vstack([b, np.zeros((states - size, 1))]), np.hstack([c, np.zeros((c.shape[0], states - size))])
+        process = np.block([[process, np.zeros((size, states - size))], [np.zeros((states - size, size)), b_g @ b_g.T]])
     q_y = np.diag([weights.plunge_weight, 0.0, weights.pitch_weight, 0.0])
     q = np.zeros_like(a)
     q[:n, :n] = model.C.T @ q_y @ model.C
     gain, _, _ = control.dlqr(a, b, q, np.array([[weights.control_weight]]))
-    process = np.zeros_like(a)
-    process[:n, :n] = weights.process_noise * np.eye(n)
     process += 1e-12 * np.eye(a.shape[0])  # the delay lines carry no noise; keeps the Riccati solve regular
     r = np.diag(np.maximum(noise, weights.measurement_floor))
     prior = solve_discrete_are(a.T, c.T, process, r)
@@ -276,9 +313,11 @@ def build_schedule(
     weights: LQGWeights | None = None,
     length: int = 1000,
     n_jobs: int = 1,
+    turbulence: Turbulence | None = None,
 ) -> GainSchedule:
     """Identify a model at every grid point (:func:`agents.linear_model.identify`) and design the
-    LQG there with the actuator and sensors in the loop (on ``n_jobs`` joblib workers)."""
+    LQG there with the actuator and sensors in the loop (on ``n_jobs`` joblib workers); with
+    ``turbulence``, gust-aware designs on models with the gust channel."""
     from joblib import Parallel, delayed
 
     from agents.linear_model import identify
@@ -286,7 +325,8 @@ def build_schedule(
     inverse = [0.0 if h is None else 1.0 / h for h in heights]
     if sorted(inverse) != inverse or len(set(inverse)) != len(inverse):
         raise ValueError(f"build_schedule: heights must go from the highest (None: free air) down, got {heights!r}")
-    models = Parallel(n_jobs=n_jobs)(delayed(identify)(v, h, length=length) for v in speeds for h in heights)
-    designs = [design_lqg(model, actuator, sensors, measured, weights) for model in models]
+    gust = turbulence is not None
+    models = Parallel(n_jobs=n_jobs)(delayed(identify)(v, h, length=length, gust=gust) for v in speeds for h in heights)
+    designs = [design_lqg(model, actuator, sensors, measured, weights, turbulence) for model in models]
     rows = tuple(tuple(designs[i * len(heights) : (i + 1) * len(heights)]) for i in range(len(speeds)))
     return GainSchedule(tuple(speeds), tuple(inverse), rows)

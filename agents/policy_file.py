@@ -33,6 +33,7 @@ from flutter_env.envs.observer import OBSERVATION_SCALES, OPERATING_POINT
 __all__ = [
     "PolicyFile",
     "RANDOMISED",
+    "RESIDUAL_BASES",
     "read_policy_file",
     "MLPActor",
     "RecurrentActor",
@@ -62,6 +63,8 @@ _RANDOMISATIONS = {(True, True): ("_full_dr", "randomised plate and hardware"),
 # each suffix and its words, the longest first: a name's end is matched against them in order,
 # and every suffix ends in "_dr"
 RANDOMISED = dict(_RANDOMISATIONS.values())
+# the loops a residual policy may correct: the tier's gain-scheduled LQG, or its phased loop
+RESIDUAL_BASES = ("gain_scheduled_lqg", "phased_lqg")
 
 
 class UnsafePolicyFile(ValueError):
@@ -79,8 +82,9 @@ class PolicyFile:
     ``observations``: the env's observed channels, in order; ``history_length``: frames stacked
     (newest last); ``resting``: the mean at the rest observation is subtracted; ``normalisation``:
     ``{"mean", "var", "epsilon", "clip"}`` of SB3's ``VecNormalize`` (``None``: the env's scaled
-    observations are used as they are); ``residual``: ``{"base": "gain_scheduled_lqg", "bound": b}``
-    for a correction to the tier's gain-scheduled LQG (:mod:`agents.residual`), ``None`` for a
+    observations are used as they are); ``residual``: ``{"base": BASE, "bound": b}`` for a
+    correction to the tier's gain-scheduled LQG (``"gain_scheduled_lqg"``) or to its phased loop
+    (``"phased_lqg"``, :class:`agents.controllers.PhasedLQG`; :mod:`agents.residual`), ``None`` for a
     policy that acts alone; ``squash``: how the mean becomes an action in [-1, 1], ``"clip"``
     (PPO) or ``"tanh"`` (SAC); ``lstm_hidden``: the cells of a recurrent policy's LSTM (``None``:
     a feed-forward policy); ``training``: how it was trained (free-form JSON).
@@ -116,10 +120,10 @@ class PolicyFile:
             if self.resting or self.residual is not None:
                 raise ValueError(f"{METADATA}: a recurrent policy cannot be resting or residual (not built)")
         if self.residual is not None and (
-            self.residual.get("base") != "gain_scheduled_lqg" or not 0 < self.residual.get("bound", 0) <= 2
+            self.residual.get("base") not in RESIDUAL_BASES or not 0 < self.residual.get("bound", 0) <= 2
         ):
-            raise ValueError(f"{METADATA}: residual must be {{'base': 'gain_scheduled_lqg', 'bound': (0, 2]}}, "
-                             f"got {self.residual!r}")  # fmt: skip
+            raise ValueError(f"{METADATA}: residual must be {{'base': one of {list(RESIDUAL_BASES)}, 'bound': "
+                             f"(0, 2]}}, got {self.residual!r}")  # fmt: skip
         object.__setattr__(self, "observations", tuple(self.observations))
 
     @property

@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from agents.controllers import Controller, GainScheduledLQG
+from agents.controllers import Controller, GainScheduledLQG, PhasedLQG
 from agents.policy_file import MLPActor
 
 __all__ = ["ResidualVecEnv", "ResidualController", "BOUND"]
@@ -34,16 +34,17 @@ BOUND = 0.5
 class ResidualVecEnv(VecEnvWrapper):
     """A vector env whose actions are corrections to the gain-scheduled LQG's commands.
 
-    ``lqg`` must run one loop per plate (``plates == venv.num_envs``) on the measured operating
-    point, observing what the env observes. The observation is the env's with the LQG's command
-    for it appended (clipped to [-1, 1]); the applied action is ``clip(lqg + bound * correction,
-    -1, 1)``, and a plate whose episode ended starts its loop afresh.
+    ``lqg`` (the gain-scheduled LQG, or the phased loop of two) must run one loop per plate
+    (``plates == venv.num_envs``) on the measured operating point, observing what the env
+    observes. The observation is the env's with the loop's command for it appended (clipped to
+    [-1, 1]); the applied action is ``clip(lqg + bound * correction, -1, 1)``, and a plate whose
+    episode ended starts its loop afresh.
     """
 
-    def __init__(self, venv: VecEnv, lqg: GainScheduledLQG, bound: float = BOUND) -> None:
+    def __init__(self, venv: VecEnv, lqg: GainScheduledLQG | PhasedLQG, bound: float = BOUND) -> None:
         if lqg.plates != venv.num_envs or lqg.operating_point != "measured":
             raise ValueError(
-                f"ResidualVecEnv needs a measured GainScheduledLQG of {venv.num_envs} plates, got "
+                f"ResidualVecEnv needs a measured gain-scheduled loop of {venv.num_envs} plates, got "
                 f"{lqg.plates} plates, operating point {lqg.operating_point!r}"
             )
         if not 0 < bound <= 2:
@@ -81,10 +82,11 @@ class ResidualVecEnv(VecEnvWrapper):
 
 
 class ResidualController(Controller):
-    """A trained residual policy in the benchmark: its LQG (rebuilt from the tier's schedule) plus
-    its actor's correction, bounded by ``bound``."""
+    """A trained residual policy in the benchmark: its base loop (rebuilt from the tier's
+    schedules: :func:`agents.baselines.residual_base`) plus its actor's correction, bounded by
+    ``bound``."""
 
-    def __init__(self, lqg: GainScheduledLQG, actor: MLPActor, bound: float) -> None:
+    def __init__(self, lqg: GainScheduledLQG | PhasedLQG, actor: MLPActor, bound: float) -> None:
         if lqg.plates != 1:
             raise ValueError("ResidualController runs one plate's loop")
         self.lqg, self.actor, self.bound = lqg, actor, float(bound)

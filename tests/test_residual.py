@@ -1,11 +1,14 @@
-"""Residual RL on the gain-scheduled LQG: the batched loops are the single one's, a zero correction
-is the LQG exactly, and a residual policy file runs in the benchmark on its LQG."""
+"""Residual RL on the gain-scheduled LQG or its phased loop: the batched loops are the single
+one's, a zero correction is the LQG exactly, and a residual policy file runs in the benchmark on
+its base."""
+
+import copy
 
 import numpy as np
 import pytest
 
 from agents.baselines import tier_channels
-from agents.controllers import GainScheduledLQG
+from agents.controllers import SETTLED_STEPS, GainScheduledLQG, PhasedLQG
 from agents.policy_file import MLPActor, PolicyFile
 from agents.residual import ResidualController
 
@@ -19,19 +22,30 @@ def _observations(rng, plates: int) -> np.ndarray:
     return obs.astype(np.float32)  # as the env observes
 
 
-def test_batched_loops_are_the_single_loops(small_schedule, rng):
-    plates = 4
-    batch = GainScheduledLQG(small_schedule, OBSERVATIONS, plates=plates)
-    singles = [GainScheduledLQG(small_schedule, OBSERVATIONS) for _ in range(plates)]
-    for step in range(30):
-        obs = _observations(rng, plates)
-        if step == 12:  # plate 2's episode ends: only its loop starts afresh
+def _batch_against_singles(make, plates: int, steps: int, reset_at: int, observe):
+    """Loops of ``plates`` plates (``make(plates)``) and one-plate loops on the same observations
+    (``observe(step)``), plate 2's episode ending at ``reset_at``: the batch acts as the singles
+    do. Returns the batch, and what it was doing just before the reset."""
+    batch, singles = make(plates), [make(1) for _ in range(plates)]
+    before = None
+    for step in range(steps):
+        obs = observe(step)
+        if step == reset_at:  # only plate 2's loop starts afresh
+            before = copy.deepcopy(batch)
             batch.reset_plates(np.arange(plates) == 2)
             singles[2].reset()
         actions = np.clip(batch.commands(obs), -1, 1)
         batch.applied(actions)
         expected = [single.predict(o)[0] for single, o in zip(singles, obs)]
         np.testing.assert_array_equal(actions.astype(np.float32), expected)
+    return batch, before
+
+
+def test_batched_loops_are_the_single_loops(small_schedule, rng):
+    def make(plates: int) -> GainScheduledLQG:
+        return GainScheduledLQG(small_schedule, OBSERVATIONS, plates=plates)
+
+    _batch_against_singles(make, 4, 30, 12, lambda step: _observations(rng, 4))
 
 
 def _actor(hidden: int = 4, scale: float = 0.0) -> MLPActor:
@@ -102,3 +116,51 @@ def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, small_schedule):
     controller = learned_controller(tmp_path, "realistic", small_schedule)
     assert isinstance(controller, ResidualController) and controller.bound == 0.5
     assert controller.env_arguments["observations"] == OBSERVATIONS
+
+
+def test_batched_phased_loops_are_the_single_loops(small_schedule, rng):
+    from agents.baselines import PHASED_WEIGHTS, SCHEDULE_LENGTH
+    from agents.lqg import build_schedule
+    from flutter_env.envs.tiers import TIERS
+
+    realistic = TIERS["realistic"].settings
+    cheaper = build_schedule(realistic["actuator"], realistic["sensors"], ("h", "theta", "theta_rate"),
+                             speeds=(2.0, 2.2), heights=(None, 0.5), weights=PHASED_WEIGHTS,
+                             length=SCHEDULE_LENGTH)  # fmt: skip
+
+    def phased(count: int) -> PhasedLQG:
+        loops = (GainScheduledLQG(schedule, OBSERVATIONS, plates=count) for schedule in (small_schedule, cheaper))
+        return PhasedLQG(*loops)
+
+    def observe(step: int) -> np.ndarray:
+        obs = _observations(rng, 3)
+        obs[:, 1] = rng.normal(0.0, 0.01, 3)  # pitch (scaled): settled, but for plate 1 now and then
+        if step % 97 == 0:
+            obs[1, 1] = 0.5
+        return obs
+
+    # plate 2's episode ends while it regulates
+    batch, before = _batch_against_singles(phased, 3, 2 * SETTLED_STEPS + 50, SETTLED_STEPS + 20, observe)
+    assert before.regulating[2] and list(batch.regulating) == [True, False, True]
+
+
+def test_a_policy_file_on_the_phased_loop_runs_on_it_and_an_unknown_base_is_refused(tmp_path, monkeypatch):
+    from agents import baselines
+    from agents.baselines import learned_controller
+    from agents.policy_file import save_policy
+
+    # the tier's grid cut to four points (the full one takes seconds per schedule)
+    monkeypatch.setattr(baselines, "schedule_speeds", lambda tier: (2.1, 2.3))
+    monkeypatch.setattr(baselines, "SCHEDULE_HEIGHTS", (None, 0.5))
+    actor = _actor(scale=1.0)
+    spec = PolicyFile("realistic", "phased_residual_ppo", OBSERVATIONS, 1, True, 1,
+                      residual={"base": "phased_lqg", "bound": 0.5})  # fmt: skip
+    weights = {
+        f"{n}.{p}": a for n, layer in zip(["pi.0", "action"], actor.layers) for p, a in zip(("weight", "bias"), layer)
+    }
+    save_policy(tmp_path, spec, weights)
+    controller = learned_controller(tmp_path, "realistic")
+    assert isinstance(controller, ResidualController) and isinstance(controller.lqg, PhasedLQG)
+    assert controller.name == "phased_residual_ppo"
+    with pytest.raises(ValueError, match="phased_lqg"):
+        PolicyFile("realistic", "residual_ppo", OBSERVATIONS, 1, True, 1, residual={"base": "lqg", "bound": 0.5})

@@ -343,15 +343,9 @@ def headroom(run: Run) -> str:
     of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
     with the regulation cost's terms apart."""
     from agents.aggregates import difference
-    from agents.baselines import (
-        SCHEDULE_WEIGHTS,
-        build_controllers,
-        committed_policies,
-        learned_controller,
-        tier_schedule,
-    )
+    from agents.baselines import build_controllers, committed_policies, learned_controller, tier_schedule
     from agents.benchmark import run_benchmark
-    from agents.headroom import AmplifiedLQG, RedesignedLQG, SwitchedLQG, headroom_probes
+    from agents.headroom import headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
@@ -365,17 +359,8 @@ def headroom(run: Run) -> str:
     result = run_benchmark(controllers, "validation", 2000)
 
     def describe(controller) -> str:
-        if isinstance(controller, AmplifiedLQG):
-            return f"gain-scheduled LQG, command × {controller.gain:g}"
-        if isinstance(controller, SwitchedLQG):
-            return f"full moment against the pitch rate while \\|θ\\| > {controller.pitch:g} rad, then the LQG"
-        if isinstance(controller, RedesignedLQG) and "control_weight" in controller.changes:
-            weight, reference = controller.changes["control_weight"], SCHEDULE_WEIGHTS.control_weight
-            return (f"gain-scheduled LQG designed with the score's control weight ({weight:g}; the reference's "
-                    f"{reference:g})")  # fmt: skip
-        if isinstance(controller, RedesignedLQG):
-            factor = controller.changes["process_noise"] / SCHEDULE_WEIGHTS.process_noise
-            return f"gain-scheduled LQG whose filter assumes {factor:g} × the reference's model error"
+        if hasattr(controller, "description"):  # a probe says what it is
+            return controller.description
         mine = any(controller.name in names for names in released.values())
         return _name(controller.name) + (", the released policy" if mine else "")
 

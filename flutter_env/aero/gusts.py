@@ -42,7 +42,7 @@ from flutter_env.params import (
     Turbulence,
 )
 
-__all__ = ["GustField", "no_gust", "gust_field", "gust_at", "add_gust", "turbulence_psd", "VON_KARMAN_A"]
+__all__ = ["GustField", "no_gust", "gust_field", "gust_at", "add_gust", "turbulence_psd", "VON_KARMAN_A", "AHEAD"]
 
 # Spacing of the tables along the stream, in element lengths: fine against the chord (N_el
 # elements) so that interpolation costs well below the lattice's own error, and a sharp front
