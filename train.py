@@ -49,15 +49,19 @@ def controller_factory(config: TrainConfig):
 
     if config.algo in ("ppo", "sac", "recurrent_ppo"):
         return PolicyController.from_actor, None
-    from agents.baselines import residual_base, tier_schedule
+    from agents.baselines import PHASED_WEIGHTS, residual_base, tier_schedule
     from agents.residual import ResidualController
 
     schedule = tier_schedule(config.task, n_jobs=2)  # the residual's base, or the expert cloned
     if config.residual_base is None:  # bc_ppo
         return PolicyController.from_actor, schedule
+    # the phased loop's regulation designs, built once for every validation's loop
+    regulation = (
+        tier_schedule(config.task, n_jobs=2, weights=PHASED_WEIGHTS) if config.residual_base == "phased_lqg" else None
+    )
 
     def make(actor):
-        base = residual_base(config.task, config.residual_base, config.observed, schedule)
+        base = residual_base(config.task, config.residual_base, config.observed, schedule, regulation=regulation)
         return ResidualController(base, actor, config.residual_bound)
 
     return make, schedule

@@ -203,18 +203,24 @@ def learned_controller(
 
 
 def residual_base(
-    tier: str, base: str, observations: tuple[str, ...], schedule: GainSchedule | None = None, plates: int = 1
+    tier: str,
+    base: str,
+    observations: tuple[str, ...],
+    schedule: GainSchedule | None = None,
+    plates: int = 1,
+    regulation: GainSchedule | None = None,
 ) -> GainScheduledLQG | PhasedLQG:
     """The loop a residual policy corrects (:data:`agents.policy_file.RESIDUAL_BASES`), on
     ``plates`` plates: the tier's gain-scheduled LQG (``schedule``: built when not given), or its
-    phased loop, which regulates a settled plate with the design of :data:`PHASED_WEIGHTS`."""
+    phased loop, which regulates a settled plate with the designs of :data:`PHASED_WEIGHTS`
+    (``regulation``: built when not given; pass it where loops are made again and again)."""
     if base not in RESIDUAL_BASES:
         raise ValueError(f"residual_base: base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
     reference = GainScheduledLQG(schedule or tier_schedule(tier), observations, plates=plates)
     if base == "gain_scheduled_lqg":
         return reference
-    regulation = GainScheduledLQG(tier_schedule(tier, weights=PHASED_WEIGHTS), observations, plates=plates)
-    return PhasedLQG(reference, regulation)
+    regulation = regulation or tier_schedule(tier, weights=PHASED_WEIGHTS)
+    return PhasedLQG(reference, GainScheduledLQG(regulation, observations, plates=plates))
 
 
 def committed_controller(tier: str) -> Controller:

@@ -95,7 +95,6 @@ class RedesignedLQG(GainScheduledLQG):
     def __init__(self, tier: str, observations: tuple[str, ...], *, gust_aware: bool = False, **changes: float) -> None:
         from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
 
-        self.changes, self.gust_aware = dict(changes), gust_aware
         weights = replace(SCHEDULE_WEIGHTS, **changes)
         super().__init__(tier_schedule(tier, weights=weights, gust_aware=gust_aware), observations)
         self.name = "_".join(["redesigned_lqg", *(["gust_aware"] if gust_aware else []),
