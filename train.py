@@ -62,7 +62,7 @@ def controller_factory(config: TrainConfig):
 
     def make(actor):
         base = residual_base(config.task, config.residual_base, config.observed, schedule, regulation=regulation)
-        return ResidualController(base, actor, config.residual_bound)
+        return ResidualController(base, actor, config.residual_bound, config.corrects)
 
     return make, schedule
 
@@ -94,7 +94,7 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
         from agents.residual import ResidualVecEnv
 
         base = residual_base(config.task, config.residual_base, config.observed, schedule, plates=config.n_envs)
-        venv = ResidualVecEnv(venv, base, config.residual_bound)
+        venv = ResidualVecEnv(venv, base, config.residual_bound, config.corrects)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
     algorithm, arguments = (SAC, config.sac_arguments()) if config.algo == "sac" else (PPO, config.ppo_arguments())
@@ -251,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algo", choices=ALGORITHMS, default="ppo",
                         help="ppo: the policy acts alone (default); residual_ppo: it corrects the tier's "
                         "gain-scheduled LQG; phased_residual_ppo: it corrects the phased loop (that LQG until "
-                        "the plate settles, then one of the score's control weight); bc_ppo: PPO from a clone "
+                        "the plate settles, then one of the score's control weight); informed_ppo: it acts alone, "
+                        "reading that LQG's command; bc_ppo: PPO from a clone "
                         "of that LQG; sac: soft actor-critic (off-policy); recurrent_ppo: PPO with an LSTM "
                         "policy")  # fmt: skip
     known, _ = parser.parse_known_args(argv)

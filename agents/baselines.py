@@ -8,6 +8,9 @@
   in the loop, scheduled on the measured airspeed and altimeter (the benchmark's reference);
 * ``gain_scheduled_lqg_told``: the same designs scheduled on the exact V and H of the reset
   info, as in the benchmark's first version (more information than the others get);
+* ``phased_lqg``: the gain-scheduled LQG until the plate has settled, then designs of the
+  score's control weight (:class:`~agents.controllers.PhasedLQG`): the loop that residual PPO on
+  the phased LQG corrects, so that the tables say what its correction adds;
 * learned policies: policy files (:mod:`agents.policy_file`), on what they were trained on.
 
 Every controller but the told LQG observes the tier's channels and the operating point
@@ -86,9 +89,11 @@ NAMES = {
     "lqg": "single-point LQG",
     "gain_scheduled_lqg": "gain-scheduled LQG",
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
+    "phased_lqg": "phased LQG",
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
     "phased_residual_ppo": "residual PPO on the phased LQG",
+    "informed_ppo": "PPO reading the LQG's command",
     "bc_ppo": "expert-guided PPO",
     "sac": "SAC",
     "recurrent_ppo": "recurrent PPO",
@@ -152,15 +157,21 @@ def tier_schedule(
 
 
 def build_controllers(
-    tier: str, policies: list[Path] | None = None, schedule: GainSchedule | None = None
+    tier: str,
+    policies: list[Path] | None = None,
+    schedule: GainSchedule | None = None,
+    regulation: GainSchedule | None = None,
 ) -> dict[str, Controller]:
     """The baselines of a tier and the learned policies in ``policies`` (each checked to be the
     tier's: :class:`~agents.policy_file.PolicyMismatch` otherwise). ``schedule``: the
-    gain-scheduled LQG's designs when already built for this tier."""
+    gain-scheduled LQG's designs when already built for this tier; ``regulation``: the phased
+    loop's (:data:`PHASED_WEIGHTS`), likewise; the phased baseline and every policy on the phased
+    loop share them."""
     observations, measured = tier_channels(tier)
     own = observations[: -len(OPERATING_POINT)]
     pitch_gain, plunge_gain = VELOCITY_GAINS
     schedule = schedule or tier_schedule(tier)
+    regulation = regulation or tier_schedule(tier, weights=PHASED_WEIGHTS)
     controllers: dict[str, Controller] = {
         "open_loop": OpenLoop(),
         "velocity_feedback": VelocityFeedback(
@@ -169,8 +180,9 @@ def build_controllers(
         "lqg": LQG(design_lqg(identify(*DESIGN_POINT, length=1000), measured=measured), observations),
         "gain_scheduled_lqg": GainScheduledLQG(schedule, observations, "measured"),
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
+        "phased_lqg": residual_base(tier, "phased_lqg", observations, schedule, regulation=regulation),
     }
-    learned = [learned_controller(directory, tier, schedule) for directory in policies or ()]
+    learned = [learned_controller(directory, tier, schedule, regulation) for directory in policies or ()]
     names = seeded_names([(policy.name, policy.actor.spec.training.get("seed")) for policy in learned])
     for name, policy in zip(names, learned):
         if name in controllers:
@@ -188,18 +200,19 @@ def seeded_names(policies: list[tuple[str, int | None]]) -> list[str]:
 
 
 def learned_controller(
-    directory: Path, tier: str, schedule: GainSchedule | None = None
+    directory: Path, tier: str, schedule: GainSchedule | None = None, regulation: GainSchedule | None = None
 ) -> PolicyController | ResidualController:
     """The controller of a policy folder for ``tier``: the policy alone, or for a residual policy
-    its correction on its base loop (``schedule``: the tier's gain schedule, built when not given)."""
+    its correction on its base loop (``schedule``, ``regulation``: the tier's gain schedule and
+    the phased loop's regulation designs, built where needed and not given)."""
     from agents.residual import ResidualController
 
     policy = PolicyController(directory, tier)
     residual = policy.actor.spec.residual
     if residual is None:
         return policy
-    base = residual_base(tier, residual["base"], policy.observations, schedule)
-    return ResidualController(base, policy.actor, residual["bound"])
+    base = residual_base(tier, residual["base"], policy.observations, schedule, regulation=regulation)
+    return ResidualController(base, policy.actor, residual["bound"], residual.get("corrects", True))
 
 
 def residual_base(

@@ -12,9 +12,11 @@ from typing import Any
 from agents.policy_file import PolicyFile
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
-ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "bc_ppo", "sac", "recurrent_ppo")
-# the residual algorithms and the loop each corrects (PolicyFile.residual's "base")
-RESIDUAL_ALGORITHMS = {"residual_ppo": "gain_scheduled_lqg", "phased_residual_ppo": "phased_lqg"}
+ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "informed_ppo", "bc_ppo", "sac", "recurrent_ppo")
+# the algorithms on a classical loop and the loop each reads (PolicyFile.residual's "base"): the
+# residual ones correct it, informed_ppo reads its command and acts alone
+RESIDUAL_ALGORITHMS = {"residual_ppo": "gain_scheduled_lqg", "phased_residual_ppo": "phased_lqg",
+                       "informed_ppo": "gain_scheduled_lqg"}  # fmt: skip
 
 __all__ = ["TrainConfig", "ALGORITHMS", "RESIDUAL_ALGORITHMS"]
 
@@ -34,7 +36,8 @@ class TrainConfig:
     # "ppo": the policy acts alone; "residual_ppo": it corrects the tier's gain-scheduled LQG
     # (agents.residual), by at most residual_bound of full command; "phased_residual_ppo": the same
     # correction to the phased loop (agents.controllers.PhasedLQG: that LQG until the plate has
-    # settled, then one designed with the score's control weight); "bc_ppo": it acts alone,
+    # settled, then one designed with the score's control weight); "informed_ppo": it acts alone
+    # at full authority (residual_bound 1), reading that LQG's command; "bc_ppo": it acts alone,
     # cloned from that LQG before PPO fine-tunes it (agents.imitation); "sac": Stable-Baselines3's
     # soft actor-critic (off-policy, a replay buffer), the policy acting alone; "recurrent_ppo":
     # sb3-contrib's RecurrentPPO, an LSTM policy (its memory in place of stacked frames)
@@ -163,21 +166,28 @@ class TrainConfig:
         # tier's residual: in turbulence a higher loop gain pays (agents.headroom), by a little
         # reward a step, which a correction's noise of 0.07 of full command did not find in 500,000
         # steps and PPO's own 0.18 (log-std -1) does (docs/control.md)
-        if algo == "bc_ppo" or (algo in RESIDUAL_ALGORITHMS and task != "disturbed"):
+        if algo == "bc_ppo" or (algo in RESIDUAL_ALGORITHMS and algo != "informed_ppo" and task != "disturbed"):
             base.update(log_std_init=-2.0)
         if algo == "recurrent_ppo":  # the LSTM is the memory: one frame, sb3-contrib's own policy
             base.update(history_length=1, policy="mlp")
         if algo == "sac":  # SB3's (and the SAC paper's) learning rate and batch
             base.update(learning_rate=3e-4, batch_size=256)
         if algo in RESIDUAL_ALGORITHMS:
-            # the hard tier's LQG saturates most of its commands: a correction must reach past them
-            base.update(residual_bound=1.0 if task == "hard" else 0.5)
+            # the hard tier's LQG saturates most of its commands: a correction must reach past them;
+            # a policy that only reads the loop has PPO's full authority
+            base.update(residual_bound=1.0 if task == "hard" or algo == "informed_ppo" else 0.5)
         return cls(**{**base, **changes})
 
     @property
     def residual_base(self) -> str | None:
-        """The loop a residual policy corrects (:data:`RESIDUAL_ALGORITHMS`), ``None`` for the others."""
+        """The loop a residual policy corrects, or an informed one reads (:data:`RESIDUAL_ALGORITHMS`),
+        ``None`` for the others."""
         return RESIDUAL_ALGORITHMS.get(self.algo)
+
+    @property
+    def corrects(self) -> bool:
+        """Whether the policy's action is added to its loop's command (False: it only reads it)."""
+        return self.algo != "informed_ppo"
 
     @property
     def env_seed(self) -> int:
@@ -276,7 +286,11 @@ class TrainConfig:
     def policy_file(self, **training) -> PolicyFile:
         """The description of a policy trained with this configuration (``training``: more facts
         of the run, such as the steps it took)."""
-        residual = {"base": self.residual_base, "bound": self.residual_bound} if self.residual_base else None
+        residual = (
+            {"base": self.residual_base, "bound": self.residual_bound, **({} if self.corrects else {"corrects": False})}
+            if self.residual_base
+            else None
+        )
         return PolicyFile(
             tier=self.task,
             algorithm=self.algo,

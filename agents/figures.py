@@ -38,6 +38,8 @@ COLOURS = {
     "lqg": "C4",
     "gain_scheduled_lqg": "C0",
     "gain_scheduled_lqg_told": "C9",
+    "phased_lqg": "teal",
+    "informed_ppo": "deeppink",
     "ppo": "C3",
     "residual_ppo": "C5",
     "bc_ppo": "C6",
@@ -53,7 +55,7 @@ MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_schedul
            "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
            "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h", "ppo_dr": "<",
            "residual_ppo_dr": ">", "ppo_full_dr": "8", "residual_ppo_full_dr": "H",
-           "phased_residual_ppo": "p"}  # fmt: skip
+           "phased_residual_ppo": "p", "phased_lqg": "x", "informed_ppo": "1"}  # fmt: skip
 
 
 def _style(name: str) -> dict:
@@ -85,7 +87,7 @@ def _profiles(result: BenchmarkResult, path: Path) -> None:
     from agents.aggregates import performance_profile
 
     tiers = list(result.tiers)
-    fig, axes = figure(PAGE_WIDTH, 2.6, 1, len(tiers), sharey=True)
+    fig, axes = figure(PAGE_WIDTH, 3.2, 1, len(tiers), sharey=True)
     for ax, tier in zip(axes[0], tiers):
         names = [n for n in result.summary_names(tier) if n != "open_loop"]
         profiles = performance_profile({n: result.matrix(tier, n) for n in names}, PROFILE_THRESHOLDS)

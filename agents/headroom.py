@@ -10,7 +10,8 @@ it is near what the tier allows (docs/control.md). In turbulence the classical s
 reference are a filter that expects more model error, a design that models the turbulence itself
 (its spectrum and its way to the plate's motion), and a loop that keeps the reference for the
 large motion and, once the plate has settled, regulates with a design of the score's own control
-weight; beside them a learned controller is measured.
+weight (the benchmark's ``phased_lqg`` baseline; here its version that models the turbulence);
+beside them a learned controller is measured.
 """
 
 from __future__ import annotations
@@ -131,7 +132,8 @@ class PhasedProbe(PhasedLQG):
 def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
     ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are).
-    The designs that model the turbulence, on the tiers that have it."""
+    The designs that model the turbulence, and the phased loop on them, on the tiers that have
+    it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`)."""
     from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_schedule
     from flutter_env.envs.tiers import TIERS
     from flutter_env.params import Turbulence
@@ -142,14 +144,12 @@ def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
     cheap = PHASED_WEIGHTS.control_weight  # the score's
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
-    regulations = [RedesignedLQG(tier, observations, control_weight=cheap)]
-    probes.append(regulations[0])
+    probes.append(RedesignedLQG(tier, observations, control_weight=cheap))
     probes += [RedesignedLQG(tier, observations, process_noise=f * SCHEDULE_WEIGHTS.process_noise)
                for f in MODEL_ERROR_FACTORS]  # fmt: skip
     if turbulent:
         probes.append(RedesignedLQG(tier, observations, gust_aware=True))
-        regulations.append(RedesignedLQG(tier, observations, gust_aware=True, control_weight=cheap))
-        probes.append(regulations[-1])
-    # each phased loop regulates with a copy of its design (a loop keeps its filters' state)
-    probes += [PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(r)) for r in regulations]
+        regulation = RedesignedLQG(tier, observations, gust_aware=True, control_weight=cheap)
+        # the phased loop regulates with a copy of the design (a loop keeps its filters' state)
+        probes += [regulation, PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(regulation))]
     return {p.name: p for p in probes}

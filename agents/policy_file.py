@@ -84,8 +84,9 @@ class PolicyFile:
     ``{"mean", "var", "epsilon", "clip"}`` of SB3's ``VecNormalize`` (``None``: the env's scaled
     observations are used as they are); ``residual``: ``{"base": BASE, "bound": b}`` for a
     correction to the tier's gain-scheduled LQG (``"gain_scheduled_lqg"``) or to its phased loop
-    (``"phased_lqg"``, :class:`agents.controllers.PhasedLQG`; :mod:`agents.residual`), ``None`` for a
-    policy that acts alone; ``squash``: how the mean becomes an action in [-1, 1], ``"clip"``
+    (``"phased_lqg"``, :class:`agents.controllers.PhasedLQG`; :mod:`agents.residual`), with
+    ``"corrects": false`` for a policy that reads that loop's command and acts alone; ``None`` for
+    a policy that acts alone on the observation; ``squash``: how the mean becomes an action in [-1, 1], ``"clip"``
     (PPO) or ``"tanh"`` (SAC); ``lstm_hidden``: the cells of a recurrent policy's LSTM (``None``:
     a feed-forward policy); ``training``: how it was trained (free-form JSON).
     """
@@ -120,10 +121,13 @@ class PolicyFile:
             if self.resting or self.residual is not None:
                 raise ValueError(f"{METADATA}: a recurrent policy cannot be resting or residual (not built)")
         if self.residual is not None and (
-            self.residual.get("base") not in RESIDUAL_BASES or not 0 < self.residual.get("bound", 0) <= 2
+            self.residual.get("base") not in RESIDUAL_BASES
+            or not 0 < self.residual.get("bound", 0) <= 2
+            or not isinstance(self.residual.get("corrects", True), bool)
+            or set(self.residual) - {"base", "bound", "corrects"}
         ):
             raise ValueError(f"{METADATA}: residual must be {{'base': one of {list(RESIDUAL_BASES)}, 'bound': "
-                             f"(0, 2]}}, got {self.residual!r}")  # fmt: skip
+                             f"(0, 2], optionally 'corrects': true or false}}, got {self.residual!r}")  # fmt: skip
         object.__setattr__(self, "observations", tuple(self.observations))
 
     @property

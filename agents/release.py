@@ -87,7 +87,7 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
         f"- **Algorithm**: {kind}{_lineage(spec)}; training seed {training['seed']}.",
         f"- **Observations**: {', '.join(spec.observations)}; {spec.history_length} stacked "
         f"frame{'s' if spec.history_length > 1 else ''}"
-        + ("; and its base loop's command" if spec.residual else "")
+        + _reads(spec)
         + (f"; an LSTM of {spec.lstm_hidden} cells carries its memory" if spec.lstm_hidden else "")
         + ".",
         f"- **Training distribution**: the {tier} tier's envelope (`flutter_env.envs.tiers`, the benchmark's train "
@@ -109,6 +109,14 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
     return "\n".join(lines)
 
 
+def _reads(spec: PolicyFile) -> str:
+    """What a policy on a classical loop reads beside the observation (nothing for the others)."""
+    if not spec.residual:
+        return ""
+    corrects = spec.residual.get("corrects", True)
+    return "; and its base loop's command" if corrects else "; and the command of the loop it reads"
+
+
 def _lineage(spec: PolicyFile) -> str:
     """What a policy is built on: its base loop (residual), the expert it was cloned from, or SAC."""
     if spec.residual:
@@ -116,6 +124,8 @@ def _lineage(spec: PolicyFile) -> str:
         loop = ("the tier's gain-scheduled LQG" if base == "gain_scheduled_lqg" else
                 "the tier's phased LQG (`agents.controllers.PhasedLQG`: its gain-scheduled LQG until the plate has "
                 "settled, then the design of the score's control weight)")  # fmt: skip
+        if not spec.residual.get("corrects", True):
+            return f", acting alone (at most {bound:g} of full command) on the observation and the command of {loop}"
         return f", a correction of at most {bound:g} of full command to {loop}"
     if spec.algorithm == "bc_ppo":
         return (f", cloned from the tier's gain-scheduled LQG ({spec.training['demonstration_steps']:,} steps of "

@@ -1,4 +1,5 @@
-"""Residual reinforcement learning: the gain-scheduled LQG plus a learned, bounded correction.
+"""Residual reinforcement learning: the gain-scheduled LQG plus a learned, bounded correction
+(or, for a policy that only reads the loop's command, the policy alone).
 
 The action applied is ``clip(a_LQG + bound * pi(o, a_LQG), -1, 1)``: the benchmark's reference
 design (:class:`agents.controllers.GainScheduledLQG`, on the measured operating point: the same
@@ -10,6 +11,12 @@ is 0 there too), so the residual loop starts where the LQG is and rests where it
 only has to learn where the linear design falls short (saturation, the rate limit, large
 switch-on states, turbulence). The LQG's filter is fed the action actually applied, correction
 included.
+
+With ``corrects=False`` the action is the policy's alone, ``clip(bound * pi(o, a_LQG), -1, 1)``:
+the loop's command is one more input (a linear function of its filter's estimate of the plate's
+state, which the sensors do not measure whole), not a starting point; such a policy starts from
+rest as PPO's does, where a loop that fails from a switch-on state (the hard tier's) would be a
+poor start.
 
 :class:`ResidualVecEnv` runs one LQG per plate of a Stable-Baselines3 vector env, so that any SB3
 algorithm learns the correction; :class:`ResidualController` runs a trained one in the benchmark.
@@ -37,11 +44,14 @@ class ResidualVecEnv(VecEnvWrapper):
     ``lqg`` (the gain-scheduled LQG, or the phased loop of two) must run one loop per plate
     (``plates == venv.num_envs``) on the measured operating point, observing what the env
     observes. The observation is the env's with the loop's command for it appended (clipped to
-    [-1, 1]); the applied action is ``clip(lqg + bound * correction, -1, 1)``, and a plate whose
-    episode ended starts its loop afresh.
+    [-1, 1]); the applied action is ``clip(lqg + bound * correction, -1, 1)`` (``corrects=False``:
+    ``clip(bound * action, -1, 1)``, the loop only read), and a plate whose episode ended starts
+    its loop afresh.
     """
 
-    def __init__(self, venv: VecEnv, lqg: GainScheduledLQG | PhasedLQG, bound: float = BOUND) -> None:
+    def __init__(
+        self, venv: VecEnv, lqg: GainScheduledLQG | PhasedLQG, bound: float = BOUND, corrects: bool = True
+    ) -> None:
         if lqg.plates != venv.num_envs or lqg.operating_point != "measured":
             raise ValueError(
                 f"ResidualVecEnv needs a measured gain-scheduled loop of {venv.num_envs} plates, got "
@@ -52,7 +62,7 @@ class ResidualVecEnv(VecEnvWrapper):
         low = np.append(venv.observation_space.low, -1.0).astype(np.float32)
         high = np.append(venv.observation_space.high, 1.0).astype(np.float32)
         super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
-        self.lqg, self.bound = lqg, float(bound)
+        self.lqg, self.bound, self.corrects = lqg, float(bound), bool(corrects)
         self._commands = np.zeros(venv.num_envs)
 
     def _with_command(self, observations: np.ndarray) -> np.ndarray:
@@ -67,7 +77,8 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def step_async(self, actions: np.ndarray) -> None:
         correction = np.asarray(actions, dtype=float).reshape(self.num_envs)
-        applied = np.clip(self._commands + self.bound * correction, -1.0, 1.0)
+        base = self._commands if self.corrects else 0.0
+        applied = np.clip(base + self.bound * correction, -1.0, 1.0)
         self.lqg.applied(applied)
         self.venv.step_async(applied.astype(np.float32).reshape(self.num_envs, 1))
 
@@ -84,12 +95,12 @@ class ResidualVecEnv(VecEnvWrapper):
 class ResidualController(Controller):
     """A trained residual policy in the benchmark: its base loop (rebuilt from the tier's
     schedules: :func:`agents.baselines.residual_base`) plus its actor's correction, bounded by
-    ``bound``."""
+    ``bound`` (``corrects=False``: the actor's action alone, the loop's command only read)."""
 
-    def __init__(self, lqg: GainScheduledLQG | PhasedLQG, actor: MLPActor, bound: float) -> None:
+    def __init__(self, lqg: GainScheduledLQG | PhasedLQG, actor: MLPActor, bound: float, corrects: bool = True) -> None:
         if lqg.plates != 1:
             raise ValueError("ResidualController runs one plate's loop")
-        self.lqg, self.actor, self.bound = lqg, actor, float(bound)
+        self.lqg, self.actor, self.bound, self.corrects = lqg, actor, float(bound), bool(corrects)
         self.observations = actor.spec.observations
         self.name = actor.spec.controller_name
 
@@ -104,6 +115,6 @@ class ResidualController(Controller):
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
         command = self.lqg.commands(obs)
         inputs = np.append(obs, np.clip(command, -1.0, 1.0)).astype(np.float32)
-        action = np.clip(command + self.bound * self.actor(inputs), -1.0, 1.0)
+        action = np.clip((command if self.corrects else 0.0) + self.bound * self.actor(inputs), -1.0, 1.0)
         self.lqg.applied(action)
         return action.astype(np.float32)

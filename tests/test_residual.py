@@ -1,6 +1,6 @@
 """Residual RL on the gain-scheduled LQG or its phased loop: the batched loops are the single
 one's, a zero correction is the LQG exactly, and a residual policy file runs in the benchmark on
-its base."""
+its base (which the benchmark also runs alone)."""
 
 import copy
 
@@ -76,7 +76,27 @@ def test_a_zero_correction_is_the_lqg_and_a_large_one_is_bounded(small_schedule,
         assert abs(action - base) <= 0.5 + 1e-6 or abs(action) == 1.0
 
 
-def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(small_schedule):
+def test_a_policy_that_only_reads_the_lqg_acts_alone_on_its_command(small_schedule, rng):
+    """``corrects=False`` (informed PPO): a zero actor commands nothing where the LQG commands a
+    moment, and a loud one acts on the LQG's command, which it reads, without adding it."""
+    quiet = ResidualController(GainScheduledLQG(small_schedule, OBSERVATIONS), _actor(), 1.0, corrects=False)
+    loud = ResidualController(GainScheduledLQG(small_schedule, OBSERVATIONS), _actor(scale=1.0), 1.0, corrects=False)
+    twin = GainScheduledLQG(small_schedule, OBSERVATIONS)  # fed what the loud one applies
+    lqg = GainScheduledLQG(small_schedule, OBSERVATIONS)
+    commands = []
+    for obs in _observations(rng, 40):
+        commands.append(lqg.predict(obs)[0])
+        assert quiet.predict(obs)[0] == 0.0
+        command = np.clip(twin.commands(obs)[0], -1, 1)
+        expected = np.clip(loud.actor(np.append(obs, command).astype(np.float32)), -1, 1)[0]
+        action = loud.predict(obs)[0]
+        assert action == pytest.approx(expected, abs=1e-6)
+        twin.applied(np.array([action]))
+    assert np.abs(commands).max() > 0.1
+
+
+@pytest.mark.parametrize("corrects", [True, False])
+def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(small_schedule, corrects):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import flutter_env  # noqa: F401
@@ -86,7 +106,8 @@ def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(small_sche
     def env():
         return make_tier("realistic", observations=OBSERVATIONS, start="disturbance")
 
-    venv = ResidualVecEnv(DummyVecEnv([env, env]), GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2), 0.5)
+    lqg = GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2)
+    venv = ResidualVecEnv(DummyVecEnv([env, env]), lqg, 0.5, corrects=corrects)
     venv.seed(0)
     obs = venv.reset()
     assert obs.shape == (2, len(OBSERVATIONS) + 1)  # the LQG's command is read too
@@ -95,7 +116,7 @@ def test_the_residual_env_applies_the_lqg_plus_the_bounded_correction(small_sche
     for _ in range(20):
         command = single.commands(obs[0, :-1])[0]
         assert obs[0, -1] == pytest.approx(np.clip(command, -1, 1), rel=1e-6)
-        expected = np.clip(command + 0.5 * np.float32(0.4), -1, 1)
+        expected = np.clip(command * corrects + 0.5 * np.float32(0.4), -1, 1)
         single.applied(np.array([expected]))
         obs, _, _, infos = venv.step(np.array([[0.4], [-0.4]], dtype=np.float32))
         commanded.append((infos[0]["commanded_moment"], float(np.float32(expected)) * 0.1))
@@ -114,8 +135,13 @@ def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, small_schedule):
     }
     save_policy(tmp_path, actor.spec, weights)
     controller = learned_controller(tmp_path, "realistic", small_schedule)
-    assert isinstance(controller, ResidualController) and controller.bound == 0.5
+    assert isinstance(controller, ResidualController) and controller.bound == 0.5 and controller.corrects
     assert controller.env_arguments["observations"] == OBSERVATIONS
+    informed = PolicyFile("realistic", "informed_ppo", OBSERVATIONS, 1, True, 1,
+                          residual={"base": "gain_scheduled_lqg", "bound": 1.0, "corrects": False})  # fmt: skip
+    save_policy(tmp_path, informed, weights)
+    controller = learned_controller(tmp_path, "realistic", small_schedule)
+    assert controller.name == "informed_ppo" and not controller.corrects and controller.bound == 1.0
 
 
 def test_batched_phased_loops_are_the_single_loops(small_schedule, rng):
@@ -162,5 +188,16 @@ def test_a_policy_file_on_the_phased_loop_runs_on_it_and_an_unknown_base_is_refu
     controller = learned_controller(tmp_path, "realistic")
     assert isinstance(controller, ResidualController) and isinstance(controller.lqg, PhasedLQG)
     assert controller.name == "phased_residual_ppo"
+    # in the benchmark the phased baseline is that base loop alone, the two on the same designs
+    controllers = baselines.build_controllers("realistic", [tmp_path])
+    phased, policy = controllers["phased_lqg"], controllers["phased_residual_ppo"]
+    assert isinstance(phased, PhasedLQG) and isinstance(policy, ResidualController)
+    assert policy.lqg.regulation.schedule is phased.regulation.schedule
+    assert policy.lqg.recovery.schedule is phased.recovery.schedule is controllers["gain_scheduled_lqg"].schedule
+    assert phased.regulation.schedule is not phased.recovery.schedule
     with pytest.raises(ValueError, match="phased_lqg"):
         PolicyFile("realistic", "residual_ppo", OBSERVATIONS, 1, True, 1, residual={"base": "lqg", "bound": 0.5})
+    for bad in ({"corrects": "no"}, {"adds": True}):
+        with pytest.raises(ValueError, match="corrects"):
+            PolicyFile("realistic", "informed_ppo", OBSERVATIONS, 1, True, 1,
+                       residual={"base": "gain_scheduled_lqg", "bound": 1.0, **bad})  # fmt: skip

@@ -101,7 +101,7 @@ def gaming_probes(run: Run) -> str:
     for tier in ("ideal", "realistic"):
         schedule = tier_schedule(tier)
         controllers = {**build_controllers(tier, [], schedule), **probes(tier, schedule)}
-        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told"):
+        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told", "phased_lqg"):
             controllers.pop(name)
         case = split_cases("validation", tier)[0]
         result = evaluate_case(controllers, tier, case, 2000)
@@ -300,18 +300,29 @@ def targets(run: Run) -> str:
 
     result = run.test_evaluation
     lines = ["| tier | best learned (all seeds), chosen on validation | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | "
-             "strikes where the LQG has none | cases within 2 % of the LQG |", "|---|---|---|---|---|---|"]  # fmt: skip
+             "strikes where the LQG has none | cases within 2 % of the LQG | IQM − the loop it corrects "
+             "[95 % CI] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     notes: list[str] = []
     for tier in result.tiers:
         groups = [n for n in result.aggregates[tier] if n.endswith(" (seeds)")]
         if not groups:
             continue
         validation: dict[str, list[float]] = {}
+        bases: dict[str, str | None] = {}  # the loop a residual algorithm corrects (a baseline of the benchmark)
         for folder in runs_of(TRAINING, tier):
-            name = read_policy_file(folder).controller_name
-            validation.setdefault(f"{name} (seeds)", []).append(kept_validation(folder)["mean_score"])
+            spec = read_policy_file(folder)
+            validation.setdefault(f"{spec.controller_name} (seeds)", []).append(kept_validation(folder)["mean_score"])
+            corrects = spec.residual is not None and spec.residual.get("corrects", True)
+            bases[f"{spec.controller_name} (seeds)"] = spec.residual["base"] if corrects else None
         best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
+        base = bases[best]
+        if base is None:
+            corrects = "– (acts alone)"
+        else:
+            added = difference(result.matrix(tier, best), result.matrix(tier, base))
+            corrects = (f"{_signed(added.value, 3)} [{_signed(added.low, 3)}, {_signed(added.high, 3)}] "
+                        f"({_name(base)})")  # fmt: skip
         cases = [c for c in result.cases if c.tier == tier and c.fluttering]
         members = [m for m in result.controllers(tier) if m.startswith(best.split(" (")[0] + "@")]
         lqg_struck = {c.case: any(s.recovery.ground_strike for s in c.scores[result.reference]) for c in cases}
@@ -334,7 +345,7 @@ def targets(run: Run) -> str:
                          f"LQG in {len(below)} of the {len(inside)} envelope cases{shortfall}.")  # fmt: skip
         lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
                      f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
-                     f"{struck} of {len(cases)} | {close / len(cases):.0%} |")  # fmt: skip
+                     f"{struck} of {len(cases)} | {close / len(cases):.0%} | {corrects} |")  # fmt: skip
     return "\n".join(lines + (["", "\n\n".join(notes)] if notes else []))
 
 
@@ -343,17 +354,23 @@ def headroom(run: Run) -> str:
     of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
     with the regulation cost's terms apart."""
     from agents.aggregates import difference
-    from agents.baselines import build_controllers, committed_policies, learned_controller, tier_schedule
+    from agents.baselines import (
+        PHASED_WEIGHTS,
+        build_controllers,
+        committed_policies,
+        learned_controller,
+        tier_schedule,
+    )
     from agents.benchmark import run_benchmark
     from agents.headroom import headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
-        schedule = tier_schedule(tier)
-        baselines = build_controllers(tier, [], schedule)
-        controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg")}
+        schedule, regulation = tier_schedule(tier), tier_schedule(tier, weights=PHASED_WEIGHTS)
+        baselines = build_controllers(tier, [], schedule, regulation)
+        controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg", "phased_lqg")}
         controllers[tier].update(headroom_probes(tier, schedule))
-        policies = [learned_controller(directory, tier, schedule) for directory in committed_policies(tier)]
+        policies = [learned_controller(directory, tier, schedule, regulation) for directory in committed_policies(tier)]
         released[tier] = [policy.name for policy in policies]
         controllers[tier].update({policy.name: policy for policy in policies})
     result = run_benchmark(controllers, "validation", 2000)
@@ -391,8 +408,8 @@ def headroom(run: Run) -> str:
         probes = [n for n in mine if n not in ("open_loop", result.reference, *released[tier])]
         top = max(probes, key=lambda n: result.aggregates[tier][n].iqm.value)
         best.append(f"on the {tier} tier, " + "; ".join(gap(tier, n) for n in [top, *released[tier]]))
-    lines += ["", "The best of the probes, and the released policy, IQM minus the gain-scheduled LQG's (95 % "
-              "interval): " + "; ".join(best) + "."]  # fmt: skip
+    lines += ["", "The best of the other classical loops (the probes and the phased LQG), and the released policy, "
+              "IQM minus the gain-scheduled LQG's (95 % interval): " + "; ".join(best) + "."]  # fmt: skip
     return "\n".join(lines)
 
 
