@@ -44,18 +44,18 @@ def make_env(config: TrainConfig, rank: int, max_episode_steps: int):
 
 def controller_factory(config: TrainConfig):
     """How an actor being trained becomes a benchmark controller (alone, or on its LQG), and the
-    tier's LQG schedule where the algorithm uses one."""
+    tier's LQG schedule and the phased loop's regulation schedule where the algorithm uses them
+    (``None`` where not): built once, for the training env's loops and every validation's."""
     from agents.controllers import PolicyController
 
     if config.algo in ("ppo", "sac", "recurrent_ppo"):
-        return PolicyController.from_actor, None
+        return PolicyController.from_actor, None, None
     from agents.baselines import PHASED_WEIGHTS, residual_base, tier_schedule
     from agents.residual import ResidualController
 
     schedule = tier_schedule(config.task, n_jobs=2)  # the residual's base, or the expert cloned
     if config.residual_base is None:  # bc_ppo
-        return PolicyController.from_actor, schedule
-    # the phased loop's regulation designs, built once for every validation's loop
+        return PolicyController.from_actor, schedule, None
     regulation = (
         tier_schedule(config.task, n_jobs=2, weights=PHASED_WEIGHTS) if config.residual_base == "phased_lqg" else None
     )
@@ -64,14 +64,15 @@ def controller_factory(config: TrainConfig):
         base = residual_base(config.task, config.residual_base, config.observed, schedule, regulation=regulation)
         return ResidualController(base, actor, config.residual_bound, config.corrects)
 
-    return make, schedule
+    return make, schedule, regulation
 
 
-def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = None):
+def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = None, regulation=None):
     """PPO (SB3's; or its SAC, or sb3-contrib's RecurrentPPO) on ``config``'s training env: the
     batched vector env (or a process per plate), around the gain-scheduled LQG of ``schedule``
-    for a residual policy, monitored and normalised as ``config`` says; SB3's logger writes
-    nothing unless ``tensorboard`` names a folder."""
+    (and, for the phased loop, the regulation designs of ``regulation``) for a residual policy,
+    monitored and normalised as ``config`` says; SB3's logger writes nothing unless
+    ``tensorboard`` names a folder."""
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
@@ -93,7 +94,8 @@ def make_model(config: TrainConfig, schedule=None, tensorboard: Path | None = No
         from agents.baselines import residual_base
         from agents.residual import ResidualVecEnv
 
-        base = residual_base(config.task, config.residual_base, config.observed, schedule, plates=config.n_envs)
+        base = residual_base(config.task, config.residual_base, config.observed, schedule, plates=config.n_envs,
+                             regulation=regulation)  # fmt: skip
         venv = ResidualVecEnv(venv, base, config.residual_bound, config.corrects)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=config.normalize_observations, norm_reward=False, gamma=config.gamma)
@@ -145,8 +147,8 @@ def train(
     log(f"train.py: {config.algo} on the {config.task} tier; computing the envelope's starts (cached after the "
         "first run), then compiling and training")  # fmt: skip
     warm_starts(config.env_arguments(), log_file=out / "train.log" if progress else None)
-    make_controller, schedule = controller_factory(config)
-    model = make_model(config, schedule, out / "tensorboard" if tensorboard else None)
+    make_controller, schedule, regulation = controller_factory(config)
+    model = make_model(config, schedule, out / "tensorboard" if tensorboard else None, regulation)
     venv = model.get_env()
     every = max(config.eval_every // config.n_envs, 1)
     spec = config.policy_file()

@@ -37,8 +37,8 @@ def algorithm_block(algo: str, task: str):
     config = TrainConfig.for_task(task, algo)
     if algo == "sac":  # its random start is not what a run spends its time on
         config = dataclasses.replace(config, learning_starts=BLOCK)
-    _, schedule = controller_factory(config)
-    model = make_model(config, schedule)
+    _, schedule, regulation = controller_factory(config)
+    model = make_model(config, schedule, regulation=regulation)
     model.learn(total_timesteps=BLOCK)  # warm-up: compile, caches, SAC's first updates
 
     def run() -> int:
