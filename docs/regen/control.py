@@ -318,11 +318,11 @@ def targets(run: Run) -> str:
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         base = bases[best]
         if base is None:
-            corrects = "– (acts alone)"
+            over_base = "– (acts alone)"
         else:
             added = difference(result.matrix(tier, best), result.matrix(tier, base))
-            corrects = (f"{_signed(added.value, 3)} [{_signed(added.low, 3)}, {_signed(added.high, 3)}] "
-                        f"({_name(base)})")  # fmt: skip
+            over_base = (f"{_signed(added.value, 3)} [{_signed(added.low, 3)}, {_signed(added.high, 3)}] "
+                         f"({_name(base)})")  # fmt: skip
         cases = [c for c in result.cases if c.tier == tier and c.fluttering]
         members = [m for m in result.controllers(tier) if m.startswith(best.split(" (")[0] + "@")]
         lqg_struck = {c.case: any(s.recovery.ground_strike for s in c.scores[result.reference]) for c in cases}
@@ -345,7 +345,7 @@ def targets(run: Run) -> str:
                          f"LQG in {len(below)} of the {len(inside)} envelope cases{shortfall}.")  # fmt: skip
         lines.append(f"| {tier} | {_name(best)} | {_signed(gap.value, 3)} [{_signed(gap.low, 3)}, "
                      f"{_signed(gap.high, 3)}] | {result.aggregates[tier][best].probability_of_improvement} | "
-                     f"{struck} of {len(cases)} | {close / len(cases):.0%} | {corrects} |")  # fmt: skip
+                     f"{struck} of {len(cases)} | {close / len(cases):.0%} | {over_base} |")  # fmt: skip
     return "\n".join(lines + (["", "\n\n".join(notes)] if notes else []))
 
 
