@@ -1,5 +1,5 @@
 """The gust's channel of the identified models, the Dryden shaping filter and the gust-aware LQG,
-and the phased headroom probe."""
+and the phased loop."""
 
 from __future__ import annotations
 
