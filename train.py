@@ -50,15 +50,16 @@ def controller_factory(config: TrainConfig):
 
     if config.algo in ("ppo", "sac", "recurrent_ppo"):
         return PolicyController.from_actor, None, None
-    from agents.baselines import PHASED_WEIGHTS, residual_base, tier_schedule
+    from agents.baselines import residual_base, tier_schedule, tier_schedules
     from agents.residual import ResidualController
 
-    schedule = tier_schedule(config.task, n_jobs=2)  # the residual's base, or the expert cloned
+    # the residual's base, or the expert cloned; the phased loop's regulation designs on the same models
+    if config.residual_base == "phased_lqg":
+        schedule, regulation = tier_schedules(config.task, n_jobs=2)
+    else:
+        schedule, regulation = tier_schedule(config.task, n_jobs=2), None
     if config.residual_base is None:  # bc_ppo
         return PolicyController.from_actor, schedule, None
-    regulation = (
-        tier_schedule(config.task, n_jobs=2, weights=PHASED_WEIGHTS) if config.residual_base == "phased_lqg" else None
-    )
 
     def make(actor):
         base = residual_base(config.task, config.residual_base, config.observed, schedule, regulation=regulation)

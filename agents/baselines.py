@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 from agents.controllers import (
     LQG,
+    BatchedLoop,
     Controller,
     GainScheduledLQG,
     OpenLoop,
@@ -33,7 +34,7 @@ from agents.controllers import (
     PolicyController,
     VelocityFeedback,
 )
-from agents.linear_model import OUTPUTS, identify
+from agents.linear_model import OUTPUTS, ModelGrid, identify, identify_grid
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
 from agents.policy_file import RANDOMISED, RESIDUAL_BASES
 from agents.scores import SCORE_WEIGHTS
@@ -47,7 +48,9 @@ if TYPE_CHECKING:  # agents.residual imports Stable-Baselines3, which the baseli
 __all__ = [
     "build_controllers",
     "seeded_names",
+    "tier_models",
     "tier_schedule",
+    "tier_schedules",
     "schedule_speeds",
     "policy_directory",
     "committed_policies",
@@ -133,12 +136,24 @@ def schedule_speeds(tier: str) -> tuple[float, ...]:
     return tuple(round(SCHEDULE_START + k * SCHEDULE_STEP, 10) for k in range(count))
 
 
+def tier_models(tier: str, n_jobs: int = 1, gust_aware: bool = False) -> ModelGrid:
+    """The models a tier's gain schedules are designed on, identified at its grid points (with
+    the gust channel for ``gust_aware`` designs): build them once where several designs are
+    made (:func:`tier_schedule`'s ``models``)."""
+    return identify_grid(schedule_speeds(tier), SCHEDULE_HEIGHTS, SCHEDULE_LENGTH, gust_aware, n_jobs)
+
+
 def tier_schedule(
-    tier: str, n_jobs: int = 1, weights: LQGWeights = SCHEDULE_WEIGHTS, gust_aware: bool = False
+    tier: str,
+    n_jobs: int = 1,
+    weights: LQGWeights = SCHEDULE_WEIGHTS,
+    gust_aware: bool = False,
+    models: ModelGrid | None = None,
 ) -> GainSchedule:
     """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope
     (``weights``: the benchmark's, or another design's for a probe; ``gust_aware``: designs that
-    model the tier's turbulence, :func:`agents.lqg.design_lqg`)."""
+    model the tier's turbulence, :func:`agents.lqg.design_lqg`; ``models``: the tier's
+    :func:`tier_models`, identified when not given)."""
     settings = TIERS[tier].settings
     turbulence = settings.get("gust") if gust_aware else None
     if gust_aware and not isinstance(turbulence, Turbulence):
@@ -153,7 +168,25 @@ def tier_schedule(
         length=SCHEDULE_LENGTH,
         n_jobs=n_jobs,
         turbulence=turbulence,
+        models=models,
     )
+
+
+def tier_schedules(tier: str, n_jobs: int = 1) -> tuple[GainSchedule, GainSchedule]:
+    """The tier's gain-scheduled LQG and the phased loop's regulation designs
+    (:data:`PHASED_WEIGHTS`), on one identification."""
+    models = tier_models(tier, n_jobs)
+    return tier_schedule(tier, models=models), tier_schedule(tier, weights=PHASED_WEIGHTS, models=models)
+
+
+def _completed(
+    tier: str, schedule: GainSchedule | None, regulation: GainSchedule | None
+) -> tuple[GainSchedule, GainSchedule]:
+    """The gain schedule and the phased loop's regulation designs given, those missing built
+    (both on one identification where neither is given)."""
+    if schedule is None and regulation is None:
+        return tier_schedules(tier)
+    return schedule or tier_schedule(tier), regulation or tier_schedule(tier, weights=PHASED_WEIGHTS)
 
 
 def build_controllers(
@@ -170,8 +203,7 @@ def build_controllers(
     observations, measured = tier_channels(tier)
     own = observations[: -len(OPERATING_POINT)]
     pitch_gain, plunge_gain = VELOCITY_GAINS
-    schedule = schedule or tier_schedule(tier)
-    regulation = regulation or tier_schedule(tier, weights=PHASED_WEIGHTS)
+    schedule, regulation = _completed(tier, schedule, regulation)
     controllers: dict[str, Controller] = {
         "open_loop": OpenLoop(),
         "velocity_feedback": VelocityFeedback(
@@ -222,17 +254,17 @@ def residual_base(
     schedule: GainSchedule | None = None,
     plates: int = 1,
     regulation: GainSchedule | None = None,
-) -> GainScheduledLQG | PhasedLQG:
+) -> BatchedLoop:
     """The loop a residual policy corrects (:data:`agents.policy_file.RESIDUAL_BASES`), on
     ``plates`` plates: the tier's gain-scheduled LQG (``schedule``: built when not given), or its
     phased loop, which regulates a settled plate with the designs of :data:`PHASED_WEIGHTS`
     (``regulation``: built when not given; pass it where loops are made again and again)."""
     if base not in RESIDUAL_BASES:
         raise ValueError(f"residual_base: base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
-    reference = GainScheduledLQG(schedule or tier_schedule(tier), observations, plates=plates)
     if base == "gain_scheduled_lqg":
-        return reference
-    regulation = regulation or tier_schedule(tier, weights=PHASED_WEIGHTS)
+        return GainScheduledLQG(schedule or tier_schedule(tier), observations, plates=plates)
+    schedule, regulation = _completed(tier, schedule, regulation)
+    reference = GainScheduledLQG(schedule, observations, plates=plates)
     return PhasedLQG(reference, GainScheduledLQG(regulation, observations, plates=plates))
 
 

@@ -24,6 +24,7 @@ from agents.scores import EpisodeScore, normalised_score, score_episode
 from agents.splits import Case, split_cases
 from flutter_env import cli
 from flutter_env.analysis import period_in_samples
+from flutter_env.envs.tiers import TIERS
 
 __all__ = [
     "BENCHMARK_VERSION",
@@ -145,6 +146,25 @@ class BenchmarkResult:
         summarised by the present code)."""
         aggregates, harm = _aggregates(self.cases, {tier: self.controllers(tier) for tier in self.tiers})
         return replace(self, aggregates=aggregates, do_no_harm=harm)
+
+    def with_tiers_of(self, other: BenchmarkResult) -> BenchmarkResult:
+        """This result with ``other``'s tiers in place of its own (``other``: a run of the same
+        split on some tiers, after their controllers changed), aggregated afresh."""
+        if (other.split, other.steps, other.reference) != (self.split, self.steps, self.reference):
+            raise ValueError(
+                f"with_tiers_of: a {other.split} run of {other.steps} steps against {other.reference!r} does not "
+                f"fit a {self.split} run of {self.steps} steps against {self.reference!r}"
+            )
+        kept = [tier for tier in self.tiers if tier not in other.tiers]
+        tiers = tuple(tier for tier in TIERS if tier in kept or tier in other.tiers)
+        merged = replace(
+            self,
+            tiers=tiers,
+            cases=[c for c in self.cases if c.tier in kept] + other.cases,
+            envelope=[e for e in self.envelope if e.tier in kept] + other.envelope,
+            margins=other.margins if "realistic" in other.tiers else self.margins,
+        )
+        return merged.reaggregated()
 
     def summary_names(self, tier: str) -> list[str]:
         """The controllers to show side by side: each one, a group in place of its seeds."""

@@ -141,7 +141,42 @@ class LQG(Controller):
         return np.array([self.last_action], dtype=np.float32)
 
 
-class GainScheduledLQG(Controller):
+class BatchedLoop(Controller):
+    """A controller that runs ``plates`` loops at once, one per plate of a vector env:
+    :meth:`commands` takes ``(plates, observation)`` arrays, :meth:`applied` the actions the
+    plates received, :meth:`reset_plates` starts some of them afresh. ``predict`` and ``reset``
+    are the one-plate forms, which issue :meth:`adjusted` commands, clipped. ``operating_point``:
+    what schedules the loops, the measured channels or the env's reset info (``"measured"``,
+    ``"told"``)."""
+
+    plates: int = 1
+    operating_point: str = "measured"
+
+    def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
+        raise NotImplementedError
+
+    def commands(self, observations: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def applied(self, actions: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """``(plates,)`` commands as the one-plate loop issues them, before clipping: the loop's
+        own here; variants of it (:mod:`agents.probes`, :mod:`agents.headroom`) change them,
+        and the filters are still fed what is applied."""
+        return commands
+
+    def reset(self, info: dict | None = None) -> None:
+        self.reset_plates(np.ones(self.plates, dtype=bool), [info] * self.plates)
+
+    def predict(self, observation: np.ndarray) -> np.ndarray:
+        action = np.clip(self.adjusted(self.commands(observation), observation), -1.0, 1.0)
+        self.applied(action)
+        return action.astype(np.float32)
+
+
+class GainScheduledLQG(BatchedLoop):
     """LQG designs over a grid of operating points (:class:`agents.lqg.GainSchedule`), blended
     with bilinear weights in ``(V, 1/H)`` by their outputs (each design keeps its own estimate,
     fed the action actually applied).
@@ -153,11 +188,7 @@ class GainScheduledLQG(Controller):
     altimeter's range is free air. ``"told"``: the V and H of the env's reset info, exact (the
     benchmark's first version, kept as a reference). Every design's estimator runs at every step
     (they are stacked into one array computation), so a design the weights move onto has a
-    warm estimate.
-
-    ``plates`` > 1 runs that many independent loops at once (one per plate of a vector env):
-    :meth:`commands` takes ``(plates, observation)`` arrays, :meth:`applied` the actions
-    applied, :meth:`reset_plates` starts some of them afresh. ``predict`` is the one-plate form.
+    warm estimate. ``plates`` > 1 runs that many independent loops (:class:`BatchedLoop`).
     """
 
     name = "gain_scheduled_lqg"
@@ -188,9 +219,6 @@ class GainScheduledLQG(Controller):
         self.last_action = np.zeros(plates)
         self._sums, self._count = np.zeros((plates, 2)), np.zeros(plates)
         self._weights = np.full((plates, len(designs)), np.nan)  # nan: not scheduled yet
-
-    def reset(self, info: dict | None = None) -> None:
-        self.reset_plates(np.ones(self.plates, dtype=bool), [info] * self.plates)
 
     def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
         """Start the loops of the ``plates`` (a boolean mask) afresh; ``infos``: the env's reset
@@ -244,19 +272,8 @@ class GainScheduledLQG(Controller):
         """The actions the plates received (what each filter is fed at the next step)."""
         self.last_action = np.asarray(actions, dtype=float).reshape(self.plates).copy()
 
-    def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
-        """``(plates,)`` commands as the one-plate loop issues them, before clipping: the LQG's
-        own here; variants of it (:mod:`agents.probes`, :mod:`agents.headroom`) change them,
-        and the filters are still fed what is applied."""
-        return commands
 
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        action = np.clip(self.adjusted(self.commands(observation), observation), -1.0, 1.0)
-        self.applied(action)
-        return action.astype(np.float32)
-
-
-class PhasedLQG(Controller):
+class PhasedLQG(BatchedLoop):
     """Two gain-scheduled LQGs in phases: ``recovery`` while the plate moves, ``regulation`` once
     it has settled, from when the measured pitch has stayed within :data:`SETTLED_PITCH` for
     :data:`SETTLED_STEPS` steps until it passes :data:`UNSETTLED_PITCH`. A design that would
@@ -264,9 +281,8 @@ class PhasedLQG(Controller):
     still hold a settled plate closer. Both loops' filters run throughout, fed what is applied, so
     the loop switched to has a warm estimate.
 
-    Like :class:`GainScheduledLQG` it runs ``plates`` loops at once (both loops must have that
-    many, on the same observations): :meth:`commands`, :meth:`applied`, :meth:`reset_plates`;
-    ``predict`` is the one-plate form.
+    It runs ``plates`` loops at once (:class:`BatchedLoop`; both loops must have that many, on
+    the same observations).
     """
 
     name = "phased_lqg"
@@ -282,9 +298,6 @@ class PhasedLQG(Controller):
         self._theta = self._channel("theta")
         self.settled_steps = np.zeros(self.plates, dtype=int)
         self.regulating = np.zeros(self.plates, dtype=bool)
-
-    def reset(self, info: dict | None = None) -> None:
-        self.reset_plates(np.ones(self.plates, dtype=bool), [info] * self.plates)
 
     def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
         """Start the loops of the ``plates`` (a boolean mask) afresh, in the recovery phase."""
@@ -307,11 +320,6 @@ class PhasedLQG(Controller):
         """The actions the plates received (what both loops' filters are fed at the next step)."""
         self.recovery.applied(actions)
         self.regulation.applied(actions)
-
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        action = np.clip(self.commands(observation), -1.0, 1.0)
-        self.applied(action)
-        return action.astype(np.float32)
 
 
 class PolicyController(Controller):

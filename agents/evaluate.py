@@ -95,7 +95,7 @@ def _print(result) -> None:
 def tier_controllers(tiers: list[str], policies: dict[str, list[Path]]) -> dict[str, dict[str, Any]]:
     """Every controller of the benchmark per tier (:func:`agents.baselines.build_controllers`),
     with ``policies[tier]``'s learned ones; tiers with the same loop share their gain schedules."""
-    from agents.baselines import PHASED_WEIGHTS, build_controllers, tier_schedule
+    from agents.baselines import build_controllers, tier_schedules
 
     controllers: dict[str, dict] = {}
     # a tier's loop (actuator, sensors, ...) -> its GainSchedules: the reference's, the phased regulation's
@@ -105,7 +105,7 @@ def tier_controllers(tiers: list[str], policies: dict[str, list[Path]]) -> dict[
         loop = tuple(repr(settings.get(k)) for k in ("actuator", "sensors", "observations", "speed_range"))
         # designed here: the evaluation starts a fresh pool, which would replace one warmed here
         if loop not in schedules:
-            schedules[loop] = tier_schedule(tier), tier_schedule(tier, weights=PHASED_WEIGHTS)
+            schedules[loop] = tier_schedules(tier)
         controllers[tier] = build_controllers(tier, policies[tier], *schedules[loop])
     return controllers
 

@@ -22,6 +22,8 @@ from dataclasses import replace
 import numpy as np
 
 from agents.controllers import Controller, GainScheduledLQG, PhasedLQG
+from agents.linear_model import ModelGrid
+from agents.lqg import GainSchedule
 
 __all__ = [
     "AmplifiedLQG",
@@ -93,11 +95,19 @@ class RedesignedLQG(GainScheduledLQG):
     alone, the turbulence not at all); a design that models the turbulence, at the reference's
     weights and at the score's control weight."""
 
-    def __init__(self, tier: str, observations: tuple[str, ...], *, gust_aware: bool = False, **changes: float) -> None:
+    def __init__(
+        self,
+        tier: str,
+        observations: tuple[str, ...],
+        models: ModelGrid | None = None,
+        *,
+        gust_aware: bool = False,
+        **changes: float,
+    ) -> None:
         from agents.baselines import SCHEDULE_WEIGHTS, tier_schedule
 
         weights = replace(SCHEDULE_WEIGHTS, **changes)
-        super().__init__(tier_schedule(tier, weights=weights, gust_aware=gust_aware), observations)
+        super().__init__(tier_schedule(tier, weights=weights, gust_aware=gust_aware, models=models), observations)
         self.name = "_".join(["redesigned_lqg", *(["gust_aware"] if gust_aware else []),
                               *(f"{key}_{value:g}" for key, value in changes.items())])  # fmt: skip
         self.design_change = _designed(weights, gust_aware)
@@ -129,27 +139,30 @@ class PhasedProbe(PhasedLQG):
         self.description = f"the reference until settled, then the LQG {regulation.design_change}"
 
 
-def headroom_probes(tier: str, schedule=None) -> dict[str, Controller]:
+def headroom_probes(tier: str, schedule: GainSchedule | None = None) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
-    ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are).
+    ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are,
+    on one identification of the tier's models, and one with the gust channel).
     The designs that model the turbulence, and the phased loop on them, on the tiers that have
     it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`)."""
-    from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_schedule
+    from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_models, tier_schedule
     from flutter_env.envs.tiers import TIERS
     from flutter_env.params import Turbulence
 
     observations, _ = tier_channels(tier)
-    schedule = schedule or tier_schedule(tier)
+    models = tier_models(tier)
+    schedule = schedule or tier_schedule(tier, models=models)
     turbulent = isinstance(TIERS[tier].settings.get("gust"), Turbulence)
     cheap = PHASED_WEIGHTS.control_weight  # the score's
     probes: list[Controller] = [AmplifiedLQG(g, schedule, observations) for g in AMPLIFICATIONS]
     probes += [SwitchedLQG(p, schedule, observations) for p in SWITCH_PITCHES]
-    probes.append(RedesignedLQG(tier, observations, control_weight=cheap))
-    probes += [RedesignedLQG(tier, observations, process_noise=f * SCHEDULE_WEIGHTS.process_noise)
+    probes.append(RedesignedLQG(tier, observations, models, control_weight=cheap))
+    probes += [RedesignedLQG(tier, observations, models, process_noise=f * SCHEDULE_WEIGHTS.process_noise)
                for f in MODEL_ERROR_FACTORS]  # fmt: skip
     if turbulent:
-        probes.append(RedesignedLQG(tier, observations, gust_aware=True))
-        regulation = RedesignedLQG(tier, observations, gust_aware=True, control_weight=cheap)
+        gusty = tier_models(tier, gust_aware=True)
+        probes.append(RedesignedLQG(tier, observations, gusty, gust_aware=True))
+        regulation = RedesignedLQG(tier, observations, gusty, gust_aware=True, control_weight=cheap)
         # the phased loop regulates with a copy of the design (a loop keeps its filters' state)
         probes += [regulation, PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(regulation))]
     return {p.name: p for p in probes}

@@ -23,7 +23,9 @@ from flutter_env.aero.gusts import AHEAD
 from flutter_env.envs.observer import OBSERVATION_SCALES
 from flutter_env.params import OneMinusCosineGust
 
-__all__ = ["LinearModel", "identify", "OUTPUTS", "GUST_PREVIEW", "GUST_PULSE", "GUST_ORDER"]
+__all__ = [
+    "LinearModel", "ModelGrid", "identify", "identify_grid", "OUTPUTS", "GUST_PREVIEW", "GUST_PULSE", "GUST_ORDER",
+]  # fmt: skip
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # the model's outputs, in the env's observation order
 _STATE_SCALES = np.array([OBSERVATION_SCALES[k] for k in OUTPUTS])
@@ -107,6 +109,39 @@ def identify(
     impulse = gust_response[centre:] / (pulse * GUST_PULSE * n_elements)
     a, b, c = _realise(np.stack([moment, impulse], axis=2), order)
     return LinearModel(a, b[:, :1], c, reduced_speed, height, n_elements, gust_input=b[:, 1:])
+
+
+@dataclass(frozen=True)
+class ModelGrid:
+    """Models identified over a grid of operating points: ``models[i][j]`` at ``speeds[i]`` and
+    ``heights[j]`` (``None``: free air), each from ``length`` steps of pulse response, with the
+    gust channel or without. Designs that differ only in their weights share one grid, for the
+    identification is what takes the time."""
+
+    speeds: tuple[float, ...]
+    heights: tuple[float | None, ...]
+    length: int
+    gust: bool
+    models: tuple[tuple[LinearModel, ...], ...]
+
+    def __post_init__(self) -> None:
+        if len(self.models) != len(self.speeds) or any(len(row) != len(self.heights) for row in self.models):
+            raise ValueError("ModelGrid.models must hold one model per (speed, height)")
+
+
+def identify_grid(
+    speeds: tuple[float, ...],
+    heights: tuple[float | None, ...],
+    length: int = 1000,
+    gust: bool = False,
+    n_jobs: int = 1,
+) -> ModelGrid:
+    """:func:`identify` at every ``(speed, height)`` of the grid, on ``n_jobs`` joblib workers."""
+    from joblib import Parallel, delayed
+
+    flat = Parallel(n_jobs=n_jobs)(delayed(identify)(v, h, length=length, gust=gust) for v in speeds for h in heights)
+    rows = tuple(tuple(flat[i * len(heights) : (i + 1) * len(heights)]) for i in range(len(speeds)))
+    return ModelGrid(tuple(speeds), tuple(heights), length, gust, rows)
 
 
 def _response(sim: Simulation, steps: int, first_moment: float) -> np.ndarray:

@@ -24,7 +24,7 @@ import control
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from agents.linear_model import OUTPUTS, LinearModel
+from agents.linear_model import OUTPUTS, LinearModel, ModelGrid, identify_grid
 from flutter_env.envs.actuation import Actuator, Sensors
 from flutter_env.envs.observer import OBSERVATION_SCALES
 from flutter_env.params import Turbulence
@@ -314,19 +314,27 @@ def build_schedule(
     length: int = 1000,
     n_jobs: int = 1,
     turbulence: Turbulence | None = None,
+    models: ModelGrid | None = None,
 ) -> GainSchedule:
-    """Identify a model at every grid point (:func:`agents.linear_model.identify`) and design the
-    LQG there with the actuator and sensors in the loop (on ``n_jobs`` joblib workers); with
-    ``turbulence``, gust-aware designs on models with the gust channel."""
-    from joblib import Parallel, delayed
-
-    from agents.linear_model import identify
-
+    """Identify a model at every grid point (:func:`agents.linear_model.identify_grid`, on
+    ``n_jobs`` joblib workers) and design the LQG there with the actuator and sensors in the
+    loop; with ``turbulence``, gust-aware designs on models with the gust channel. ``models``:
+    that grid when already identified (its speeds, heights, length and gust channel must be
+    these)."""
     inverse = [0.0 if h is None else 1.0 / h for h in heights]
     if sorted(inverse) != inverse or len(set(inverse)) != len(inverse):
         raise ValueError(f"build_schedule: heights must go from the highest (None: free air) down, got {heights!r}")
     gust = turbulence is not None
-    models = Parallel(n_jobs=n_jobs)(delayed(identify)(v, h, length=length, gust=gust) for v in speeds for h in heights)
-    designs = [design_lqg(model, actuator, sensors, measured, weights, turbulence) for model in models]
-    rows = tuple(tuple(designs[i * len(heights) : (i + 1) * len(heights)]) for i in range(len(speeds)))
+    wanted = (tuple(speeds), tuple(heights), length, gust)
+    if models is None:
+        models = identify_grid(*wanted, n_jobs=n_jobs)
+    elif (models.speeds, models.heights, models.length, models.gust) != wanted:
+        raise ValueError(
+            f"build_schedule: the models given are identified at speeds {models.speeds}, heights {models.heights}, "
+            f"length {models.length}, gust channel {models.gust}; this schedule needs {wanted}"
+        )
+    rows = tuple(
+        tuple(design_lqg(model, actuator, sensors, measured, weights, turbulence) for model in row)
+        for row in models.models
+    )
     return GainSchedule(tuple(speeds), tuple(inverse), rows)

@@ -28,7 +28,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from agents.controllers import Controller, GainScheduledLQG, PhasedLQG
+from agents.controllers import BatchedLoop, Controller
 from agents.policy_file import MLPActor
 
 __all__ = ["ResidualVecEnv", "ResidualController", "BOUND"]
@@ -49,9 +49,7 @@ class ResidualVecEnv(VecEnvWrapper):
     its loop afresh.
     """
 
-    def __init__(
-        self, venv: VecEnv, lqg: GainScheduledLQG | PhasedLQG, bound: float = BOUND, corrects: bool = True
-    ) -> None:
+    def __init__(self, venv: VecEnv, lqg: BatchedLoop, bound: float = BOUND, corrects: bool = True) -> None:
         if lqg.plates != venv.num_envs or lqg.operating_point != "measured":
             raise ValueError(
                 f"ResidualVecEnv needs a measured gain-scheduled loop of {venv.num_envs} plates, got "
@@ -97,7 +95,7 @@ class ResidualController(Controller):
     schedules: :func:`agents.baselines.residual_base`) plus its actor's correction, bounded by
     ``bound`` (``corrects=False``: the actor's action alone, the loop's command only read)."""
 
-    def __init__(self, lqg: GainScheduledLQG | PhasedLQG, actor: MLPActor, bound: float, corrects: bool = True) -> None:
+    def __init__(self, lqg: BatchedLoop, actor: MLPActor, bound: float, corrects: bool = True) -> None:
         if lqg.plates != 1:
             raise ValueError("ResidualController runs one plate's loop")
         self.lqg, self.actor, self.bound, self.corrects = lqg, actor, float(bound), bool(corrects)

@@ -5,6 +5,7 @@
     python docs/regenerate.py --check         # compare the checked blocks with the code, write nothing
     python docs/regenerate.py --only onset_sweep work_per_cycle
     python docs/regenerate.py --list
+    python docs/regenerate.py --saved-test --retest hard --only targets   # one tier's runs changed
 
 The Markdown files hold each generated block between ``<!-- generated: NAME -->`` and
 ``<!-- end: NAME -->``; only those lines are rewritten. Blocks are of three kinds:
@@ -29,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from docs.regen import control, validation  # noqa: E402
-from docs.regen.engine import FIGURES, KINDS, Block, Run, check, read_block, write_block  # noqa: E402
+from docs.regen.engine import FIGURES, KINDS, TIER_NAMES, Block, Run, check, read_block, write_block  # noqa: E402
 from flutter_env.progress import duration  # noqa: E402
 
 __all__ = ["BLOCKS", "KINDS", "Block", "Run", "check", "read_block", "write_block", "main"]
@@ -51,7 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         help="take the test split's result from docs/figures/evaluation.json (the last run's, e.g. when its "
         "figures failed after the hour of evaluation) and draw its figures again; test_time is then left as it is",
     )  # fmt: skip
+    parser.add_argument(
+        "--retest", nargs="+", metavar="TIER", choices=TIER_NAMES,
+        help="with --saved-test: evaluate these tiers' test split afresh (their training runs changed) and put "
+        "them in the saved result in place of theirs",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.retest and not args.saved_test:
+        parser.error("--retest re-evaluates tiers of the saved test result: give --saved-test too")
     names = {b.name for b in BLOCKS}
     unknown = sorted(set(args.only or ()) - names)
     if unknown:
@@ -73,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (FIGURES / "evaluation.json").exists():
             parser.error("--saved-test: no docs/figures/evaluation.json; run the test split first (without it)")
         chosen = [b for b in chosen if b.name != "test_time"]
-    run = Run(figures=True, saved_test=args.saved_test)
+    run = Run(figures=True, saved_test=args.saved_test, retest=tuple(args.retest or ()))
     start = time.perf_counter()
     for i, block in enumerate(chosen, 1):
         began = time.perf_counter()

@@ -461,5 +461,5 @@ class SimulationBatch:
         try:
             simulations[i].end_step(float(self._controls[i]), int(self._status[i]), int(self._iterations[i]))
         except SimulationError as err:
-            return err
+            return err.with_traceback(None)  # its frames hold the batch's simulations: not kept
         return None

@@ -266,10 +266,10 @@ class Simulation:
         self.last_iterations = iterations
         h, _, theta, _ = self._record(control)
         if status != coupled.OK:
-            self._fail(self._error(status))
+            raise self._failing(self._error(status))
         gap = clearance(self.plate, self.flow.height, h, theta)
         if gap <= self.contact_clearance:
-            self._fail(
+            raise self._failing(
                 SimulationError(
                     "ground", f"the plate reached the ground at step {self.step_count} (clearance {gap:.4g} c)"
                 )
@@ -295,9 +295,14 @@ class Simulation:
         """Return to the initial state (level 0), clearing any failure."""
         self.restore(self._initial)
 
-    def _fail(self, error: SimulationError) -> None:
-        self.halt(error)
-        raise error
+    def _failing(self, error: SimulationError) -> SimulationError:
+        """Halt for ``error`` and return it, to be raised where no local variable holds it. The
+        simulation keeps a copy: the raised one's traceback holds the frames it passed, and so
+        this simulation, and one held by either would make a reference cycle, freed only when the
+        garbage collector next runs (a training env's plates, struck again and again, grew a
+        process by gigabytes that way)."""
+        self.halt(SimulationError(error.cause, str(error)))
+        return error
 
     def halt(self, error: SimulationError) -> None:
         """Refuse further steps (until reset or restore), for ``error``."""

@@ -302,6 +302,30 @@ def test_the_redesigned_probes_change_only_their_half_of_the_design(monkeypatch)
         assert np.allclose(a.K, b.K) and np.linalg.norm(b.M) > 1.5 * np.linalg.norm(a.M)
 
 
+def test_the_phased_loops_designs_share_one_identification_and_a_grid_not_theirs_is_refused(monkeypatch):
+    from agents import baselines, linear_model
+    from agents.baselines import PHASED_WEIGHTS, tier_models, tier_schedule, tier_schedules
+
+    monkeypatch.setattr(baselines, "schedule_speeds", lambda tier: (2.1, 2.3))
+    monkeypatch.setattr(baselines, "SCHEDULE_HEIGHTS", (None, 0.5))
+    identified = []
+    identify = linear_model.identify
+    monkeypatch.setattr(linear_model, "identify", lambda *a, **k: identified.append(a) or identify(*a, **k))
+    schedule, regulation = tier_schedules("disturbed")
+    assert len(identified) == 4  # one model per grid point, for both designs
+    fresh = tier_schedule("disturbed", weights=PHASED_WEIGHTS)
+    for row, fresh_row, reference_row in zip(regulation.designs, fresh.designs, schedule.designs):
+        for design, again, reference in zip(row, fresh_row, reference_row):
+            assert np.array_equal(design.K, again.K) and np.array_equal(design.M, again.M)
+            assert np.linalg.norm(design.K) > 2 * np.linalg.norm(reference.K)  # the cheaper moment's design
+    models = tier_models("disturbed")
+    with pytest.raises(ValueError, match="gust channel False"):
+        tier_schedule("disturbed", gust_aware=True, models=models)
+    monkeypatch.setattr(baselines, "schedule_speeds", lambda tier: (2.1, 2.4))
+    with pytest.raises(ValueError, match=r"speeds \(2.1, 2.3\)"):
+        tier_schedule("disturbed", models=models)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("height", [0.5, None])
 def test_flutter_speed_search_finds_the_open_loop_flutter_speed(height):
@@ -377,6 +401,37 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     assert BenchmarkResult.from_json(text).to_dict() == data  # typed, and back
     assert BenchmarkResult.from_json(text).reaggregated().to_dict() == data  # summarised again from its episodes
     assert len(data["margins"]) == 24
+
+
+def test_a_run_of_some_tiers_replaces_only_theirs_in_a_saved_result(small_schedule):
+    from dataclasses import replace
+
+    from agents.baselines import tier_channels
+    from agents.benchmark import BenchmarkResult, EnvelopeResult
+
+    def run(tiers: tuple[str, ...], case_index: int, steps: int = 600) -> BenchmarkResult:
+        cases = []
+        for tier in tiers:
+            controllers = {"open_loop": OpenLoop(), REFERENCE: GainScheduledLQG(small_schedule, tier_channels(tier)[0])}
+            fluttering = [c for c in split_cases("validation", tier) if c.category == "envelope" and c.height]
+            case = fluttering[case_index]
+            cases.append(evaluate_case(controllers, tier, replace(case, seeds=case.seeds[:1]), steps))
+        envelope = [EnvelopeResult(tier, REFERENCE, None, 2.0 + case_index, None) for tier in tiers]
+        margins = [{"case": case_index}] if "realistic" in tiers else []
+        return BenchmarkResult("validation", steps, tiers, REFERENCE, cases, {}, {}, envelope, margins).reaggregated()
+
+    saved, again = run(("realistic", "disturbed"), 0), run(("disturbed",), 1)
+    merged = saved.with_tiers_of(again)
+    assert merged.tiers == ("realistic", "disturbed") and merged.margins == saved.margins
+    assert [c.case for c in merged.cases if c.tier == "disturbed"] == [c.case for c in again.cases]
+    kept = [c.case for c in saved.cases if c.tier == "realistic"]
+    assert [c.case for c in merged.cases if c.tier == "realistic"] == kept
+    assert {e.tier: e.flutter_speed for e in merged.envelope} == {"realistic": 2.0, "disturbed": 3.0}
+    for tier, source in (("realistic", saved), ("disturbed", again)):
+        assert merged.aggregates[tier][REFERENCE].to_dict() == source.aggregates[tier][REFERENCE].to_dict()
+    assert merged.aggregates["disturbed"][REFERENCE].to_dict() != saved.aggregates["disturbed"][REFERENCE].to_dict()
+    with pytest.raises(ValueError, match="does not fit a validation run of 600 steps"):
+        saved.with_tiers_of(run(("disturbed",), 1, steps=700))
 
 
 def test_envelope_searches_are_chosen_by_name_or_by_tier_and_name():

@@ -130,8 +130,13 @@ def test_an_unwritable_cache_location_warns_and_keeps_the_result_for_the_process
         same_cycle(lco(), reference)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with pytest.raises(NoLimitCycle, match="decays"):
+        with pytest.raises(NoLimitCycle, match="decays") as second:
             lco(reduced_speed=1.7)
+    # raised afresh each time: the kept one raised again would chain its tracebacks, holding
+    # every frame (and simulation) of every reset that met it
+    with pytest.raises(NoLimitCycle, match="decays") as third:
+        lco(reduced_speed=1.7)
+    assert third.value is not second.value and len(third.traceback) == len(second.traceback)
 
 
 def test_a_fifo_in_place_of_a_cache_file_is_moved_aside_not_read(cache, reference, reference_cache):

@@ -191,3 +191,30 @@ def test_start_inside_the_contact_clearance_is_rejected():
         Simulation(flow=Flow(height=0.02, initial=InitialState(theta=0.0)))
     with pytest.raises(ValueError, match="smaller contact_clearance"):  # the argument to change, by name
         Simulation(flow=Flow(height=0.5, initial=InitialState(theta=0.0)), contact_clearance=1.0)
+
+
+def test_a_failed_simulation_is_freed_as_soon_as_it_is_dropped():
+    """A failure must not tie the simulation into a reference cycle with the exception raised,
+    whose traceback holds the simulation's frames: a training env's plates strike the ground
+    again and again, and simulations kept until the garbage collector next ran grew a training
+    process by gigabytes."""
+    import gc
+    import weakref
+
+    from flutter_env import Plate
+
+    gc.disable()
+    try:
+        sim = Simulation(Plate(), Flow(reduced_speed=2.5, height=0.3, initial=InitialState(theta=0.3)))
+        cause = None
+        try:
+            for _ in range(2000):
+                sim.step(0.1)
+        except SimulationError as err:
+            cause = err.cause
+        assert cause == "ground" and sim.failed
+        gone = weakref.ref(sim)
+        del sim
+        assert gone() is None
+    finally:
+        gc.enable()

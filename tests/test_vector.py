@@ -172,3 +172,37 @@ def test_vector_seeds_are_all_checked_before_any_plate_is_reset():
     assert [env.sim for env in envs.envs] == before  # plates 0 and 1 were not reset either
     assert not envs.reached_limit(10**9)  # no limit: never truncated
     envs.close()
+
+
+@pytest.mark.parametrize("plates", [None, 2])
+def test_a_plate_that_struck_the_ground_is_freed_at_its_reset_not_by_the_garbage_collector(plates):
+    """The single env and the batched one (``plates``) keep no struck simulation alive through a
+    reference cycle with its failure (tests/test_simulation.py says why that matters)."""
+    import weakref
+
+    from flutter_env import InitialState
+
+    options = {"reduced_speed": 2.5, "height": 0.3, "initial_state": InitialState(theta=0.3)}
+    if plates is None:
+        env = PlateFlutterGroundEnv(start="disturbance")
+        env.reset(seed=0, options=options)
+        envs, step = [env], lambda: env.step(np.ones(1, dtype=np.float32))[2:3]
+    else:
+        vector = PlateFlutterGroundVectorEnv(num_envs=plates, num_threads=1, start="disturbance")
+        vector.reset(seed=0, options=options)
+        envs, step = vector.envs, lambda: vector.step(np.ones((plates, 1), dtype=np.float32))[2]
+    gc.disable()
+    try:
+        for _ in range(2000):
+            struck = [weakref.ref(env.sim) for env in envs]
+            terminated = np.atleast_1d(step())
+            if terminated.any():
+                break
+        assert terminated.any()
+        if plates is None:
+            env.reset()
+        else:
+            step()  # the struck plates start again
+        assert all(ref() is None for ref, ended in zip(struck, terminated) if ended)
+    finally:
+        gc.enable()

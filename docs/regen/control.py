@@ -92,15 +92,15 @@ def _mean(values) -> float:
 
 
 def gaming_probes(run: Run) -> str:
-    from agents.baselines import build_controllers, tier_schedule
+    from agents.baselines import build_controllers, tier_schedules
     from agents.benchmark import evaluate_case
     from agents.probes import probes
     from agents.splits import split_cases
 
     blocks = []
     for tier in ("ideal", "realistic"):
-        schedule = tier_schedule(tier)
-        controllers = {**build_controllers(tier, [], schedule), **probes(tier, schedule)}
+        schedule, regulation = tier_schedules(tier)
+        controllers = {**build_controllers(tier, [], schedule, regulation), **probes(tier, schedule)}
         for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told", "phased_lqg"):
             controllers.pop(name)
         case = split_cases("validation", tier)[0]
@@ -249,9 +249,17 @@ def envelope_table(run: Run) -> str:
 def learning_curves(run: Run) -> str:
     """The learning-curve figure and a table of the runs behind it."""
     from agents.learning import curves_by_run, learning_figure
+    from agents.policy_file import read_policy_file
     from agents.release import kept_validation, runs_of
 
     runs = curves_by_run(TRAINING)
+    for tier in run.evaluation.tiers:  # the algorithms of a tier are compared at one budget of env steps
+        budgets: dict[int, list[str]] = {}
+        for folder in runs_of(TRAINING, tier):
+            budgets.setdefault(read_policy_file(folder).training["total_timesteps"], []).append(folder.name)
+        if len(budgets) > 1:
+            raise ValueError(f"the {tier} tier's runs train for different budgets of env steps: {budgets}; "
+                             "train them all with one --total-timesteps")  # fmt: skip
     references = {tier: _mean(s.normalised for s in run.evaluation.episodes(tier, "gain_scheduled_lqg"))
                   for tier in run.evaluation.tiers}  # fmt: skip
     if run.figures:
@@ -354,19 +362,13 @@ def headroom(run: Run) -> str:
     of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
     with the regulation cost's terms apart."""
     from agents.aggregates import difference
-    from agents.baselines import (
-        PHASED_WEIGHTS,
-        build_controllers,
-        committed_policies,
-        learned_controller,
-        tier_schedule,
-    )
+    from agents.baselines import build_controllers, committed_policies, learned_controller, tier_schedules
     from agents.benchmark import run_benchmark
     from agents.headroom import headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
-        schedule, regulation = tier_schedule(tier), tier_schedule(tier, weights=PHASED_WEIGHTS)
+        schedule, regulation = tier_schedules(tier)
         baselines = build_controllers(tier, [], schedule, regulation)
         controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg", "phased_lqg")}
         controllers[tier].update(headroom_probes(tier, schedule))

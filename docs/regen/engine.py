@@ -46,8 +46,12 @@ class Run:
     """Shared computations of one regeneration, each done once; ``figures`` says whether the
     blocks that have figures also write them."""
 
-    def __init__(self, figures: bool, out: Path = FIGURES, saved_test: bool = False) -> None:
-        self.figures, self.out, self.saved_test = figures, out, saved_test
+    def __init__(
+        self, figures: bool, out: Path = FIGURES, saved_test: bool = False, retest: tuple[str, ...] = ()
+    ) -> None:
+        if retest and not saved_test:
+            raise ValueError("Run: retest re-evaluates tiers of the saved test result; it needs saved_test")
+        self.figures, self.out, self.saved_test, self.retest = figures, out, saved_test, tuple(retest)
         self.timings: dict[str, tuple[float, str]] = {}  # split -> (seconds, load) of the benchmark runs
 
     @functools.cached_property
@@ -84,7 +88,7 @@ class Run:
         """The test split for every training run of docs/training (each seed a controller, grouped
         per algorithm), with the stability searches of the baselines and the runs each tier
         releases, and the figures (the long blocks)."""
-        from agents.release import run_name, runs_of, select
+        from agents.release import runs_of
 
         if self.saved_test:  # the last run's result, its figures drawn again (its time is not measured)
             from agents.benchmark import BenchmarkResult
@@ -92,21 +96,34 @@ class Run:
             from agents.figures import evaluation_figures
 
             result = BenchmarkResult.load(self.out / "evaluation.json").reaggregated()  # by the present code
+            if self.retest:  # these tiers' runs changed: their test split afresh, in place of the saved
+                result = result.with_tiers_of(self._evaluate("test", self._test_options(self.retest), keep=False))
+                (self.out / "evaluation.json").write_text(result.to_json(indent=2))
             policies = {tier: runs_of(TRAINING, tier) for tier in result.tiers}
             if self.figures:
                 evaluation_figures(result, tier_controllers(list(result.tiers), policies), self.out)
             return result
         tiers = [tier for tier in TIER_NAMES if runs_of(TRAINING, tier)]
-        runs = [str(run) for tier in TIER_NAMES for run in runs_of(TRAINING, tier)]
-        released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
-        options = ["--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
-        return self._evaluate("test", [*options, *(["--plots"] if self.figures else [])])
+        return self._evaluate("test", [*self._test_options(tiers), *(["--plots"] if self.figures else [])])
 
-    def _evaluate(self, split: str, options: list[str]):
+    @staticmethod
+    def _test_options(tiers) -> list[str]:
+        """The test split's evaluation of ``tiers``: every training run of docs/training, the
+        stability searches of the baselines and of the runs each tier releases."""
+        from agents.release import run_name, runs_of, select
+
+        runs = [str(run) for tier in tiers for run in runs_of(TRAINING, tier)]
+        released = [f"{tier}:{run_name(select(TRAINING, tier))}" for tier in tiers]
+        return ["--tiers", *tiers, "--policy", *runs, "--envelope", "--envelope-for", *BASELINES, *released]
+
+    def _evaluate(self, split: str, options: list[str], keep: bool = True):
+        """The benchmark run ``python -m agents.evaluate --split SPLIT OPTIONS``, timed; written to
+        docs/figures where it draws figures and ``keep``, else to a scratch folder."""
         from agents.benchmark import BenchmarkResult
         from agents.evaluate import main as evaluate
 
-        out = self.out if self.figures and options else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
+        kept = self.figures and options and keep
+        out = self.out if kept else Path(tempfile.mkdtemp(prefix="flutter-env-docs-"))
         load, began = load_average(), time.perf_counter()
         evaluate(["--split", split, "--out", str(out), *options])
         self.timings[split] = (time.perf_counter() - began, load)

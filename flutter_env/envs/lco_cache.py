@@ -86,6 +86,13 @@ class NoLimitCycle(ValueError):
     def __reduce__(self):  # picklable across worker processes
         return type(self), (self.reason, str(self))
 
+    def fresh(self) -> NoLimitCycle:
+        """The same reason and words in a new exception, to raise where this one is kept: raised
+        from a frame that holds it, an exception and its traceback make a reference cycle, which
+        keeps that frame's simulations in memory until the garbage collector next runs (at every
+        reset of a training env, gigabytes); a kept one raised again would also chain its tracebacks."""
+        return type(self)(self.reason, str(self))
+
 
 class DevelopedLCO(NamedTuple):
     """A developed limit cycle (or switch-on state): the state at its end, its pitch amplitude
@@ -192,12 +199,12 @@ def _cached(
     none_path = directory / f"{kind}-{key}.none.json"
     unwritten = _UNWRITTEN.get((str(directory), key, kind))
     if isinstance(unwritten, NoLimitCycle):
-        raise unwritten
+        raise unwritten.fresh()
     if unwritten is not None:
         return unwritten
     known = _load_none(none_path)
     if known is not None:
-        raise known
+        raise known.fresh()
     if path.exists():
         cached = _load(path, sim)
         if cached is not None:
@@ -207,7 +214,7 @@ def _cached(
     except NoLimitCycle as missing:
         entry = {"format": CACHE_FORMAT, "reason": missing.reason, "message": str(missing)}
         if not _write(none_path, lambda handle: handle.write(json.dumps(entry).encode())):
-            _UNWRITTEN[str(directory), key, kind] = missing
+            _UNWRITTEN[str(directory), key, kind] = missing.fresh()  # without its traceback's frames
         raise
     if not _write(path, lambda handle: _save(handle, result)):
         _UNWRITTEN[str(directory), key, kind] = result

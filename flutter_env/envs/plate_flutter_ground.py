@@ -216,7 +216,7 @@ class PlateFlutterGroundEnv(gym.Env[np.ndarray, np.ndarray]):
         try:
             self.sim.step(self._applied)
         except SimulationError as err:
-            error = err
+            error = err.with_traceback(None)  # its frames (this one among them) are not kept
         return self.finish_step(value, error)
 
     # -- the step protocol: step() is begin_step, the simulation's step, finish_step; the batched
