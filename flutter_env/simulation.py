@@ -299,8 +299,8 @@ class Simulation:
         """Halt for ``error`` and return it, to be raised where no local variable holds it. The
         simulation keeps a copy: the raised one's traceback holds the frames it passed, and so
         this simulation, and one held by either would make a reference cycle, freed only when the
-        garbage collector next runs (a training env's plates, struck again and again, grew a
-        process by gigabytes that way)."""
+        garbage collector next runs (a training env's plates strike again and again, and their
+        simulations would pile up in memory)."""
         self.halt(SimulationError(error.cause, str(error)))
         return error
 

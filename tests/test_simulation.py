@@ -196,8 +196,8 @@ def test_start_inside_the_contact_clearance_is_rejected():
 def test_a_failed_simulation_is_freed_as_soon_as_it_is_dropped():
     """A failure must not tie the simulation into a reference cycle with the exception raised,
     whose traceback holds the simulation's frames: a training env's plates strike the ground
-    again and again, and simulations kept until the garbage collector next ran grew a training
-    process by gigabytes."""
+    again and again, and simulations kept until the garbage collector next runs pile up in a
+    training process's memory."""
     import gc
     import weakref
 

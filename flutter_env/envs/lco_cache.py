@@ -89,8 +89,9 @@ class NoLimitCycle(ValueError):
     def fresh(self) -> NoLimitCycle:
         """The same reason and words in a new exception, to raise where this one is kept: raised
         from a frame that holds it, an exception and its traceback make a reference cycle, which
-        keeps that frame's simulations in memory until the garbage collector next runs (at every
-        reset of a training env, gigabytes); a kept one raised again would also chain its tracebacks."""
+        keeps that frame's simulations in memory until the garbage collector next runs (a
+        training env's resets would pile them up); a kept one raised again would also chain its
+        tracebacks."""
         return type(self)(self.reason, str(self))
 
 
