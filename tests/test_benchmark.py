@@ -408,8 +408,10 @@ def test_a_run_of_some_tiers_replaces_only_theirs_in_a_saved_result(small_schedu
 
     from agents.baselines import tier_channels
     from agents.benchmark import BenchmarkResult, EnvelopeResult
+    from agents.evaluate import MIN_STEPS
 
-    def run(tiers: tuple[str, ...], case_index: int, steps: int = 600) -> BenchmarkResult:
+    def run(tiers: tuple[str, ...], case_index: int) -> BenchmarkResult:
+        steps = MIN_STEPS  # the shortest episodes the scores allow
         cases = []
         for tier in tiers:
             controllers = {"open_loop": OpenLoop(), REFERENCE: GainScheduledLQG(small_schedule, tier_channels(tier)[0])}
@@ -420,18 +422,18 @@ def test_a_run_of_some_tiers_replaces_only_theirs_in_a_saved_result(small_schedu
         margins = [{"case": case_index}] if "realistic" in tiers else []
         return BenchmarkResult("validation", steps, tiers, REFERENCE, cases, {}, {}, envelope, margins).reaggregated()
 
-    saved, again = run(("realistic", "disturbed"), 0), run(("disturbed",), 1)
+    saved, again = run(("ideal", "realistic"), 0), run(("realistic",), 1)
     merged = saved.with_tiers_of(again)
-    assert merged.tiers == ("realistic", "disturbed") and merged.margins == saved.margins
-    assert [c.case for c in merged.cases if c.tier == "disturbed"] == [c.case for c in again.cases]
-    kept = [c.case for c in saved.cases if c.tier == "realistic"]
-    assert [c.case for c in merged.cases if c.tier == "realistic"] == kept
-    assert {e.tier: e.flutter_speed for e in merged.envelope} == {"realistic": 2.0, "disturbed": 3.0}
-    for tier, source in (("realistic", saved), ("disturbed", again)):
+    assert merged.tiers == ("ideal", "realistic") and merged.margins == again.margins == [{"case": 1}]
+    assert [c.case for c in merged.cases if c.tier == "realistic"] == [c.case for c in again.cases]
+    kept = [c.case for c in saved.cases if c.tier == "ideal"]
+    assert [c.case for c in merged.cases if c.tier == "ideal"] == kept
+    assert {e.tier: e.flutter_speed for e in merged.envelope} == {"ideal": 2.0, "realistic": 3.0}
+    for tier, source in (("ideal", saved), ("realistic", again)):
         assert merged.aggregates[tier][REFERENCE].to_dict() == source.aggregates[tier][REFERENCE].to_dict()
-    assert merged.aggregates["disturbed"][REFERENCE].to_dict() != saved.aggregates["disturbed"][REFERENCE].to_dict()
-    with pytest.raises(ValueError, match="does not fit a validation run of 600 steps"):
-        saved.with_tiers_of(run(("disturbed",), 1, steps=700))
+    assert merged.aggregates["realistic"][REFERENCE].to_dict() != saved.aggregates["realistic"][REFERENCE].to_dict()
+    with pytest.raises(ValueError, match=f"does not fit a validation run of {MIN_STEPS} steps"):
+        saved.with_tiers_of(replace(again, steps=MIN_STEPS + 100))
 
 
 def test_envelope_searches_are_chosen_by_name_or_by_tier_and_name():
