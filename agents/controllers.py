@@ -8,6 +8,7 @@ reset, the env's ``info``. It returns an action in [-1, 1].
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,7 +142,7 @@ class LQG(Controller):
         return np.array([self.last_action], dtype=np.float32)
 
 
-class BatchedLoop(Controller):
+class BatchedLoop(Controller, ABC):
     """A controller that runs ``plates`` loops at once, one per plate of a vector env:
     :meth:`commands` takes ``(plates, observation)`` arrays, :meth:`applied` the actions the
     plates received, :meth:`reset_plates` starts some of them afresh. ``predict`` and ``reset``
@@ -152,14 +153,17 @@ class BatchedLoop(Controller):
     plates: int = 1
     operating_point: str = "measured"
 
+    @abstractmethod
     def reset_plates(self, plates: np.ndarray, infos: list[dict | None] | None = None) -> None:
-        raise NotImplementedError
+        """Start the loops of the ``plates`` (a boolean mask) afresh."""
 
+    @abstractmethod
     def commands(self, observations: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """``(plates,)`` unclipped commands for ``(plates, observation)`` newest observations."""
 
+    @abstractmethod
     def applied(self, actions: np.ndarray) -> None:
-        raise NotImplementedError
+        """The actions the plates received (what the loops' filters are fed at the next step)."""
 
     def adjusted(self, commands: np.ndarray, observation: np.ndarray) -> np.ndarray:
         """``(plates,)`` commands as the one-plate loop issues them, before clipping: the loop's
