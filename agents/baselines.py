@@ -172,10 +172,11 @@ def tier_schedule(
     )
 
 
-def tier_schedules(tier: str, n_jobs: int = 1) -> tuple[GainSchedule, GainSchedule]:
+def tier_schedules(tier: str, n_jobs: int = 1, models: ModelGrid | None = None) -> tuple[GainSchedule, GainSchedule]:
     """The tier's gain-scheduled LQG and the phased loop's regulation designs
-    (:data:`PHASED_WEIGHTS`), on one identification."""
-    models = tier_models(tier, n_jobs)
+    (:data:`PHASED_WEIGHTS`), on one identification (``models``: the tier's :func:`tier_models`,
+    identified when not given)."""
+    models = models or tier_models(tier, n_jobs)
     return tier_schedule(tier, models=models), tier_schedule(tier, weights=PHASED_WEIGHTS, models=models)
 
 
@@ -244,7 +245,7 @@ def learned_controller(
     if residual is None:
         return policy
     base = residual_base(tier, residual["base"], policy.observations, schedule, regulation=regulation)
-    return ResidualController(base, policy.actor, residual["bound"], residual.get("corrects", True))
+    return ResidualController(base, policy.actor, residual["bound"], policy.actor.spec.corrects)
 
 
 def residual_base(

@@ -139,10 +139,12 @@ class PhasedProbe(PhasedLQG):
         self.description = f"the reference until settled, then the LQG {regulation.design_change}"
 
 
-def headroom_probes(tier: str, schedule: GainSchedule | None = None) -> dict[str, Controller]:
+def headroom_probes(
+    tier: str, schedule: GainSchedule | None = None, models: ModelGrid | None = None
+) -> dict[str, Controller]:
     """The headroom probes on ``tier``'s channels (built fresh: controllers keep state);
     ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are,
-    on one identification of the tier's models, and one with the gust channel).
+    on the tier's models, ``models`` or identified once, and its models with the gust channel).
     The designs that model the turbulence, and the phased loop on them, on the tiers that have
     it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`)."""
     from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_models, tier_schedule
@@ -150,7 +152,7 @@ def headroom_probes(tier: str, schedule: GainSchedule | None = None) -> dict[str
     from flutter_env.params import Turbulence
 
     observations, _ = tier_channels(tier)
-    models = tier_models(tier)
+    models = models or tier_models(tier)
     schedule = schedule or tier_schedule(tier, models=models)
     turbulent = isinstance(TIERS[tier].settings.get("gust"), Turbulence)
     cheap = PHASED_WEIGHTS.control_weight  # the score's

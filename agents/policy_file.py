@@ -135,6 +135,12 @@ class PolicyFile:
         return len(self.observations) * self.history_length
 
     @property
+    def corrects(self) -> bool:
+        """Whether the action is a correction added to a classical loop's command (a residual
+        policy); ``False`` for a policy that acts alone, reading that command or not."""
+        return self.residual is not None and self.residual.get("corrects", True)
+
+    @property
     def controller_name(self) -> str:
         """The benchmark's name of the policy: its algorithm, and after it ``_dr`` where it was
         trained on randomised hardware (``train.py --randomise-hardware``), ``_plate_dr`` on

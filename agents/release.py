@@ -113,8 +113,7 @@ def _reads(spec: PolicyFile) -> str:
     """What a policy on a classical loop reads beside the observation (nothing for the others)."""
     if not spec.residual:
         return ""
-    corrects = spec.residual.get("corrects", True)
-    return "; and its base loop's command" if corrects else "; and the command of the loop it reads"
+    return "; and its base loop's command" if spec.corrects else "; and the command of the loop it reads"
 
 
 def _lineage(spec: PolicyFile) -> str:
@@ -124,7 +123,7 @@ def _lineage(spec: PolicyFile) -> str:
         loop = ("the tier's gain-scheduled LQG" if base == "gain_scheduled_lqg" else
                 "the tier's phased LQG (`agents.controllers.PhasedLQG`: its gain-scheduled LQG until the plate has "
                 "settled, then the design of the score's control weight)")  # fmt: skip
-        if not spec.residual.get("corrects", True):
+        if not spec.corrects:
             return f", acting alone (at most {bound:g} of full command) on the observation and the command of {loop}"
         return f", a correction of at most {bound:g} of full command to {loop}"
     if spec.algorithm == "bc_ppo":

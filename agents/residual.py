@@ -31,11 +31,17 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from agents.controllers import BatchedLoop, Controller
 from agents.policy_file import MLPActor
 
-__all__ = ["ResidualVecEnv", "ResidualController", "BOUND"]
+__all__ = ["ResidualVecEnv", "ResidualController", "applied_action", "BOUND"]
 
 # The correction's reach, a fraction of full command: half the authority, enough to change what
 # the LQG commands at a switch-on state (where it saturates), not enough to override the loop.
 BOUND = 0.5
+
+
+def applied_action(commands: np.ndarray, actions: np.ndarray, bound: float, corrects: bool) -> np.ndarray:
+    """The action applied: ``clip(commands + bound * actions, -1, 1)``, the loop's commands left
+    out where the policy does not correct them (``corrects=False``: it only reads them)."""
+    return np.clip((commands if corrects else 0.0) + bound * actions, -1.0, 1.0)
 
 
 class ResidualVecEnv(VecEnvWrapper):
@@ -75,8 +81,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def step_async(self, actions: np.ndarray) -> None:
         correction = np.asarray(actions, dtype=float).reshape(self.num_envs)
-        base = self._commands if self.corrects else 0.0
-        applied = np.clip(base + self.bound * correction, -1.0, 1.0)
+        applied = applied_action(self._commands, correction, self.bound, self.corrects)
         self.lqg.applied(applied)
         self.venv.step_async(applied.astype(np.float32).reshape(self.num_envs, 1))
 
@@ -113,6 +118,6 @@ class ResidualController(Controller):
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
         command = self.lqg.commands(obs)
         inputs = np.append(obs, np.clip(command, -1.0, 1.0)).astype(np.float32)
-        action = np.clip((command if self.corrects else 0.0) + self.bound * self.actor(inputs), -1.0, 1.0)
+        action = applied_action(command, self.actor(inputs), self.bound, self.corrects)
         self.lqg.applied(action)
         return action.astype(np.float32)

@@ -3,6 +3,7 @@ one's, a zero correction is the LQG exactly, and a residual policy file runs in 
 its base (which the benchmark also runs alone)."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -142,6 +143,7 @@ def test_a_residual_policy_file_runs_on_the_tiers_lqg(tmp_path, small_schedule):
     save_policy(tmp_path, informed, weights)
     controller = learned_controller(tmp_path, "realistic", small_schedule)
     assert controller.name == "informed_ppo" and not controller.corrects and controller.bound == 1.0
+    assert actor.spec.corrects and not informed.corrects and not dataclasses.replace(informed, residual=None).corrects
 
 
 def test_batched_phased_loops_are_the_single_loops(small_schedule, rng):

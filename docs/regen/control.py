@@ -320,8 +320,7 @@ def targets(run: Run) -> str:
         for folder in runs_of(TRAINING, tier):
             spec = read_policy_file(folder)
             validation.setdefault(f"{spec.controller_name} (seeds)", []).append(kept_validation(folder)["mean_score"])
-            corrects = spec.residual is not None and spec.residual.get("corrects", True)
-            bases[f"{spec.controller_name} (seeds)"] = spec.residual["base"] if corrects else None
+            bases[f"{spec.controller_name} (seeds)"] = spec.residual["base"] if spec.corrects else None
         best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         base = bases[best]
@@ -362,16 +361,17 @@ def headroom(run: Run) -> str:
     of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
     with the regulation cost's terms apart."""
     from agents.aggregates import difference
-    from agents.baselines import build_controllers, committed_policies, learned_controller, tier_schedules
+    from agents.baselines import build_controllers, committed_policies, learned_controller, tier_models, tier_schedules
     from agents.benchmark import run_benchmark
     from agents.headroom import headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
-        schedule, regulation = tier_schedules(tier)
+        models = tier_models(tier)  # the schedules' and the redesigned probes'
+        schedule, regulation = tier_schedules(tier, models=models)
         baselines = build_controllers(tier, [], schedule, regulation)
         controllers[tier] = {name: baselines[name] for name in ("open_loop", "gain_scheduled_lqg", "phased_lqg")}
-        controllers[tier].update(headroom_probes(tier, schedule))
+        controllers[tier].update(headroom_probes(tier, schedule, models))
         policies = [learned_controller(directory, tier, schedule, regulation) for directory in committed_policies(tier)]
         released[tier] = [policy.name for policy in policies]
         controllers[tier].update({policy.name: policy for policy in policies})
