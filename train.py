@@ -284,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
         "mass) about the test split's other plates: flutter_env.envs.plate_range.TRAINING_PLATES",
     )  # fmt: skip
     parser.add_argument(
+        "--lr-schedule", choices=("constant", "linear"), default=defaults.learning_rate_schedule,
+        help=f"the learning rate ({defaults.learning_rate:g}) held, or decayed linearly to 0 over the budget "
+        f"(default {defaults.learning_rate_schedule})",
+    )  # fmt: skip
+    parser.add_argument(
         "--validate-every", type=cli.positive_int, default=defaults.validate_every, metavar="N",
         help=f"environment steps between validations (default {defaults.validate_every:,})",
     )  # fmt: skip
@@ -332,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
         reward_form=args.reward,
         randomise_hardware=args.randomise_hardware,
         randomise_plate=args.randomise_plate,
+        learning_rate_schedule=args.lr_schedule,
         n_steps=max(defaults.n_steps * defaults.n_envs // n_envs, 16),  # the same 2048 samples per update
     )
     stop = "target" if args.quick else "budget" if args.total_timesteps is not None else "validation"

@@ -71,6 +71,9 @@ class TrainConfig:
     episode_steps: int = 1000  # about six flutter cycles near the ground
     # PPO (Stable-Baselines3 names)
     learning_rate: float = 6e-4  # with batch 512: 3e-4 left the 1M-step policy's closed-loop flutter speed near 3
+    # "constant", or "linear": from learning_rate down to 0 at the end of the budget (SB3's
+    # LinearSchedule on its progress), so that late updates refine the policy in place of moving it
+    learning_rate_schedule: str = "constant"
     n_steps: int = 128  # per plate: 2048 samples per update, as 1024 x 2 before
     batch_size: int = 512  # 4 minibatches an epoch: half the optimiser steps of 256, so PPO trains faster
     n_epochs: int = 10
@@ -129,6 +132,13 @@ class TrainConfig:
         for name in ("randomise_hardware", "randomise_plate"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"TrainConfig.{name} must be a bool, got {getattr(self, name)!r}")
+        if self.learning_rate_schedule not in ("constant", "linear"):
+            raise ValueError(
+                f"TrainConfig.learning_rate_schedule must be 'constant' or 'linear', "
+                f"got {self.learning_rate_schedule!r}"
+            )
+        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+            raise ValueError(f"TrainConfig.learning_rate must be a positive number, got {self.learning_rate!r}")
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
         if not 0 < self.residual_bound <= 2:
@@ -228,6 +238,14 @@ class TrainConfig:
         mask = [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
         return mask + ([0.0] if self.residual_base else [])  # a residual policy reads its base's command
 
+    def learning_rate_for_sb3(self) -> float | Any:
+        """``learning_rate``, or its schedule (a callable of SB3's remaining progress, 1 to 0)."""
+        from stable_baselines3.common.utils import LinearSchedule
+
+        if self.learning_rate_schedule == "constant":
+            return self.learning_rate
+        return LinearSchedule(self.learning_rate, 0.0, 1.0)
+
     def ppo_arguments(self) -> dict:
         """Keyword arguments of Stable-Baselines3's ``PPO`` (all but the env, seed and logging)."""
         from agents.policies import RestingPolicy
@@ -235,7 +253,7 @@ class TrainConfig:
         recurrent = {"lstm_hidden_size": self.lstm_hidden_size} if self.algo == "recurrent_ppo" else {}
         return {
             "policy": RestingPolicy if self.policy == "resting" else "MlpLstmPolicy" if recurrent else "MlpPolicy",
-            "learning_rate": self.learning_rate,
+            "learning_rate": self.learning_rate_for_sb3(),
             "n_steps": self.n_steps,
             "batch_size": self.batch_size,
             "n_epochs": self.n_epochs,
@@ -265,7 +283,7 @@ class TrainConfig:
 
         return {
             "policy": RestingSACPolicy if self.policy == "resting" else "MlpPolicy",
-            "learning_rate": self.learning_rate,
+            "learning_rate": self.learning_rate_for_sb3(),
             "buffer_size": self.buffer_size,
             "learning_starts": self.learning_starts,
             "batch_size": self.batch_size,

@@ -179,6 +179,7 @@ def test_evaluate_cli_rejects_bad_input_before_any_work(args, message, capsys):
         (["--algo", "td3"], "--algo"),
         (["--quick", "--task", "realistic"], "--quick"),
         (["--reward", "square"], "--reward"),
+        (["--lr-schedule", "cosine"], "--lr-schedule"),
     ],
 )
 def test_train_cli_rejects_bad_input_before_any_work(args, message, capsys, monkeypatch):
@@ -196,7 +197,7 @@ def test_train_help_lists_every_option(capsys, monkeypatch):
         main(["--help"])
     text = capsys.readouterr().out
     options = ("--task", "--algo", "--total-timesteps", "--quick", "--seed", "--reward", "--randomise-hardware",
-               "--randomise-plate",
+               "--randomise-plate", "--lr-schedule",
                "--validate-every", "--vec", "--n-envs", "--threads", "--out", "--tensorboard", "--no-progress",
                "--no-evaluate")  # fmt: skip
     for option in options:
@@ -218,6 +219,28 @@ def test_train_writes_its_evaluation_beside_the_policy(tmp_path, monkeypatch):
     (argv,) = calls
     assert argv[argv.index("--out") + 1] == str(tmp_path / "run" / "evaluation")
     assert argv[argv.index("--policy") + 1] == str(tmp_path / "run")
+
+
+def test_a_linear_learning_rate_schedule_reaches_sb3_and_the_saved_configuration(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT))
+    import train
+    from agents.config import TrainConfig
+
+    configs = []
+    done = {"steps": 2048, "seconds": 1.0, "interrupted": False, "best": None, "passed_at": None,
+            "target_at": None, "files": []}  # fmt: skip
+    monkeypatch.setattr(train, "train", lambda config, out, **kwargs: configs.append(config) or done)
+    train.main(["--task", "hard", "--algo", "informed_ppo", "--lr-schedule", "linear", "--no-evaluate",
+                "--out", str(tmp_path / "run")])  # fmt: skip
+    (config,) = configs
+    for arguments in (config.ppo_arguments(), config.sac_arguments()):
+        rate = arguments["learning_rate"]  # SB3 calls it with the share of the budget still to train
+        assert rate(1.0) == pytest.approx(6e-4) and rate(0.25) == pytest.approx(1.5e-4) and rate(0.0) == 0.0
+    config.save(tmp_path / "config.json")
+    assert TrainConfig.load(tmp_path / "config.json").to_dict() == config.to_dict()
+    assert TrainConfig.for_task("hard").ppo_arguments()["learning_rate"] == 6e-4  # held by default
+    with pytest.raises(ValueError, match="learning_rate_schedule"):
+        TrainConfig(learning_rate_schedule="cosine")
 
 
 @pytest.mark.parametrize("entry", ["train", "agents.evaluate", "agents.rllib"])
