@@ -101,6 +101,16 @@ class EnvelopeResult:
     flutter_speed: float | None
     recovery_speed: float | None
 
+    def speeds(self) -> str:
+        """The two speeds as the tables print them, flutter speed / recovery speed; a search that
+        found none is shown past its end ("> 4": no flutter up to the search's end; "< 1.5": no
+        recovery from its start)."""
+        from agents.episodes import RECOVERY, SEARCH
+
+        flutter = f"> {SEARCH.stop:g}" if self.flutter_speed is None else f"{self.flutter_speed:.2f}"
+        recovery = f"< {RECOVERY.start:g}" if self.recovery_speed is None else f"{self.recovery_speed:.2f}"
+        return f"{flutter} / {recovery}"
+
 
 @dataclass(frozen=True)
 class DoNoHarm:

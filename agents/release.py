@@ -16,7 +16,7 @@ from pathlib import Path
 from agents.baselines import label, policy_directory, seeded_names
 from agents.policy_file import METADATA, WEIGHTS, PolicyFile, read_policy_file
 
-__all__ = ["runs_of", "kept_validation", "select", "release", "run_name", "CARD"]
+__all__ = ["runs_of", "kept_validation", "select", "release", "run_name", "model_card", "envelope_line", "CARD"]
 
 CARD = "README.md"
 
@@ -102,11 +102,35 @@ def model_card(run: Path, tier: str, result, machine: str) -> str:
         f"{mine.probability_of_improvement}; {sum(s.success for s in episodes)}/{len(episodes)} episodes succeed, "
         f"{sum(s.terminated for s in episodes)} end early.",
         "- **Known failure cases** (test cases where an episode fails): " + ("; ".join(failures) or "none") + ".",
+        *envelope_line(result, tier, name),
         "",
         "Load it with `agents.baselines.committed_controller(tier)`; the files are safe to share (no pickles).",
         "",
     ]
     return "\n".join(lines)
+
+
+def envelope_line(result, tier: str, name: str) -> list[str]:
+    """The card's line on the stability envelope (``agents.episodes``), beside the gain-scheduled
+    LQG's, with the heights that training never flies marked (none where the benchmark did not
+    search this controller's envelope)."""
+    from agents.episodes import RECOVERY, SEARCH
+    from flutter_env.envs.tiers import TIERS
+
+    mine = [e for e in result.envelope if e.tier == tier and e.controller == name]
+    if not mine:
+        return []
+    reference = {e.height: e for e in result.envelope if e.tier == tier and e.controller == result.reference}
+    low, high = TIERS[tier].training_arguments()["height_range"]
+    parts = []
+    for e in mine:
+        where = "free air" if e.height is None else f"H = {e.height:g}"
+        if e.height is not None and not low <= e.height <= high:
+            where += " (outside the training envelope)"
+        lqg = f" (the gain-scheduled LQG {reference[e.height].speeds()})" if e.height in reference else ""
+        parts.append(f"{where} {e.speeds()}{lqg}")
+    return [f"- **Stability envelope** (flutter speed from {SEARCH.pitch:g} rad / the highest speed up to which it "
+            f"recovers from {RECOVERY.pitch:g} rad; gusts off): " + "; ".join(parts) + "."]  # fmt: skip
 
 
 def _reads(spec: PolicyFile) -> str:

@@ -53,3 +53,25 @@ def test_a_run_with_domain_randomisation_is_named_apart_from_its_algorithms_nomi
 def test_a_tier_without_runs_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="disturbed"):
         select(tmp_path, "disturbed")
+
+
+def test_the_model_card_gives_the_stability_envelope_beside_the_lqgs_and_marks_heights_training_never_flies():
+    from types import SimpleNamespace
+
+    from agents.benchmark import EnvelopeResult
+    from agents.release import envelope_line
+
+    def searched(controller, *rows):
+        return [EnvelopeResult("hard", controller, h, flutter, recovery) for h, flutter, recovery in rows]
+
+    policy = searched("ppo@0", (None, 3.55, 2.9), (1.0, 3.13, None), (0.5, None, 2.77))
+    lqg = searched("gain_scheduled_lqg", (None, None, 3.62), (1.0, 3.73, 3.6), (0.5, 3.73, 3.58))
+    other = [dataclasses.replace(e, tier="realistic", flutter_speed=1.0) for e in policy]  # another tier's
+    result = SimpleNamespace(envelope=other + policy + lqg, reference="gain_scheduled_lqg")
+    (line,) = envelope_line(result, "hard", "ppo@0")
+    assert ("free air 3.55 / 2.90 (the gain-scheduled LQG > 4 / 3.62); "
+            "H = 1 (outside the training envelope) 3.13 / < 1.5 (the gain-scheduled LQG 3.73 / 3.60); "
+            "H = 0.5 > 4 / 2.77 (the gain-scheduled LQG 3.73 / 3.58).") in line  # fmt: skip
+    # the realistic tier trains up to H = 1: inside its envelope there
+    assert "outside" not in envelope_line(result, "realistic", "ppo@0")[0]
+    assert envelope_line(result, "hard", "sac@0") == []  # not searched: no line

@@ -225,8 +225,6 @@ def hard_tier(run: Run) -> str:
 
 
 def envelope_table(run: Run) -> str:
-    from agents.episodes import RECOVERY, SEARCH
-
     result = run.test_evaluation
     blocks = []
     for tier in dict.fromkeys(e.tier for e in result.envelope):
@@ -235,12 +233,7 @@ def envelope_table(run: Run) -> str:
         lines = [f"| {tier}: H | " + " | ".join(_name(n) for n in names) + " |", "|---" * (len(names) + 1) + "|"]
         for h in dict.fromkeys(e.height for e in rows):
             found = {e.controller: e for e in rows if e.height == h}
-            cells = []
-            for n in names:
-                e = found[n]
-                flutter = f"> {SEARCH.stop:g}" if e.flutter_speed is None else f"{e.flutter_speed:.2f}"
-                recovery = f"< {RECOVERY.start:g}" if e.recovery_speed is None else f"{e.recovery_speed:.2f}"
-                cells.append(f"{flutter} / {recovery}")
+            cells = [found[n].speeds() for n in names]
             lines.append(f"| {_height(h)} | " + " | ".join(cells) + " |")
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)
