@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -137,7 +138,9 @@ class TrainConfig:
                 f"TrainConfig.learning_rate_schedule must be 'constant' or 'linear', "
                 f"got {self.learning_rate_schedule!r}"
             )
-        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+        if isinstance(self.learning_rate, bool) or not (
+            isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0
+        ):
             raise ValueError(f"TrainConfig.learning_rate must be a positive number, got {self.learning_rate!r}")
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")
@@ -238,12 +241,12 @@ class TrainConfig:
         mask = [float(name in OPERATING_POINT) for name in self.observed] * self.history_length
         return mask + ([0.0] if self.residual_base else [])  # a residual policy reads its base's command
 
-    def learning_rate_for_sb3(self) -> float | Any:
+    def learning_rate_for_sb3(self) -> float | Callable[[float], float]:
         """``learning_rate``, or its schedule (a callable of SB3's remaining progress, 1 to 0)."""
-        from stable_baselines3.common.utils import LinearSchedule
-
         if self.learning_rate_schedule == "constant":
             return self.learning_rate
+        from stable_baselines3.common.utils import LinearSchedule
+
         return LinearSchedule(self.learning_rate, 0.0, 1.0)
 
     def ppo_arguments(self) -> dict:

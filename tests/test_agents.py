@@ -241,6 +241,9 @@ def test_a_linear_learning_rate_schedule_reaches_sb3_and_the_saved_configuration
     assert TrainConfig.for_task("hard").ppo_arguments()["learning_rate"] == 6e-4  # held by default
     with pytest.raises(ValueError, match="learning_rate_schedule"):
         TrainConfig(learning_rate_schedule="cosine")
+    for rate in (0.0, -1e-3, True):
+        with pytest.raises(ValueError, match="learning_rate must be a positive number"):
+            TrainConfig(learning_rate=rate)
 
 
 @pytest.mark.parametrize("entry", ["train", "agents.evaluate", "agents.rllib"])
