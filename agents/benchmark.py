@@ -19,7 +19,7 @@ import numpy as np
 
 from agents.aggregates import Aggregate, aggregate
 from agents.controllers import Controller
-from agents.episodes import closed_loop_flutter_speed, recovery_envelope, run_case
+from agents.episodes import RECOVERY, SEARCH, closed_loop_flutter_speed, recovery_envelope, run_case
 from agents.scores import EpisodeScore, normalised_score, score_episode
 from agents.splits import Case, split_cases
 from flutter_env import cli
@@ -105,8 +105,6 @@ class EnvelopeResult:
         """The two speeds as the tables print them, flutter speed / recovery speed; a search that
         found none is shown past its end ("> 4": no flutter up to the search's end; "< 1.5": no
         recovery from its start)."""
-        from agents.episodes import RECOVERY, SEARCH
-
         flutter = f"> {SEARCH.stop:g}" if self.flutter_speed is None else f"{self.flutter_speed:.2f}"
         recovery = f"< {RECOVERY.start:g}" if self.recovery_speed is None else f"{self.recovery_speed:.2f}"
         return f"{flutter} / {recovery}"

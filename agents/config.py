@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.policy_file import PolicyFile
+from flutter_env.envs.checks import is_real
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
 ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "informed_ppo", "bc_ppo", "sac", "recurrent_ppo")
@@ -138,9 +139,7 @@ class TrainConfig:
                 f"TrainConfig.learning_rate_schedule must be 'constant' or 'linear', "
                 f"got {self.learning_rate_schedule!r}"
             )
-        if isinstance(self.learning_rate, bool) or not (
-            isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0
-        ):
+        if not (is_real(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"TrainConfig.learning_rate must be a positive number, got {self.learning_rate!r}")
         if self.reward_form not in ("exp", "log"):
             raise ValueError(f"TrainConfig.reward_form must be 'exp' or 'log', got {self.reward_form!r}")

@@ -14,7 +14,9 @@ import shutil
 from pathlib import Path
 
 from agents.baselines import label, policy_directory, seeded_names
+from agents.episodes import RECOVERY, SEARCH
 from agents.policy_file import METADATA, WEIGHTS, PolicyFile, read_policy_file
+from flutter_env.envs.tiers import TIERS
 
 __all__ = ["runs_of", "kept_validation", "select", "release", "run_name", "model_card", "envelope_line", "CARD"]
 
@@ -114,9 +116,6 @@ def envelope_line(result, tier: str, name: str) -> list[str]:
     """The card's line on the stability envelope (``agents.episodes``), beside the gain-scheduled
     LQG's, with the heights that training never flies marked (none where the benchmark did not
     search this controller's envelope)."""
-    from agents.episodes import RECOVERY, SEARCH
-    from flutter_env.envs.tiers import TIERS
-
     mine = [e for e in result.envelope if e.tier == tier and e.controller == name]
     if not mine:
         return []
