@@ -53,13 +53,14 @@ def controller_factory(config: TrainConfig):
     from agents.baselines import residual_base, tier_schedule, tier_schedules
     from agents.residual import ResidualController
 
-    # the residual's base, or the expert cloned; the phased loop's regulation designs on the same models
-    if config.residual_base == "phased_lqg":
+    # the residual's base, or the expert cloned; the phased loop's regulation designs (which the
+    # MPC plans on too) on the same models
+    if config.residual_base == "phased_lqg" or config.expert == "gain_scheduled_mpc":
         schedule, regulation = tier_schedules(config.task, n_jobs=2)
     else:
         schedule, regulation = tier_schedule(config.task, n_jobs=2), None
-    if config.residual_base is None:  # bc_ppo
-        return PolicyController.from_actor, schedule, None
+    if config.residual_base is None:  # cloned from an expert
+        return PolicyController.from_actor, schedule, regulation
 
     def make(actor):
         base = residual_base(config.task, config.residual_base, config.observed, schedule, regulation=regulation)
@@ -160,8 +161,8 @@ def train(
         validation,
     ]
     began = time.perf_counter()
-    if config.algo == "bc_ppo":
-        callbacks.append(clone_expert(model, config, schedule, validation.validator, log))
+    if config.expert is not None:
+        callbacks.append(clone_expert(model, config, schedule, regulation, validation.validator, log))
     target = None
     if stop == "target":
         target = TargetCallback(config.target_every, spec, stop=True, log=log)
@@ -201,19 +202,29 @@ def train(
     }
 
 
-def clone_expert(model, config: TrainConfig, schedule, validator, log):
-    """bc_ppo: clone the tier's gain-scheduled LQG into ``model``'s actor on the training env
+def clone_expert(model, config: TrainConfig, schedule, regulation, validator, log):
+    """bc_ppo, mpc_bc_ppo: clone the tier's gain-scheduled LQG (``schedule``), or its MPC on the
+    phased loop's regulation designs (``regulation``), into ``model``'s actor on the training env
     (:mod:`agents.imitation`), validate the clone, and return the callback that keeps its actor
     fixed while the critic learns. The demonstrations' steps are counted as the model's."""
     import math
 
+    from agents.baselines import NAMES
     from agents.controllers import GainScheduledLQG
     from agents.imitation import FrozenActorCallback, clone, demonstrate
+    from agents.mpc import GainScheduledMPC
     from agents.policy_file import actor_from_sb3
+    from flutter_env.envs.actuation import Actuator
+    from flutter_env.envs.tiers import TIERS
 
-    expert = GainScheduledLQG(schedule, config.observed, plates=config.n_envs)
+    expert: GainScheduledLQG
+    if config.expert == "gain_scheduled_mpc":
+        actuator = TIERS[config.task].settings.get("actuator", Actuator())
+        expert = GainScheduledMPC(regulation, actuator, config.observed, plates=config.n_envs)
+    else:
+        expert = GainScheduledLQG(schedule, config.observed, plates=config.n_envs)
     noise = math.exp(config.log_std_init)  # the policy's own exploration at the start of fine-tuning
-    log(f"[cloning] the gain-scheduled LQG plays {config.demonstration_steps:,} steps (exploration noise "
+    log(f"[cloning] the {NAMES[config.expert or '']} plays {config.demonstration_steps:,} steps (exploration noise "
         f"{noise:.2f} of full command)")  # fmt: skip
     shown = demonstrate(model.get_env(), expert, config.demonstration_steps, noise, config.seed)
     report = clone(model.policy, shown, config.cloning_epochs, config.batch_size, config.learning_rate, config.seed)
@@ -256,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
                         "gain-scheduled LQG; phased_residual_ppo: it corrects the phased loop (that LQG until "
                         "the plate settles, then one of the score's control weight); informed_ppo: it acts alone, "
                         "reading that LQG's command; bc_ppo: PPO from a clone "
-                        "of that LQG; sac: soft actor-critic (off-policy); recurrent_ppo: PPO with an LSTM "
+                        "of that LQG; mpc_bc_ppo: PPO from a clone of the tier's rate-aware MPC; "
+                        "sac: soft actor-critic (off-policy); recurrent_ppo: PPO with an LSTM "
                         "policy")  # fmt: skip
     known, _ = parser.parse_known_args(argv)
     defaults = TrainConfig.for_task(known.task, known.algo)

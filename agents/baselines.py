@@ -11,6 +11,9 @@
 * ``phased_lqg``: the gain-scheduled LQG until the plate has settled, then designs of the
   score's control weight (:class:`~agents.controllers.PhasedLQG`): the loop that residual PPO on
   the phased LQG corrects, so that the tables say what its correction adds;
+* ``gain_scheduled_mpc``: model predictive control within the actuator's saturation and rate
+  limit on the phased loop's regulation designs and the gain-scheduled LQG's estimates
+  (:mod:`agents.mpc`): the classical answer to a tight rate limit, which the LQGs leave out;
 * learned policies: policy files (:mod:`agents.policy_file`), on what they were trained on.
 
 Every controller but the told LQG observes the tier's channels and the operating point
@@ -36,8 +39,11 @@ from agents.controllers import (
 )
 from agents.linear_model import OUTPUTS, ModelGrid, identify, identify_grid
 from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedule, design_lqg, loop_margins
+from agents.mpc import GainScheduledMPC
 from agents.policy_file import RANDOMISED, RESIDUAL_BASES
 from agents.scores import SCORE_WEIGHTS
+from flutter_env.envs.actuation import Actuator
+from flutter_env.envs.config import EnvConfig
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
 from flutter_env.params import Turbulence
@@ -93,11 +99,13 @@ NAMES = {
     "gain_scheduled_lqg": "gain-scheduled LQG",
     "gain_scheduled_lqg_told": "gain-scheduled LQG, told V and H",
     "phased_lqg": "phased LQG",
+    "gain_scheduled_mpc": "gain-scheduled MPC",
     "ppo": "PPO",
     "residual_ppo": "residual PPO",
     "phased_residual_ppo": "residual PPO on the phased LQG",
     "informed_ppo": "PPO reading the LQG's command",
     "bc_ppo": "expert-guided PPO",
+    "mpc_bc_ppo": "expert-guided PPO from the MPC",
     "sac": "SAC",
     "recurrent_ppo": "recurrent PPO",
     "rllib_ppo": "PPO (RLlib)",
@@ -214,6 +222,12 @@ def build_controllers(
         "gain_scheduled_lqg": GainScheduledLQG(schedule, observations, "measured"),
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
         "phased_lqg": residual_base(tier, "phased_lqg", observations, schedule, regulation=regulation),
+        "gain_scheduled_mpc": GainScheduledMPC(
+            regulation,
+            TIERS[tier].settings.get("actuator", Actuator()),
+            observations,
+            max_control_moment=TIERS[tier].settings.get("max_control_moment", EnvConfig().max_control_moment),
+        ),
     }
     learned = [learned_controller(directory, tier, schedule, regulation) for directory in policies or ()]
     names = seeded_names([(policy.name, policy.actor.spec.training.get("seed")) for policy in learned])

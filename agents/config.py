@@ -14,13 +14,16 @@ from agents.policy_file import PolicyFile
 from flutter_env.envs.checks import is_real
 
 OUTPUTS = ("h", "h_rate", "theta", "theta_rate")  # PlateFlutterGround-v0's channels
-ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "informed_ppo", "bc_ppo", "sac", "recurrent_ppo")
+ALGORITHMS = ("ppo", "residual_ppo", "phased_residual_ppo", "informed_ppo", "bc_ppo", "mpc_bc_ppo", "sac",
+              "recurrent_ppo")  # fmt: skip
 # the algorithms on a classical loop and the loop each reads (PolicyFile.residual's "base"): the
 # residual ones correct it, informed_ppo reads its command and acts alone
 RESIDUAL_ALGORITHMS = {"residual_ppo": "gain_scheduled_lqg", "phased_residual_ppo": "phased_lqg",
                        "informed_ppo": "gain_scheduled_lqg"}  # fmt: skip
+# the algorithms cloned from a classical loop before PPO fine-tunes them, and the loop each clones
+CLONING_ALGORITHMS = {"bc_ppo": "gain_scheduled_lqg", "mpc_bc_ppo": "gain_scheduled_mpc"}
 
-__all__ = ["TrainConfig", "ALGORITHMS", "RESIDUAL_ALGORITHMS"]
+__all__ = ["TrainConfig", "ALGORITHMS", "RESIDUAL_ALGORITHMS", "CLONING_ALGORITHMS"]
 
 
 @dataclass(frozen=True)
@@ -40,12 +43,13 @@ class TrainConfig:
     # correction to the phased loop (agents.controllers.PhasedLQG: that LQG until the plate has
     # settled, then one designed with the score's control weight); "informed_ppo": it acts alone
     # at full authority (residual_bound 1), reading that LQG's command; "bc_ppo": it acts alone,
-    # cloned from that LQG before PPO fine-tunes it (agents.imitation); "sac": Stable-Baselines3's
+    # cloned from that LQG before PPO fine-tunes it (agents.imitation); "mpc_bc_ppo": the same,
+    # cloned from the tier's rate-aware MPC (agents.mpc); "sac": Stable-Baselines3's
     # soft actor-critic (off-policy, a replay buffer), the policy acting alone; "recurrent_ppo":
     # sb3-contrib's RecurrentPPO, an LSTM policy (its memory in place of stacked frames)
     algo: str = "ppo"
     residual_bound: float = 0.5
-    # bc_ppo: the expert's play cloned (2,048 steps a plate: two episodes, recovery and regulation
+    # bc_ppo and mpc_bc_ppo: the expert's play cloned (2,048 steps a plate: two episodes, recovery and regulation
     # twice), the passes over it, and the steps during which PPO then trains only the critic (the
     # 9 updates before they are played: enough for the value loss to settle from a random
     # critic); both count in total_timesteps
@@ -150,9 +154,9 @@ class TrainConfig:
         for name in names:
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
-        if self.algo == "bc_ppo" and self.demonstration_steps + self.critic_steps >= self.total_timesteps:
+        if self.algo in CLONING_ALGORITHMS and self.demonstration_steps + self.critic_steps >= self.total_timesteps:
             raise ValueError(
-                f"TrainConfig: bc_ppo's demonstrations ({self.demonstration_steps:,} steps) and critic warm-up "
+                f"TrainConfig: {self.algo}'s demonstrations ({self.demonstration_steps:,} steps) and critic warm-up "
                 f"({self.critic_steps:,}) leave nothing of total_timesteps {self.total_timesteps:,} to fine-tune"
             )
         if not 0 < self.tau <= 1:
@@ -178,7 +182,9 @@ class TrainConfig:
         # tier's residual: in turbulence a higher loop gain pays (agents.headroom), by a little
         # reward a step, which a correction's noise of 0.07 of full command did not find in 500,000
         # steps and PPO's own 0.18 (log-std -1) does (docs/control.md)
-        if algo == "bc_ppo" or (algo in RESIDUAL_ALGORITHMS and algo != "informed_ppo" and task != "disturbed"):
+        if algo in CLONING_ALGORITHMS or (
+            algo in RESIDUAL_ALGORITHMS and algo != "informed_ppo" and task != "disturbed"
+        ):
             base.update(log_std_init=-2.0)
         if algo == "recurrent_ppo":  # the LSTM is the memory: one frame, sb3-contrib's own policy
             base.update(history_length=1, policy="mlp")
@@ -195,6 +201,12 @@ class TrainConfig:
         """The loop a residual policy corrects, or an informed one reads (:data:`RESIDUAL_ALGORITHMS`),
         ``None`` for the others."""
         return RESIDUAL_ALGORITHMS.get(self.algo)
+
+    @property
+    def expert(self) -> str | None:
+        """The loop an expert-guided policy is cloned from (:data:`CLONING_ALGORITHMS`), ``None``
+        for the others."""
+        return CLONING_ALGORITHMS.get(self.algo)
 
     @property
     def corrects(self) -> bool:

@@ -251,6 +251,13 @@ class GainScheduledLQG(BatchedLoop):
         free = reading >= ALTIMETER_RANGE - OUT_OF_RANGE_MARGIN
         return speed, np.where(free, 0.0, 1.0 / np.where(free, 1.0, reading))
 
+    @property
+    def design_weights(self) -> np.ndarray:
+        """``(plates, designs)`` the bilinear weights of each plate's designs at the last step
+        (designs speed by speed, as :meth:`agents.lqg.GainSchedule.weight_matrix` orders them;
+        ``nan`` before a plate is scheduled)."""
+        return self._weights.copy()
+
     def estimated_operating_point(self, plate: int = 0) -> tuple[float, float | None]:
         """The running means of a plate's measured airspeed and height (``None``: free air)."""
         speed, inverse = self._estimates()

@@ -39,6 +39,8 @@ COLOURS = {
     "gain_scheduled_lqg": "C0",
     "gain_scheduled_lqg_told": "C9",
     "phased_lqg": "teal",
+    "gain_scheduled_mpc": "sienna",
+    "mpc_bc_ppo": "darkorange",
     "informed_ppo": "deeppink",
     "ppo": "C3",
     "residual_ppo": "C5",
@@ -55,7 +57,8 @@ MARKERS = {"open_loop": "o", "velocity_feedback": "s", "lqg": "v", "gain_schedul
            "gain_scheduled_lqg_told": "d", "ppo": "^", "residual_ppo": "P",
            "bc_ppo": "X", "sac": "*", "recurrent_ppo": "h", "ppo_dr": "<",
            "residual_ppo_dr": ">", "ppo_full_dr": "8", "residual_ppo_full_dr": "H",
-           "phased_residual_ppo": "p", "phased_lqg": "x", "informed_ppo": "1"}  # fmt: skip
+           "phased_residual_ppo": "p", "phased_lqg": "x", "informed_ppo": "1",
+           "gain_scheduled_mpc": "+", "mpc_bc_ppo": "2"}  # fmt: skip
 
 
 def _style(name: str) -> dict:

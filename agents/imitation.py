@@ -1,6 +1,7 @@
-"""Expert-guided PPO: behaviour cloning from the gain-scheduled LQG, then PPO fine-tuning.
+"""Expert-guided PPO: behaviour cloning from a classical loop, then PPO fine-tuning.
 
-The expert is the tier's :class:`~agents.controllers.GainScheduledLQG` on the measured operating
+The expert is the tier's :class:`~agents.controllers.GainScheduledLQG` (``bc_ppo``) or its
+rate-aware MPC (:class:`~agents.mpc.GainScheduledMPC`, ``mpc_bc_ppo``) on the measured operating
 point: the same information the policy gets. Its demonstrations are played on the training env
 itself (the policy's own observations, frame stack included), with the policy's exploration noise
 added to the applied command and the clean command as the label (noise injection: the states

@@ -74,7 +74,10 @@ class LQGWeights:
 class LQGDesign(NamedTuple):
     """One design: augmented plant ``z+ = A z + B c``, measurement ``o = C z``, state feedback
     ``c = -K z`` and filter gain ``M`` (``z = z_prior + M (o - C z_prior)``). ``measured``: the
-    indices of the measured channels among the model outputs (h, h', theta, theta')."""
+    indices of the measured channels among the model outputs (h, h', theta, theta'). ``Q`` and
+    ``control_weight``: the cost per step ``z' Q z + control_weight c^2`` that ``K`` minimises
+    (:mod:`agents.mpc` plans on it); ``model_states``: the identified model's states, first in
+    ``z`` (:func:`augmented_plant`: the lag's moment follows them)."""
 
     A: np.ndarray
     B: np.ndarray
@@ -83,6 +86,9 @@ class LQGDesign(NamedTuple):
     M: np.ndarray
     measured: tuple[int, ...]
     step: float  # semichords per sample
+    Q: np.ndarray
+    control_weight: float
+    model_states: int
 
 
 class Margins(NamedTuple):
@@ -210,7 +216,7 @@ def design_lqg(
     r = np.diag(np.maximum(noise, weights.measurement_floor))
     prior = solve_discrete_are(a.T, c.T, process, r)
     filter_gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + r)
-    return LQGDesign(a, b, c, np.asarray(gain), filter_gain, rows, 2.0 / model.n_elements)
+    return LQGDesign(a, b, c, np.asarray(gain), filter_gain, rows, 2.0 / model.n_elements, q, weights.control_weight, n)
 
 
 def _controller_system(design: LQGDesign) -> control.StateSpace:

@@ -13,7 +13,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from agents.baselines import label, policy_directory, seeded_names
+from agents.baselines import NAMES, label, policy_directory, seeded_names
+from agents.config import CLONING_ALGORITHMS
 from agents.episodes import RECOVERY, SEARCH
 from agents.policy_file import METADATA, WEIGHTS, PolicyFile, read_policy_file
 from flutter_env.envs.tiers import TIERS
@@ -149,8 +150,9 @@ def _lineage(spec: PolicyFile) -> str:
         if not spec.corrects:
             return f", acting alone (at most {bound:g} of full command) on the observation and the command of {loop}"
         return f", a correction of at most {bound:g} of full command to {loop}"
-    if spec.algorithm == "bc_ppo":
-        return (f", cloned from the tier's gain-scheduled LQG ({spec.training['demonstration_steps']:,} steps of "
+    if spec.algorithm in CLONING_ALGORITHMS:
+        expert = NAMES[CLONING_ALGORITHMS[spec.algorithm]]
+        return (f", cloned from the tier's {expert} ({spec.training['demonstration_steps']:,} steps of "
                 "its play, counted in the steps below), then fine-tuned by PPO")  # fmt: skip
     if spec.algorithm == "sac":
         return (

@@ -1,5 +1,5 @@
-"""Expert-guided PPO (agents.imitation): the demonstrations label the LQG's clean command and feed
-its filter what was applied, cloning fits the expert, the frozen actor stays fixed while the
+"""Expert-guided PPO (agents.imitation): the demonstrations label the expert's (the LQG's or the
+MPC's) clean command and feed its filter what was applied, cloning fits the expert, the frozen actor stays fixed while the
 critic learns, and a clone of the LQG holds the plate as the LQG does."""
 
 import numpy as np
@@ -61,26 +61,38 @@ def _model(venv, algo: str = "bc_ppo", **changes):
     return PPO(env=venv, seed=0, verbose=0, **{**config.ppo_arguments(), **changes})
 
 
-def test_demonstrations_label_the_clean_command_and_feed_the_filter_what_is_applied(small_schedule):
+def _lqg(schedule, plates: int) -> GainScheduledLQG:
+    return GainScheduledLQG(schedule, OBSERVATIONS, plates=plates)
+
+
+def _mpc(schedule, plates: int) -> GainScheduledLQG:
+    from agents.mpc import GainScheduledMPC
+    from flutter_env.envs.tiers import TIERS
+
+    return GainScheduledMPC(schedule, TIERS["realistic"].settings["actuator"], OBSERVATIONS, plates=plates)
+
+
+@pytest.mark.parametrize("expert", [_lqg, _mpc], ids=["lqg", "mpc"])
+def test_demonstrations_label_the_clean_command_and_feed_the_filter_what_is_applied(small_schedule, expert):
     venv = _venv()
-    shown = demonstrate(venv, GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2), 41, noise=0.2, seed=0)
+    shown = demonstrate(venv, expert(small_schedule, 2), 41, noise=0.2, seed=0)
     assert shown.env_steps == 42 and shown.observations.shape == (42, len(OBSERVATIONS))
     applied = np.concatenate(venv.actions)
     # the explorer's noise is on what is applied, not on the labels
     free = np.abs(applied) < 1
     assert 0.1 < np.std((applied - shown.commands)[free]) < 0.3
     # an expert fed the observations and what was applied issues exactly the labels
-    replay = GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2)
+    replay = expert(small_schedule, 2)
     for step in range(21):
         rows = slice(2 * step, 2 * step + 2)
         # (the env received float32 actions; the filter, their float64 originals)
         np.testing.assert_allclose(np.clip(replay.commands(shown.observations[rows]), -1, 1), shown.commands[rows],
                                    rtol=1e-6, atol=1e-7)  # fmt: skip
         replay.applied(applied[rows])
-    again = demonstrate(_venv(), GainScheduledLQG(small_schedule, OBSERVATIONS, plates=2), 41, noise=0.2, seed=0)
+    again = demonstrate(_venv(), expert(small_schedule, 2), 41, noise=0.2, seed=0)
     assert np.array_equal(again.observations, shown.observations) and np.array_equal(again.commands, shown.commands)
     with pytest.raises(ValueError, match="loops for 2 plates"):
-        demonstrate(venv, GainScheduledLQG(small_schedule, OBSERVATIONS, plates=3), 10, noise=0.0, seed=0)
+        demonstrate(venv, expert(small_schedule, 3), 10, noise=0.0, seed=0)
 
 
 def test_cloning_fits_an_experts_feedback_law():
@@ -116,11 +128,13 @@ def test_the_frozen_actor_keeps_its_weights_while_the_critic_learns():
     assert not all(torch.equal(a, b) for a, b in zip(actor0, actor))
 
 
-def test_expert_guided_ppo_needs_a_budget_beyond_its_demonstrations():
-    with pytest.raises(ValueError, match="bc_ppo.*nothing of total_timesteps"):
-        TrainConfig.for_task("realistic", "bc_ppo", total_timesteps=50_000)
-    config = TrainConfig.for_task("realistic", "bc_ppo", total_timesteps=500_000)
+@pytest.mark.parametrize("algo, expert", [("bc_ppo", "gain_scheduled_lqg"), ("mpc_bc_ppo", "gain_scheduled_mpc")])
+def test_expert_guided_ppo_needs_a_budget_beyond_its_demonstrations(algo, expert):
+    with pytest.raises(ValueError, match=f"{algo}'s demonstrations.*nothing of total_timesteps"):
+        TrainConfig.for_task("realistic", algo, total_timesteps=50_000)
+    config = TrainConfig.for_task("realistic", algo, total_timesteps=500_000)
     assert config.policy_file().residual is None and config.rest_mask()[-1] == 1.0  # acts alone, on the operating point
+    assert config.expert == expert and config.log_std_init == -2.0  # it starts from its expert's play
 
 
 @pytest.mark.slow  # 8,192 demonstration steps, the clone's fit and three episodes
