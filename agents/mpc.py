@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -102,8 +103,6 @@ class MPCDesign:
     """
 
     def __init__(self, design: LQGDesign, actuator: Actuator, settings: MPCSettings, max_control_moment: float) -> None:
-        import osqp
-        import scipy.sparse as sparse
         from scipy.linalg import solve_discrete_are
 
         if actuator.rate_limit is not None and actuator.time_constant == 0:
@@ -139,21 +138,34 @@ class MPCDesign:
                 row[j] += 1.0
                 rows.append(row)
                 states.append(phi[k][moment])
-        self.blocks, self.cross = blocks, cross
+        self.blocks, self.cross, self._settings = blocks, cross, settings
         self.rate = 0.0 if actuator.rate_limit is None else actuator.rate_limit * actuator.time_constant
         self.rate /= max_control_moment
         self.rate_states = np.array(states).reshape(len(states), len(a))
         constraints = np.vstack([np.eye(blocks), np.array(rows).reshape(len(rows), blocks)])
         self._constraints = len(constraints)
-        self._solver = osqp.OSQP()
+        self._program = (2.0 * hessian, constraints)
+        self._solver: Any = None  # made at the first plan: OSQP's solver cannot be pickled to a worker
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_solver": None}
+
+    def _setup(self) -> Any:
+        """OSQP's solver of the program."""
+        import osqp
+        import scipy.sparse as sparse
+
+        hessian, constraints = self._program
+        solver = osqp.OSQP()
         # rho adapted every 25 iterations: OSQP's default interval is timed by the clock, which
         # would make the commands depend on the machine's load
-        self._solver.setup(
-            P=sparse.csc_matrix(np.triu(2.0 * hessian)), q=np.zeros(blocks), A=sparse.csc_matrix(constraints),
+        solver.setup(
+            P=sparse.csc_matrix(np.triu(hessian)), q=np.zeros(self.blocks), A=sparse.csc_matrix(constraints),
             l=-np.ones(len(constraints)), u=np.ones(len(constraints)), verbose=False, warm_starting=True,
-            polishing=False, eps_abs=settings.tolerance, eps_rel=settings.tolerance, max_iter=settings.iterations,
-            adaptive_rho_interval=25, rho=INITIAL_RHO,
+            polishing=False, eps_abs=self._settings.tolerance, eps_rel=self._settings.tolerance,
+            max_iter=self._settings.iterations, adaptive_rho_interval=25, rho=INITIAL_RHO,
         )  # fmt: skip
+        return solver
 
     def plan(
         self, state: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None = None
@@ -161,16 +173,19 @@ class MPCDesign:
         """The planned ``(blocks,)`` commands from the ``(states,)`` estimate ``state``, and the
         program's ``(constraints,)`` dual solution; ``start``: a primal and dual solution to
         start from (a plan of the step before), or ``None`` to start from zero."""
+        if self._solver is None:
+            self._solver = self._setup()
+        solver = self._solver
         moment = self.rate_states @ state
         lower = np.concatenate([-np.ones(self.blocks), moment - self.rate])
         upper = np.concatenate([np.ones(self.blocks), moment + self.rate])
-        self._solver.update(q=2.0 * self.cross @ state, l=lower, u=upper)
+        solver.update(q=2.0 * self.cross @ state, l=lower, u=upper)
         # each solve from the same rho: the value adapted in the last solve (another plate's or
         # episode's) would make this plan depend on it
-        self._solver.update_settings(rho=INITIAL_RHO)
+        solver.update_settings(rho=INITIAL_RHO)
         primal, dual = start or (np.zeros(self.blocks), np.zeros(self._constraints))
-        self._solver.warm_start(x=primal, y=dual)
-        result = self._solver.solve(raise_error=False)
+        solver.warm_start(x=primal, y=dual)
+        result = solver.solve(raise_error=False)
         status = result.info.status
         if status not in USABLE_STATUSES or not np.all(np.isfinite(result.x)):
             raise PlanningError(f"MPC: OSQP found no usable plan (status {status!r})")

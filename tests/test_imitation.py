@@ -1,6 +1,6 @@
 """Expert-guided PPO (agents.imitation): the demonstrations label the expert's (the LQG's or the
-MPC's) clean command and feed its filter what was applied, cloning fits the expert, the frozen actor stays fixed while the
-critic learns, and a clone of the LQG holds the plate as the LQG does."""
+MPC's) clean command and feed its filter what was applied, cloning fits the expert, the frozen
+actor stays fixed while the critic learns, and a clone of the LQG holds the plate as the LQG does."""
 
 import numpy as np
 import pytest

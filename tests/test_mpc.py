@@ -78,6 +78,19 @@ def test_batched_plans_are_the_single_plates_plans_whatever_ran_before(small_sch
         np.testing.assert_array_equal(actions.astype(np.float32), [expected[p][step] for p in range(3)])
 
 
+def test_a_pickled_controller_plans_as_the_original(small_schedule, rng):
+    """The benchmark sends its controllers to joblib's workers: OSQP's solver is made anew there."""
+    import pickle
+
+    controller = GainScheduledMPC(small_schedule, ACTUATOR, OBSERVATIONS)
+    controller.reset()
+    observations = [np.concatenate([rng.normal(0.0, 0.5, 3), [2.1, 0.5]]).astype(np.float32) for _ in range(20)]
+    before = [controller.predict(obs) for obs in observations[:10]]
+    copy = pickle.loads(pickle.dumps(controller))
+    assert before and np.array_equal([controller.predict(o) for o in observations[10:]],
+                                     [copy.predict(o) for o in observations[10:]])  # fmt: skip
+
+
 def test_bad_settings_and_a_rate_limit_without_a_lag_are_refused(small_schedule):
     for bad in ({"horizon": 0}, {"block": True}, {"horizon": 10, "block": 20}, {"tolerance": float("nan")}):
         with pytest.raises(ValueError, match=next(iter(bad))):

@@ -212,7 +212,7 @@ def hard_tier(run: Run) -> str:
     result = run.evaluation
     cases = [c for c in result.cases if c.tier == "hard" and c.fluttering]
     lines = []
-    for name in ("gain_scheduled_lqg", "velocity_feedback"):
+    for name in ("gain_scheduled_lqg", "velocity_feedback", "gain_scheduled_mpc"):
         episodes = [s for c in cases for s in c.scores[name]]
         strikes = sum(s.recovery.ground_strike for s in episodes)
         ended = sum(s.terminated for s in episodes)
@@ -221,7 +221,7 @@ def hard_tier(run: Run) -> str:
             f"saturates {share(_mean(s.effort.saturation for s in episodes), 0)} of its commands and meets the "
             f"rate limit in {share(_mean(s.effort.rate_limited for s in episodes), 0)} of the steps"
         )
-    return "On the hard tier's validation cases " + "; ".join(lines) + "."
+    return "On the hard tier's validation cases " + "; ".join(lines[:-1]) + "; and " + lines[-1] + "."
 
 
 def envelope_table(run: Run) -> str:
