@@ -296,24 +296,27 @@ def targets(run: Run) -> str:
     gain-scheduled LQG. The algorithm is chosen on the validation split (the mean of its runs' kept
     policies' validation scores), never on the test split it is reported on."""
     from agents.aggregates import difference
+    from agents.config import CLONING_ALGORITHMS
     from agents.policy_file import read_policy_file
     from agents.release import kept_validation, runs_of
 
     result = run.test_evaluation
     lines = ["| tier | best learned (all seeds), chosen on validation | IQM − GS-LQG's [95 % CI] | P(> GS-LQG) | "
-             "strikes where the LQG has none | cases within 2 % of the LQG | IQM − the loop it corrects "
-             "[95 % CI] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+             "strikes where the LQG has none | cases within 2 % of the LQG | IQM − the loop it corrects or is cloned "
+             "from [95 % CI] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     notes: list[str] = []
     for tier in result.tiers:
         groups = [n for n in result.aggregates[tier] if n.endswith(" (seeds)")]
         if not groups:
             continue
         validation: dict[str, list[float]] = {}
-        bases: dict[str, str | None] = {}  # the loop a residual algorithm corrects (a baseline of the benchmark)
+        # the loop a residual algorithm corrects, or an expert-guided one is cloned from (a baseline of the benchmark)
+        bases: dict[str, str | None] = {}
         for folder in runs_of(TRAINING, tier):
             spec = read_policy_file(folder)
             validation.setdefault(f"{spec.controller_name} (seeds)", []).append(kept_validation(folder)["mean_score"])
-            bases[f"{spec.controller_name} (seeds)"] = spec.residual["base"] if spec.corrects else None
+            expert = CLONING_ALGORITHMS.get(spec.algorithm)
+            bases[f"{spec.controller_name} (seeds)"] = spec.residual["base"] if spec.corrects else expert
         best = max(groups, key=lambda n: float(np.mean(validation[n])))
         gap = difference(result.matrix(tier, best), result.matrix(tier, result.reference))
         base = bases[best]
