@@ -52,7 +52,7 @@ class MPCSettings:
         cycle near the ground (about 170 steps): long enough to plan the recovery over a cycle,
         while a longer plan trusts the linear model further into a large motion.
     block
-        Steps each planned command is held (move blocking): 5 steps (half a semichord, a sixth of
+        Steps each planned command is held (move blocking): 5 steps (half a semichord, a seventh of
         the time the hard tier's actuator takes to build up a full command) keeps the program at
         30 commands for the horizon.
     tolerance

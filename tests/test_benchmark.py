@@ -392,7 +392,7 @@ def test_evaluate_cli_writes_standard_json_with_its_documented_keys(tmp_path):
     assert len(data["splits"]["realistic"]) == len(split_cases("validation", "realistic"))
     rows = data["aggregates"]["realistic"]
     assert set(rows) == {"open_loop", "velocity_feedback", "lqg", "gain_scheduled_lqg", "gain_scheduled_lqg_told",
-                         "phased_lqg", learned}  # fmt: skip
+                         "phased_lqg", "gain_scheduled_mpc", learned}  # fmt: skip
     for name, row in rows.items():
         assert {"iqm", "mean", "median", "probability_of_improvement"} <= set(row)
         assert (row["probability_of_improvement"] is None) == (name == REFERENCE)

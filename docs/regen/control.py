@@ -101,7 +101,7 @@ def gaming_probes(run: Run) -> str:
     for tier in ("ideal", "realistic"):
         schedule, regulation = tier_schedules(tier)
         controllers = {**build_controllers(tier, [], schedule, regulation), **probes(tier, schedule)}
-        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told", "phased_lqg"):
+        for name in ("velocity_feedback", "lqg", "gain_scheduled_lqg_told", "phased_lqg", "gain_scheduled_mpc"):
             controllers.pop(name)
         case = split_cases("validation", tier)[0]
         result = evaluate_case(controllers, tier, case, 2000)
