@@ -198,7 +198,9 @@ class GainScheduledMPC(GainScheduledLQG):
 
     ``schedule``: designs whose cost is planned on (the phased loop's, of the score's control
     weight: the limits, not a control weight, keep this plan within the actuator's reach);
-    ``actuator``: the actuator they model. The other arguments are the gain-scheduled LQG's.
+    ``actuator``: the actuator they model; ``settings``: the horizon, blocking and solver
+    (:class:`MPCSettings`); ``max_control_moment``: the moment coefficient of a full command
+    (the env's default). ``observations`` and ``plates`` are the gain-scheduled LQG's.
     Each plate and design starts its plan from its own plan of the step before (zero at a
     reset), so that a plate's commands do not depend on the other plates or episodes.
     """
