@@ -217,6 +217,8 @@ def clone_expert(model, config: TrainConfig, schedule, regulation, validator, lo
     from flutter_env.envs.actuation import Actuator
     from flutter_env.envs.tiers import TIERS
 
+    if config.expert is None:
+        raise ValueError(f"clone_expert: {config.algo} is not cloned from an expert (see CLONING_ALGORITHMS)")
     expert: GainScheduledLQG
     if config.expert == "gain_scheduled_mpc":
         actuator = TIERS[config.task].settings.get("actuator", Actuator())
@@ -224,7 +226,7 @@ def clone_expert(model, config: TrainConfig, schedule, regulation, validator, lo
     else:
         expert = GainScheduledLQG(schedule, config.observed, plates=config.n_envs)
     noise = math.exp(config.log_std_init)  # the policy's own exploration at the start of fine-tuning
-    log(f"[cloning] the {NAMES[config.expert or '']} plays {config.demonstration_steps:,} steps (exploration noise "
+    log(f"[cloning] the {NAMES[config.expert]} plays {config.demonstration_steps:,} steps (exploration noise "
         f"{noise:.2f} of full command)")  # fmt: skip
     shown = demonstrate(model.get_env(), expert, config.demonstration_steps, noise, config.seed)
     report = clone(model.policy, shown, config.cloning_epochs, config.batch_size, config.learning_rate, config.seed)

@@ -164,3 +164,10 @@ def test_a_clone_of_the_lqg_suppresses_flutter_as_the_lqg_does(small_schedule):
     (cloned,), (expert,) = result.scores["clone"], result.scores["lqg"]
     assert expert.success and cloned.success
     assert cloned.normalised > expert.normalised - 0.05
+
+
+def test_cloning_is_refused_for_an_algorithm_without_an_expert():
+    from train import clone_expert
+
+    with pytest.raises(ValueError, match="ppo is not cloned from an expert"):
+        clone_expert(None, TrainConfig.for_task("realistic", "ppo"), None, None, None, print)
