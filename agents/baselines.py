@@ -12,8 +12,9 @@
   score's control weight (:class:`~agents.controllers.PhasedLQG`): the loop that residual PPO on
   the phased LQG corrects, so that the tables say what its correction adds;
 * ``gain_scheduled_mpc``: model predictive control within the actuator's saturation and rate
-  limit on the phased loop's regulation designs and the gain-scheduled LQG's estimates
-  (:mod:`agents.mpc`): the classical answer to a tight rate limit, which the LQGs leave out;
+  limit on the phased loop's regulation designs, each on its Kalman estimate (the gain-scheduled
+  LQG's filter design) (:mod:`agents.mpc`): the classical answer to a tight rate limit, which the
+  LQGs leave out;
 * learned policies: policy files (:mod:`agents.policy_file`), on what they were trained on.
 
 Every controller but the told LQG observes the tier's channels and the operating point

@@ -15,7 +15,7 @@ design's cost ``z' Q z + control_weight c^2`` over the horizon, with the LQR's c
 end, so that where no limit binds the first command is the LQR's (``tests/test_mpc.py``).
 Commands are held over blocks of steps (move blocking) to keep the program small; the designs'
 commands are blended by the schedule's weights, as :class:`~agents.controllers.GainScheduledLQG`
-blends its designs' (whose estimates these are).
+blends its designs' (whose estimators these are, fed the actions this controller applied).
 """
 
 from __future__ import annotations
