@@ -209,20 +209,16 @@ def clone_expert(model, config: TrainConfig, schedule, regulation, validator, lo
     fixed while the critic learns. The demonstrations' steps are counted as the model's."""
     import math
 
-    from agents.baselines import NAMES
+    from agents.baselines import NAMES, tier_mpc
     from agents.controllers import GainScheduledLQG
     from agents.imitation import FrozenActorCallback, clone, demonstrate
-    from agents.mpc import GainScheduledMPC
     from agents.policy_file import actor_from_sb3
-    from flutter_env.envs.actuation import Actuator
-    from flutter_env.envs.tiers import TIERS
 
     if config.expert is None:
         raise ValueError(f"clone_expert: {config.algo} is not cloned from an expert (see CLONING_ALGORITHMS)")
     expert: GainScheduledLQG
     if config.expert == "gain_scheduled_mpc":
-        actuator = TIERS[config.task].settings.get("actuator", Actuator())
-        expert = GainScheduledMPC(regulation, actuator, config.observed, plates=config.n_envs)
+        expert = tier_mpc(config.task, regulation, config.observed, plates=config.n_envs)
     else:
         expert = GainScheduledLQG(schedule, config.observed, plates=config.n_envs)
     noise = math.exp(config.log_std_init)  # the policy's own exploration at the start of fine-tuning

@@ -44,7 +44,6 @@ from agents.mpc import GainScheduledMPC
 from agents.policy_file import RANDOMISED, RESIDUAL_BASES
 from agents.scores import SCORE_WEIGHTS
 from flutter_env.envs.actuation import Actuator
-from flutter_env.envs.config import EnvConfig
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
 from flutter_env.params import Turbulence
@@ -64,6 +63,7 @@ __all__ = [
     "committed_controller",
     "learned_controller",
     "residual_base",
+    "tier_mpc",
     "tier_channels",
     "label",
     "margins",
@@ -223,12 +223,7 @@ def build_controllers(
         "gain_scheduled_lqg": GainScheduledLQG(schedule, observations, "measured"),
         "gain_scheduled_lqg_told": GainScheduledLQG(schedule, own, "told"),
         "phased_lqg": residual_base(tier, "phased_lqg", observations, schedule, regulation=regulation),
-        "gain_scheduled_mpc": GainScheduledMPC(
-            regulation,
-            TIERS[tier].settings.get("actuator", Actuator()),
-            observations,
-            max_control_moment=TIERS[tier].settings.get("max_control_moment", EnvConfig().max_control_moment),
-        ),
+        "gain_scheduled_mpc": tier_mpc(tier, regulation, observations),
     }
     learned = [learned_controller(directory, tier, schedule, regulation) for directory in policies or ()]
     names = seeded_names([(policy.name, policy.actor.spec.training.get("seed")) for policy in learned])
@@ -261,6 +256,12 @@ def learned_controller(
         return policy
     base = residual_base(tier, residual["base"], policy.observations, schedule, regulation=regulation)
     return ResidualController(base, policy.actor, residual["bound"], policy.actor.spec.corrects)
+
+
+def tier_mpc(tier: str, regulation: GainSchedule, observations: tuple[str, ...], plates: int = 1) -> GainScheduledMPC:
+    """The tier's rate-aware MPC (:mod:`agents.mpc`) on the phased loop's regulation designs
+    (:func:`tier_schedules`), planning within the tier's actuator, on ``plates`` plates."""
+    return GainScheduledMPC(regulation, TIERS[tier].settings.get("actuator", Actuator()), observations, plates=plates)
 
 
 def residual_base(

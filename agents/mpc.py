@@ -31,6 +31,7 @@ from agents.linear_model import OUTPUTS
 from agents.lqg import GainSchedule, LQGDesign
 from flutter_env.envs.actuation import Actuator
 from flutter_env.envs.checks import is_real
+from flutter_env.envs.config import EnvConfig
 
 __all__ = ["MPCSettings", "MPCDesign", "GainScheduledMPC", "PlanningError"]
 
@@ -139,8 +140,8 @@ class MPCDesign:
                 rows.append(row)
                 states.append(phi[k][moment])
         self.blocks, self.cross, self._settings = blocks, cross, settings
-        self.rate = 0.0 if actuator.rate_limit is None else actuator.rate_limit * actuator.time_constant
-        self.rate /= max_control_moment
+        limit = 0.0 if actuator.rate_limit is None else actuator.rate_limit
+        self.rate = limit * actuator.time_constant / max_control_moment
         self.rate_states = np.array(states).reshape(len(states), len(a))
         constraints = np.vstack([np.eye(blocks), np.array(rows).reshape(len(rows), blocks)])
         self._constraints = len(constraints)
@@ -213,7 +214,7 @@ class GainScheduledMPC(GainScheduledLQG):
         actuator: Actuator,
         observations: tuple[str, ...] = OUTPUTS,
         settings: MPCSettings | None = None,
-        max_control_moment: float = 0.1,
+        max_control_moment: float = EnvConfig.max_control_moment,
         plates: int = 1,
     ) -> None:
         super().__init__(schedule, observations, "measured", plates)
