@@ -43,7 +43,7 @@ from agents.lqg import SCHEDULE_HEIGHTS, GainSchedule, LQGWeights, build_schedul
 from agents.mpc import GainScheduledMPC
 from agents.policy_file import RANDOMISED, RESIDUAL_BASES
 from agents.scores import SCORE_WEIGHTS
-from flutter_env.envs.actuation import Actuator
+from flutter_env.envs.actuation import Actuator, Sensors
 from flutter_env.envs.observer import OPERATING_POINT
 from flutter_env.envs.tiers import TIERS
 from flutter_env.params import Turbulence
@@ -158,18 +158,20 @@ def tier_schedule(
     weights: LQGWeights = SCHEDULE_WEIGHTS,
     gust_aware: bool = False,
     models: ModelGrid | None = None,
+    sensors: Sensors | None = None,
 ) -> GainSchedule:
     """The gain-scheduled LQG's designs for a tier's actuator, sensors, channels and envelope
     (``weights``: the benchmark's, or another design's for a probe; ``gust_aware``: designs that
     model the tier's turbulence, :func:`agents.lqg.design_lqg`; ``models``: the tier's
-    :func:`tier_models`, identified when not given)."""
+    :func:`tier_models`, identified when not given; ``sensors``: other sensors than the tier's,
+    for a probe)."""
     settings = TIERS[tier].settings
     turbulence = settings.get("gust") if gust_aware else None
     if gust_aware and not isinstance(turbulence, Turbulence):
         raise ValueError(f"tier_schedule: the {tier} tier has no turbulence for a gust-aware design to model")
     return build_schedule(
         settings.get("actuator"),
-        settings.get("sensors"),
+        sensors or settings.get("sensors"),
         tier_channels(tier)[1],
         speeds=schedule_speeds(tier),
         heights=SCHEDULE_HEIGHTS,

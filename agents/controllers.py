@@ -265,7 +265,14 @@ class GainScheduledLQG(BatchedLoop):
 
     def commands(self, observations: np.ndarray) -> np.ndarray:
         """``(plates,)`` unclipped commands for ``(plates, observation)`` newest observations, the
-        estimates updated with the actions last applied (:meth:`applied`)."""
+        estimates updated first (:meth:`estimate`)."""
+        self.estimate(observations)
+        return -np.einsum("nd,ndi,di->n", self._weights, self.state, self._K)
+
+    def estimate(self, observations: np.ndarray) -> None:
+        """Update each plate's schedule weights and every design's estimate from ``(plates,
+        observation)`` newest observations and the actions last applied (:meth:`applied`): the
+        step of the loop before its command, for a controller that commands otherwise."""
         o = np.asarray(observations, dtype=float).reshape(self.plates, -1)[:, -len(self.observations) :]
         if self.operating_point == "measured":
             self._sums += o[:, [self._speed, self._height]]
@@ -277,7 +284,6 @@ class GainScheduledLQG(BatchedLoop):
         prior = (self._A @ self.state[..., None])[..., 0] + self._B * self.last_action[:, None, None]
         innovation = o[:, None, self._rows] - (self._C @ prior[..., None])[..., 0]
         self.state = prior + (self._M @ innovation[..., None])[..., 0]
-        return -np.einsum("nd,ndi,di->n", self._weights, self.state, self._K)
 
     def applied(self, actions: np.ndarray) -> None:
         """The actions the plates received (what each filter is fed at the next step)."""

@@ -12,6 +12,12 @@ reference are a filter that expects more model error, a design that models the t
 large motion and, once the plate has settled, regulates with a design of the score's own control
 weight (the benchmark's ``phased_lqg`` baseline; here its version that models the turbulence);
 beside them a learned controller is measured.
+
+Two probes are bounds, not loops a tier allows: the gain-scheduled LQG and the MPC designed for
+and given exact, undelayed measurements of the tier's channels (the operating point's too), on
+the tier's actuator. What they gain over the reference is at most what better estimation could
+buy a controller with the tier's sensors, so a learned controller that ties the reference within
+that margin has little left to find there.
 """
 
 from __future__ import annotations
@@ -24,12 +30,17 @@ import numpy as np
 from agents.controllers import Controller, GainScheduledLQG, PhasedLQG
 from agents.linear_model import ModelGrid
 from agents.lqg import GainSchedule
+from agents.mpc import GainScheduledMPC
+from flutter_env.envs.actuation import Actuator, Sensors
 
 __all__ = [
     "AmplifiedLQG",
     "SwitchedLQG",
     "RedesignedLQG",
     "PhasedProbe",
+    "ExactSensing",
+    "ExactlySensedLQG",
+    "ExactlySensedMPC",
     "headroom_probes",
     "AMPLIFICATIONS",
     "SWITCH_PITCHES",
@@ -139,6 +150,38 @@ class PhasedProbe(PhasedLQG):
         self.description = f"the reference until settled, then the LQG {regulation.design_change}"
 
 
+class ExactSensing:
+    """A loop given exact, undelayed measurements of its channels: its env is the tier's with
+    ideal sensors (the plate, its start and any gust are drawn before any sensor noise, so each
+    episode is the tier's own). Mixed into a loop designed for those sensors."""
+
+    description: str
+
+    @property
+    def env_arguments(self) -> dict:
+        return {**super().env_arguments, "sensors": Sensors()}  # type: ignore[misc]
+
+
+class ExactlySensedLQG(ExactSensing, GainScheduledLQG):
+    """The gain-scheduled LQG designed for and given exact, undelayed measurements
+    (``schedule``: the tier's designs for ideal sensors)."""
+
+    def __init__(self, schedule: GainSchedule, observations: tuple[str, ...]) -> None:
+        super().__init__(schedule, observations)
+        self.name = "exactly_sensed_lqg"
+        self.description = "gain-scheduled LQG given exact, undelayed measurements (a bound)"
+
+
+class ExactlySensedMPC(ExactSensing, GainScheduledMPC):
+    """The gain-scheduled MPC (:mod:`agents.mpc`) designed for and given exact, undelayed
+    measurements (``regulation``: the phased loop's designs for ideal sensors), on ``actuator``."""
+
+    def __init__(self, regulation: GainSchedule, actuator: Actuator, observations: tuple[str, ...]) -> None:
+        super().__init__(regulation, actuator, observations)
+        self.name = "exactly_sensed_mpc"
+        self.description = "gain-scheduled MPC given exact, undelayed measurements (a bound)"
+
+
 def headroom_probes(
     tier: str, schedule: GainSchedule | None = None, models: ModelGrid | None = None
 ) -> dict[str, Controller]:
@@ -146,7 +189,8 @@ def headroom_probes(
     ``schedule``: the tier's gain schedule (built when not given; the redesigned ones always are,
     on the tier's models, ``models`` or identified once, and its models with the gust channel).
     The designs that model the turbulence, and the phased loop on them, on the tiers that have
-    it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`)."""
+    it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`), and
+    the bounds of exact sensing (:class:`ExactSensing`)."""
     from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_models, tier_schedule
     from flutter_env.envs.tiers import TIERS
     from flutter_env.params import Turbulence
@@ -167,4 +211,9 @@ def headroom_probes(
         regulation = RedesignedLQG(tier, observations, gusty, gust_aware=True, control_weight=cheap)
         # the phased loop regulates with a copy of the design (a loop keeps its filters' state)
         probes += [regulation, PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(regulation))]
+    exact = Sensors()
+    actuator = TIERS[tier].settings.get("actuator", Actuator())
+    probes.append(ExactlySensedLQG(tier_schedule(tier, models=models, sensors=exact), observations))
+    regulation_exact = tier_schedule(tier, weights=PHASED_WEIGHTS, models=models, sensors=exact)
+    probes.append(ExactlySensedMPC(regulation_exact, actuator, observations))
     return {p.name: p for p in probes}

@@ -231,7 +231,7 @@ class GainScheduledMPC(GainScheduledLQG):
                 self._starts.pop((int(plate), design), None)
 
     def commands(self, observations: np.ndarray) -> np.ndarray:
-        super().commands(observations)
+        self.estimate(observations)
         weights = self.design_weights
         commands = np.zeros(self.plates)
         for plate in range(self.plates):

@@ -21,7 +21,7 @@ from agents.splits import split_cases
 from flutter_env import Plate, WakeSettings
 from flutter_env.envs.actuation import Actuator, ActuatorState, Sensors, SensorState
 from flutter_env.envs.lco_cache import SWITCH_ON_PITCH, switch_on_state
-from flutter_env.envs.observer import OPERATING_POINT
+from flutter_env.envs.observer import OBSERVATION_SCALES, OPERATING_POINT
 from flutter_env.envs.tiers import TIERS, make_tier
 from flutter_env.params import SolverSettings
 from flutter_env.registration import TIER_IDS
@@ -517,3 +517,37 @@ def test_envelope_cells_are_the_draws_of_the_tier():
     env = make_tier("realistic", start="disturbance")
     draws = {(info["reduced_speed"], info["height"]) for info in (env.reset(seed=s)[1] for s in range(300))}
     assert draws <= cells and len(cells) == 11 * 16 + 11
+
+
+def test_the_exact_sensing_bounds_see_the_true_state_of_the_tiers_own_episode(monkeypatch):
+    from agents import baselines
+    from agents.baselines import tier_channels, tier_schedule
+    from agents.headroom import ExactlySensedLQG
+
+    monkeypatch.setattr(baselines, "schedule_speeds", lambda tier: (2.1, 2.3))
+    monkeypatch.setattr(baselines, "SCHEDULE_HEIGHTS", (None, 0.5))
+    observations, measured = tier_channels("disturbed")
+    reference = tier_schedule("disturbed")
+    bound = ExactlySensedLQG(tier_schedule("disturbed", sensors=Sensors()), observations)
+    # designed for undelayed sensors: the tier's sensor delay line is gone from every design
+    delay = TIERS["disturbed"].settings["sensors"].delay
+    for a, b in zip(*([d for row in s.designs for d in row] for s in (reference, bound.schedule))):
+        assert a.A.shape[0] - b.A.shape[0] == delay * len(measured)
+    # the same plate, start and gust as the tier's episode of the seed, and the same motion under
+    # the same commands; only the observations differ, and the bound's are the true state
+    tier_env, exact_env = make_tier("disturbed"), make_tier("disturbed", **bound.env_arguments)
+    options = {"reduced_speed": 2.2, "height": 0.5}
+    (_, info), (obs, exact_info) = tier_env.reset(seed=5, options=options), exact_env.reset(seed=5, options=options)
+    bound.reset(exact_info)
+    noisy = 0
+    for _ in range(30):
+        for key in ("h", "theta", "gust_w", "clearance"):
+            assert exact_info[key] == info[key]
+        h, _, theta, theta_rate = exact_env.sim.state
+        true = [value / OBSERVATION_SCALES[k] for k, value in zip(("h", "theta", "theta_rate"), (h, theta, theta_rate))]
+        assert np.allclose(obs[:3], true, rtol=0, atol=1e-6)
+        action = bound.predict(obs)
+        tier_obs, _, _, _, info = tier_env.step(action)
+        obs, _, _, _, exact_info = exact_env.step(action)
+        noisy += not np.allclose(tier_obs, obs[:3], rtol=0, atol=1e-6)
+    assert noisy == 30

@@ -354,12 +354,12 @@ def targets(run: Run) -> str:
 
 def headroom(run: Run) -> str:
     """What more of the actuator's authority buys the gain-scheduled LQG on the validation split
-    of the tiers where learning ties it (``agents.headroom``), beside the tier's released policy,
-    with the regulation cost's terms apart."""
+    of the tiers where learning ties it (``agents.headroom``), and what exact sensing would,
+    beside the tier's released policy, with the regulation cost's terms apart."""
     from agents.aggregates import difference
     from agents.baselines import build_controllers, committed_policies, learned_controller, tier_models, tier_schedules
     from agents.benchmark import run_benchmark
-    from agents.headroom import headroom_probes
+    from agents.headroom import ExactSensing, headroom_probes
 
     controllers, released = {}, {}
     for tier in ("realistic", "disturbed"):
@@ -396,18 +396,26 @@ def headroom(run: Run) -> str:
                          + " | ".join(f"{t:.1e}" for t in terms) + " | "
                          f"{share(_mean(s.effort.saturation for s in episodes), 0)} |")  # fmt: skip
 
-    def gap(tier: str, name: str) -> str:
-        value = difference(result.matrix(tier, name), result.matrix(tier, result.reference))
+    def gap(tier: str, name: str, on=result) -> str:
+        value = difference(on.matrix(tier, name), on.matrix(tier, on.reference))
         interval = f"[{_signed(value.low, 3)}, {_signed(value.high, 3)}]"
         return f"{describe(controllers[tier][name])}: {_signed(value.value, 3)} {interval}"
 
-    best = []
+    best, bounds, exact = [], [], {}
     for tier, mine in controllers.items():
-        probes = [n for n in mine if n not in ("open_loop", result.reference, *released[tier])]
+        exact[tier] = [n for n, c in mine.items() if isinstance(c, ExactSensing)]
+        probes = [n for n in mine if n not in ("open_loop", result.reference, *released[tier], *exact[tier])]
         top = max(probes, key=lambda n: result.aggregates[tier][n].iqm.value)
         best.append(f"on the {tier} tier, " + "; ".join(gap(tier, n) for n in [top, *released[tier]]))
+        bounds.append(f"on the {tier} tier, " + "; ".join(gap(tier, n) for n in exact[tier]))
+    # the realistic tier's target is a tie: its bounds on the split where the target is measured
+    # (nothing is chosen by them)
+    kept = ("open_loop", result.reference, *exact["realistic"])
+    tested = run_benchmark({"realistic": {n: controllers["realistic"][n] for n in kept}}, "test", 2000)
     lines += ["", "The best of the other classical loops (the probes and the phased LQG), and the released policy, "
-              "IQM minus the gain-scheduled LQG's (95 % interval): " + "; ".join(best) + "."]  # fmt: skip
+              "IQM minus the gain-scheduled LQG's (95 % interval): " + "; ".join(best) + ". The bounds of exact "
+              "sensing, likewise: " + "; ".join(bounds) + "; on the realistic tier's test split, where its target "
+              "is measured: " + "; ".join(gap("realistic", n, tested) for n in exact["realistic"]) + "."]  # fmt: skip
     return "\n".join(lines)
 
 
