@@ -340,6 +340,16 @@ def targets(run: Run) -> str:
                               for c in below_two)  # fmt: skip
             notes.append(f"On the {tier} tier, {_name(best)} is more than 2 % below the LQG in {len(below_two)} of "
                          f"{len(cases)} cases (its mean score against the LQG's): {shown}.")  # fmt: skip
+        improvement = result.aggregates[tier][best].probability_of_improvement
+        if tier != "ideal" and (gap.low <= 0 or improvement is None or improvement.value <= 0.6):
+            # the aggregate target missed: where the learned controller stands case by case
+            lead = {c.case: learned[c.case] - reference[c.case] for c in cases}
+            lowest, highest = min(cases, key=lambda c: lead[c.case]), max(cases, key=lambda c: lead[c.case])
+            notes.append(f"On the {tier} tier the aggregate target is missed: {_name(best)} is above the LQG's mean "
+                         f"score in {sum(v > 0 for v in lead.values())} of {len(cases)} cases and below it in "
+                         f"{sum(v < 0 for v in lead.values())}; its largest shortfall is {-lead[lowest.case]:.4f} "
+                         f"({lowest.description}), its largest lead {lead[highest.case]:.4f} "
+                         f"({highest.description}).")  # fmt: skip
         if tier == "ideal":  # its target: not below the LQG anywhere inside the envelope
             inside = [c.case for c in cases if c.category == "envelope"]
             below = [reference[k] - learned[k] for k in inside if learned[k] < reference[k]]
