@@ -91,7 +91,7 @@ def kernel_blocks(plates: int = 16, steps: int = 40):
     vector = PlateFlutterGroundVectorEnv(num_envs=plates)
     vector.reset(seed=0)
     sims = [env.sim for env in vector.envs]
-    lists = vector.batch._typed_lists(sims)  # the typed Lists the batch steps
+    lists = vector.batch.typed_lists(sims)  # the typed Lists the batch steps
     status, iterations = np.zeros(plates, dtype=np.int64), np.zeros(plates, dtype=np.int64)
     active = np.ones(plates, dtype=np.bool_)
     kernel = coupled.compiled(step_batch, *lists, np.zeros(plates), active, status, iterations, 0, plates)
@@ -104,7 +104,7 @@ def kernel_blocks(plates: int = 16, steps: int = 40):
 
     def checked() -> int:
         # stepped without the simulations' bookkeeping: nothing may fail, no wake may fill up
-        full = [sim.wake_size >= sim._state.wake.x.shape[0] - 1 for sim in sims]
+        full = [sim.wake_size >= sim.dynamic_state.wake.x.shape[0] - 1 for sim in sims]
         if status.any() or any(full):
             raise RuntimeError("kernel_blocks: a plate failed or its wake filled; use fewer steps")
         return steps * plates

@@ -309,8 +309,9 @@ class SimulationBatch:
         self.__dict__.update(state)
         self._start_afresh()
 
-    def _typed_lists(self, simulations: Sequence[Simulation]) -> tuple:
-        """The typed Lists, with every slot whose plate's objects changed stored again."""
+    def typed_lists(self, simulations: Sequence[Simulation]) -> tuple:
+        """The typed Lists the compiled batch step runs on (each plate's config, dynamic state and
+        work area), with every slot whose plate's objects changed stored again."""
         if self._lists is None:
             self._stored = [(sim.config, sim.dynamic_state, sim.work_area) for sim in simulations]
             first = self._stored[0]
@@ -367,7 +368,7 @@ class SimulationBatch:
         ]
         self._active[:] = active
         self._recorded[:] = False
-        lists = self._typed_lists(simulations)
+        lists = self.typed_lists(simulations)
         failures: list[BaseException] = []
 
         def finish_chunk(c: int) -> list[SimulationError | None]:
