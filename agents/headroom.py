@@ -15,9 +15,9 @@ beside them a learned controller is measured.
 
 Two probes are bounds, not loops a tier allows: the gain-scheduled LQG and the MPC designed for
 and given exact, undelayed measurements of the tier's channels (the operating point's too), on
-the tier's actuator. What they gain over the reference is at most what better estimation could
-buy a controller with the tier's sensors, so a learned controller that ties the reference within
-that margin has little left to find there.
+the tier's actuator, in the tier's own episodes. What they gain over the reference is what
+perfect estimation buys these designs; where that is within the interval of a tie, a loop with
+the tier's sensors has little to gain by estimating better (a nonlinear one could still differ).
 """
 
 from __future__ import annotations
