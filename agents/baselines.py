@@ -64,6 +64,7 @@ __all__ = [
     "learned_controller",
     "residual_base",
     "tier_mpc",
+    "tier_actuator",
     "tier_channels",
     "label",
     "margins",
@@ -260,10 +261,15 @@ def learned_controller(
     return ResidualController(base, policy.actor, residual["bound"], policy.actor.spec.corrects)
 
 
+def tier_actuator(tier: str) -> Actuator:
+    """The tier's actuator as built (the ideal tier's: exact and instantaneous)."""
+    return TIERS[tier].settings.get("actuator", Actuator())
+
+
 def tier_mpc(tier: str, regulation: GainSchedule, observations: tuple[str, ...], plates: int = 1) -> GainScheduledMPC:
     """The tier's rate-aware MPC (:mod:`agents.mpc`) on the phased loop's regulation designs
     (:func:`tier_schedules`), planning within the tier's actuator, on ``plates`` plates."""
-    return GainScheduledMPC(regulation, TIERS[tier].settings.get("actuator", Actuator()), observations, plates=plates)
+    return GainScheduledMPC(regulation, tier_actuator(tier), observations, plates=plates)
 
 
 def residual_base(

@@ -191,7 +191,14 @@ def headroom_probes(
     The designs that model the turbulence, and the phased loop on them, on the tiers that have
     it (the plain phased loop is a baseline: :func:`agents.baselines.build_controllers`), and
     the bounds of exact sensing (:class:`ExactSensing`)."""
-    from agents.baselines import PHASED_WEIGHTS, SCHEDULE_WEIGHTS, tier_channels, tier_models, tier_schedule
+    from agents.baselines import (
+        PHASED_WEIGHTS,
+        SCHEDULE_WEIGHTS,
+        tier_actuator,
+        tier_channels,
+        tier_models,
+        tier_schedule,
+    )
     from flutter_env.envs.tiers import TIERS
     from flutter_env.params import Turbulence
 
@@ -212,8 +219,7 @@ def headroom_probes(
         # the phased loop regulates with a copy of the design (a loop keeps its filters' state)
         probes += [regulation, PhasedProbe(GainScheduledLQG(schedule, observations), copy.deepcopy(regulation))]
     exact = Sensors()
-    actuator = TIERS[tier].settings.get("actuator", Actuator())
     probes.append(ExactlySensedLQG(tier_schedule(tier, models=models, sensors=exact), observations))
     regulation_exact = tier_schedule(tier, weights=PHASED_WEIGHTS, models=models, sensors=exact)
-    probes.append(ExactlySensedMPC(regulation_exact, actuator, observations))
+    probes.append(ExactlySensedMPC(regulation_exact, tier_actuator(tier), observations))
     return {p.name: p for p in probes}
